@@ -1,0 +1,9 @@
+"""Adaptformer: sequence models as adaptive iterative planners (BabyAI / MiniGrid)."""
+
+__version__ = "0.1.0"
+
+# Model action ids 0..5 are MiniGrid's left, right, forward, pickup, drop, toggle.
+# MiniGrid's 7th action ("done") is never used; padding and masking get their own ids.
+N_ACTIONS = 6
+PAD_ACTION = 6
+ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle")
