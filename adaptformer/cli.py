@@ -1,0 +1,112 @@
+"""The `adaptformer` command: LightningCLI for fit/validate plus demos, envs, plugins and test subcommands."""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Sequence
+
+USAGE = """usage: adaptformer <command> [options]
+
+commands:
+  fit       train a planner:            adaptformer fit --config configs/maze.yaml
+  validate  validation loss/rollouts:   adaptformer validate --config configs/maze.yaml --ckpt_path PATH
+  test      plan in the env suite:      adaptformer test --ckpt PATH [--env ID] [--stochastic 0.2]
+  demos     generate demonstrations:    adaptformer demos --env GoToObjMazeS4 --episodes 500 --expert bot
+  envs      list the environment suite
+  plugins   list the registered plug-ins [PATTERN]
+
+Run `adaptformer <command> --help` for the options of one command.
+"""
+
+
+class CLIError(Exception):
+    """A user error reported as one line by `main`."""
+
+
+def _lightning_cli(argv: list[str]) -> None:
+    from lightning.pytorch.cli import LightningCLI
+
+    from adaptformer.data.datamodule import AdaptformerDataModule
+    from adaptformer.training.module import AdaptformerModule
+
+    class AdaptformerCLI(LightningCLI):
+        def add_arguments_to_parser(self, parser):
+            # The model's grid, vocabulary and horizon come from the data, so a config names them once.
+            for name in ("grid_size", "vocab_size", "max_mission_len", "max_clauses"):
+                parser.link_arguments(f"data.{name}", f"model.{name}", apply_on="instantiate")
+            parser.link_arguments("data.horizon", "model.horizon")
+
+    AdaptformerCLI(
+        AdaptformerModule,
+        AdaptformerDataModule,
+        args=argv,
+        seed_everything_default=0,
+        save_config_kwargs={"overwrite": True},
+        parser_kwargs={"default_env": False},
+        trainer_defaults={"max_epochs": 20, "log_every_n_steps": 10},
+    )
+
+
+def _plugins(argv: list[str]) -> None:
+    import plugins
+
+    pattern = argv[0] if argv else "*"
+    rows = plugins.list_plugins(pattern)
+    if not rows:
+        raise CLIError(f"no plug-in matches {pattern!r}; run `adaptformer plugins` to list them all")
+    width = max(len(name) for name, _ in rows)
+    for name, description in rows:
+        print(f"{name:<{width}}  {description}")
+
+
+def _envs(argv: list[str]) -> None:
+    from adaptformer.envs import ENV_INFO, list_envs
+
+    for name in list_envs():
+        info = ENV_INFO.get(name, {})
+        print(f"{name:<24} {info.get('protocol', ''):<12} {info.get('description', '')}")
+
+
+def _test(argv: list[str]) -> None:
+    from adaptformer.evaluation.test_command import test_main
+
+    test_main(argv)
+
+
+def _demos(argv: list[str]) -> None:
+    from adaptformer.data.demos import demos_main
+
+    code = demos_main(argv)
+    if code:
+        raise SystemExit(code)
+
+
+COMMANDS = {"demos": _demos, "envs": _envs, "plugins": _plugins, "test": _test}
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    os.environ.setdefault("PYTHONWARNINGS", "ignore::DeprecationWarning")
+    if not argv or argv[0] in ("-h", "--help"):
+        print(USAGE)
+        return
+    command, rest = argv[0], argv[1:]
+    try:
+        if command in COMMANDS:
+            COMMANDS[command](rest)
+        elif command in ("fit", "validate"):
+            _lightning_cli([command, *rest])
+        else:
+            raise CLIError(f"unknown command {command!r}; choose one of fit, validate, test, demos, envs, plugins")
+    except KeyboardInterrupt:
+        print("adaptformer: interrupted", file=sys.stderr)
+        raise SystemExit(130)
+    except (CLIError, ValueError, KeyError, FileNotFoundError, PermissionError, RuntimeError) as err:
+        message = str(err).strip().strip("'\"").splitlines()
+        print(f"adaptformer: error: {message[0] if message else type(err).__name__}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,295 @@
+"""The Adaptformer LightningModule: manual optimization alternating policy, discriminator and λ1 updates.
+
+One training step (Algorithm 1 of the paper), per batch of demonstration windows:
+  1. policy (+ goal augmentation) step:  NLL(masked a_t) + state NLL - λ1·H(π) + λ2·log(1 - D(Ŝ)) + GA loss
+  2. discriminator step:                 BCE(D(S), 1) + BCE(D(Ŝ), 0)
+  3. dual step:                          λ1 <- max(0, λ1 - α(H(π) - β))
+
+Budget: Lightning counts every optimizer ``step()`` in ``trainer.global_step``. With the discriminator on,
+one batch makes two optimizer steps, so ``max_steps`` would mean half as many batches. Define the budget
+with ``max_epochs`` (or ``limit_train_batches``); ``train/batches`` logs the number of batches seen.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import lightning.pytorch as pl
+import torch
+import torch.nn.functional as F
+
+from adaptformer.model import EnergyTransformer, ModelConfig
+from plugins import build_plugins
+
+DEFAULT_PLUGINS: dict[str, Any] = {
+    "goal_augmentation": {},
+    "discriminator": {},
+    "entropy": {},
+}
+
+# Bumped when the checkpoint layout changes; loading another version fails with a clear message.
+CHECKPOINT_SCHEMA_VERSION = 1
+
+
+class NonFiniteLossError(RuntimeError):
+    """Training produced a NaN/Inf loss; stopping is safer than continuing with corrupted weights."""
+
+
+class AdaptformerModule(pl.LightningModule):
+    """Energy transformer + plug-ins, trained by manual optimization."""
+
+    def __init__(
+        self,
+        grid_size: int = 10,
+        vocab_size: int = 64,
+        max_mission_len: int = 32,
+        max_clauses: int = 4,
+        horizon: int = 8,
+        d_model: int = 128,
+        n_layers: int = 3,
+        n_heads: int = 4,
+        dropout: float = 0.0,
+        policy_head: str = "gaussian",
+        use_action_rtg_tokens: bool = True,
+        use_goal_conditioning: bool = True,
+        max_goals: int = 4,
+        plugins: dict[str, Any] | None = None,
+        goal_source: str = "augmentation",
+        masked_copies: int | None = None,
+        state_loss_weight: float = 1.0,
+        lr: float = 6e-4,
+        weight_decay: float = 0.1,
+        disc_lr: float = 2e-4,
+        grad_clip: float = 1.0,
+        planner: dict[str, Any] | None = None,
+    ):
+        """
+        Args:
+            grid_size: largest side of the level's grid (linked from the data; a checkpoint only plans on it).
+            vocab_size: mission vocabulary size (linked from the data's tokenizer).
+            max_mission_len: mission tokens kept per mission (linked from the data).
+            max_clauses: mission clauses scored by goal augmentation (linked from the data).
+            horizon: planning horizon H, the window length in steps (linked from the data).
+            d_model: transformer width.
+            n_layers: transformer layers.
+            n_heads: attention heads.
+            dropout: dropout rate (0 is about twice as fast on CPU).
+            policy_head: "gaussian" (the paper: Gaussian over action logits) or "categorical".
+            use_action_rtg_tokens: False is the paper's "without action token + RTG" ablation.
+            use_goal_conditioning: False removes goal and sub-goal tokens (LEAP without GC, "w/o GC").
+            max_goals: K, the most goals conditioned on / proposed (more than seen in training).
+            plugins: plug-in name -> init args, or false to switch it off. See `adaptformer plugins`.
+            goal_source: where plans get goals: "augmentation" (Adaptformer), "oracle" (LEAP), "none".
+            masked_copies: masked copies per window (None = all H, as Algorithm 1; fewer is faster).
+            state_loss_weight: weight of the state-head NLL at masked steps (the planner samples states).
+            lr: AdamW learning rate of the policy (and goal augmentation).
+            weight_decay: AdamW weight decay of the policy.
+            disc_lr: Adam learning rate of the discriminator.
+            grad_clip: gradient-norm clip for both optimizers (0 disables).
+            planner: planner settings used by validation rollouts and `adaptformer test`.
+        """
+        super().__init__()
+        if goal_source not in ("augmentation", "oracle", "none"):
+            raise ValueError(f"goal_source must be 'augmentation', 'oracle' or 'none', not {goal_source!r}")
+        plugin_spec = dict(DEFAULT_PLUGINS if plugins is None else plugins)
+        self.save_hyperparameters()
+        self.automatic_optimization = False
+        self.config = ModelConfig(
+            grid_size=grid_size,
+            vocab_size=vocab_size,
+            max_mission_len=max_mission_len,
+            max_clauses=max_clauses,
+            horizon=horizon,
+            d_model=d_model,
+            n_layers=n_layers,
+            n_heads=n_heads,
+            dropout=dropout,
+            policy_head=policy_head,
+            use_action_rtg_tokens=use_action_rtg_tokens,
+            use_goal_conditioning=use_goal_conditioning,
+            max_goals=max_goals,
+        )
+        self.model = EnergyTransformer(self.config)
+        self.plugins = torch.nn.ModuleDict(build_plugins(plugin_spec, self.config))
+        if goal_source == "augmentation" and "goal_augmentation" not in self.plugins and use_goal_conditioning:
+            raise ValueError(
+                "goal_source 'augmentation' needs the goal_augmentation plug-in: enable it, "
+                "or set model.goal_source to 'oracle' (LEAP) or 'none'"
+            )
+        self.goal_source = goal_source
+        self.planner_config = dict(planner or {})
+        self.register_buffer("batches_seen", torch.zeros((), dtype=torch.long))
+
+    # ------------------------------------------------------------------ plug-in access
+    def plugin(self, name: str):
+        return self.plugins[name] if name in self.plugins else None
+
+    @property
+    def lambda1(self) -> float:
+        entropy = self.plugin("entropy")
+        return float(entropy.lambda1) if entropy is not None else 0.0
+
+    # ------------------------------------------------------------------ optimizers
+    def configure_optimizers(self):
+        policy_params = [p for n, p in self.named_parameters() if not n.startswith("plugins.discriminator.")]
+        decay = [p for p in policy_params if p.dim() >= 2]
+        no_decay = [p for p in policy_params if p.dim() < 2]
+        policy_opt = torch.optim.AdamW(
+            [{"params": decay, "weight_decay": self.hparams.weight_decay}, {"params": no_decay, "weight_decay": 0.0}],
+            lr=self.hparams.lr,
+            betas=(0.9, 0.95),
+        )
+        disc = self.plugin("discriminator")
+        if disc is None:
+            return policy_opt
+        disc_opt = torch.optim.Adam(disc.parameters(), lr=self.hparams.disc_lr, betas=(0.5, 0.999))
+        return [policy_opt, disc_opt]
+
+    def _optimizers(self):
+        opts = self.optimizers()
+        if not isinstance(opts, (list, tuple)):
+            opts = [opts]
+        return list(opts)
+
+    # ------------------------------------------------------------------ losses
+    def _masked_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
+        """Losses of Algorithm 1 on the masked copies of a batch of windows."""
+        copies, mask = self.model.masked_copies(batch, copies=self.hparams.masked_copies)
+        out = self.model(copies, mask)
+        sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
+        n = sel.sum().clamp(min=1)
+        nll = (self.model.action_nll(out, copies["actions"], training=training) * sel).sum() / n
+        entropy = (self.model.action_entropy(out) * sel).sum() / n
+        state_nll = (
+            F.cross_entropy(out.x_logits[sel], copies["pos"][..., 0][sel], reduction="sum")
+            + F.cross_entropy(out.y_logits[sel], copies["pos"][..., 1][sel], reduction="sum")
+            + F.cross_entropy(out.dir_logits[sel], copies["direction"][sel], reduction="sum")
+        ) / n
+        return {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
+
+    def _fake_states(self, losses: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """Generated state sequences Ŝ: at each step the state-head prediction from the copy that masked it."""
+        disc = self.plugin("discriminator")
+        return disc.generated_sequence(losses["out"], losses["mask"], losses["copies"]["valid"])
+
+    def _check_finite(self, name: str, value: torch.Tensor) -> None:
+        if not torch.isfinite(value).all():
+            raise NonFiniteLossError(
+                f"{name} became {value.item()} at batch {int(self.batches_seen)}: stopping before the weights are "
+                "corrupted; check the dataset for NaN values or lower model.lr"
+            )
+
+    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int):
+        opts = self._optimizers()
+        policy_opt = opts[0]
+        disc = self.plugin("discriminator")
+        ga = self.plugin("goal_augmentation")
+        entropy_plugin = self.plugin("entropy")
+        logs: dict[str, torch.Tensor] = {}
+
+        # 1. policy (+ goal augmentation) step
+        with self.toggled_optimizer(policy_opt):
+            losses = self._masked_losses(batch, training=True)
+            loss = losses["nll"] + self.hparams.state_loss_weight * losses["state_nll"]
+            if entropy_plugin is not None:
+                loss = loss + entropy_plugin.policy_term(losses["entropy"])
+            fake = None
+            if disc is not None:
+                fake = self._fake_states(losses)
+                g_loss = disc.generator_loss(fake)
+                loss = loss + g_loss
+                logs["train/g_loss"] = g_loss.detach()
+            if ga is not None:
+                context = self.model.encode_context(batch)
+                ga_loss, ga_logs = ga.training_loss(self.model, batch, context)
+                loss = loss + ga_loss
+                logs["train/ga_loss"] = ga_loss.detach()
+                logs.update({f"train/{k}": v for k, v in ga_logs.items()})
+            self._check_finite("train/loss", loss.detach())
+            policy_opt.zero_grad()
+            self.manual_backward(loss)
+            if self.hparams.grad_clip > 0:
+                self.clip_gradients(policy_opt, gradient_clip_val=self.hparams.grad_clip, gradient_clip_algorithm="norm")
+            policy_opt.step()
+
+        # 2. discriminator step
+        if disc is not None:
+            disc_opt = opts[1]
+            with self.toggled_optimizer(disc_opt):
+                real = disc.real_sequence(batch)
+                d_loss, d_logs = disc.discriminator_loss(real, fake.detach())
+                self._check_finite("train/d_loss", d_loss.detach())
+                disc_opt.zero_grad()
+                self.manual_backward(d_loss)
+                if self.hparams.grad_clip > 0:
+                    self.clip_gradients(disc_opt, gradient_clip_val=self.hparams.grad_clip, gradient_clip_algorithm="norm")
+                disc_opt.step()
+            logs["train/d_loss"] = d_loss.detach()
+            logs.update({f"train/{k}": v for k, v in d_logs.items()})
+
+        # 3. dual step on λ1
+        if entropy_plugin is not None:
+            entropy_plugin.dual_step(losses["entropy"].detach())
+            logs["train/lambda1"] = entropy_plugin.lambda1.detach().clone()
+
+        self.batches_seen += 1
+        logs.update(
+            {
+                "train/loss": loss.detach(),
+                "train/nll": losses["nll"].detach(),
+                "train/state_nll": losses["state_nll"].detach(),
+                "train/entropy": losses["entropy"].detach(),
+                "train/batches": self.batches_seen.float(),
+            }
+        )
+        self.log_dict(logs, prog_bar=False, on_step=True, on_epoch=True, batch_size=batch["actions"].shape[0])
+        self.log("nll", losses["nll"].detach(), prog_bar=True, on_step=True, on_epoch=False, logger=False)
+        return loss.detach()
+
+    def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int):
+        losses = self._masked_losses(batch, training=False)
+        b = batch["actions"].shape[0]
+        self.log("val/nll", losses["nll"], on_epoch=True, prog_bar=True, batch_size=b, sync_dist=True)
+        self.log("val/state_nll", losses["state_nll"], on_epoch=True, batch_size=b, sync_dist=True)
+        self.log("val/entropy", losses["entropy"], on_epoch=True, batch_size=b, sync_dist=True)
+        ga = self.plugin("goal_augmentation")
+        if ga is not None:
+            context = self.model.encode_context(batch)
+            self.log("val/goal_recall", ga.recall(context, batch), on_epoch=True, batch_size=b, sync_dist=True)
+
+    # ------------------------------------------------------------------ checkpoints
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        checkpoint["adaptformer_schema_version"] = CHECKPOINT_SCHEMA_VERSION
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        check_schema_version(checkpoint)
+
+    # ------------------------------------------------------------------ planning
+    def make_planner(self, **overrides):
+        """The Gibbs planner over this module's model and plug-ins (used by validation and `test`)."""
+        from adaptformer.planner import GibbsPlanner, PlannerConfig
+
+        cfg = {**self.planner_config, **overrides}
+        return GibbsPlanner(
+            model=self.model,
+            goal_augmentation=self.plugin("goal_augmentation"),
+            goal_source=self.goal_source if self.config.use_goal_conditioning else "none",
+            lambda1=self.lambda1,
+            config=PlannerConfig(**cfg),
+        )
+
+
+def check_schema_version(checkpoint: dict[str, Any]) -> None:
+    version = checkpoint.get("adaptformer_schema_version")
+    if version != CHECKPOINT_SCHEMA_VERSION:
+        found = "no schema version" if version is None else f"schema version {version}"
+        raise ValueError(
+            f"checkpoint has {found}, this adaptformer reads schema version {CHECKPOINT_SCHEMA_VERSION}: "
+            "retrain with `adaptformer fit` or install the adaptformer release that wrote it"
+        )
+
+
+def entropy_upper_bound(n_actions: int = 6) -> float:
+    """Entropy of the uniform categorical policy (a sanity bound for β with the categorical head)."""
+    return math.log(n_actions)
