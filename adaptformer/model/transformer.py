@@ -1,0 +1,374 @@
+"""The masked energy transformer: a bidirectional encoder over (s_t, a_t, R_t) tokens whose summed
+masked action NLL is the energy of a trajectory. Knows no environment and no trainer."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+from torch.nn.utils.rnn import pack_padded_sequence
+
+from adaptformer import N_ACTIONS, PAD_ACTION
+
+# Keeps sigma^2 of the Gaussian logits in [e^-5, e^2]: a wider range lets the entropy bonus
+# (or the NLL) push log-variance to where the softmax saturates and gradients vanish.
+LOGVAR_MIN, LOGVAR_MAX = -5.0, 2.0
+N_DIRECTIONS = 4
+# MiniGrid direction vectors: 0 = +x (right), 1 = +y (down), 2 = -x, 3 = -y.
+DIR_VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))
+
+
+@dataclass
+class ModelConfig:
+    grid_size: int = 10  # max(W, H) of the levels; x/y heads predict over this many cells
+    horizon: int = 8  # T, steps per window; sizes the time embedding
+    d_model: int = 128  # width of LEAP's public model (3 layers, 4 heads, 128)
+    n_layers: int = 3
+    n_heads: int = 4
+    dropout: float = 0.0  # dropout halves CPU training speed (DESIGN.md); off by default
+    vocab_size: int = 64  # set from the mission tokenizer's vocabulary
+    max_mission_len: int = 32  # longer missions are truncated
+    max_clauses: int = 4  # clauses beyond this are ignored by the clause encoder
+    max_goals: int = 4  # K goal tokens; more than training shows, so multi-goal missions fit
+    policy_head: str = "gaussian"  # "gaussian" (logits z ~ N(mu, sigma^2)) or "categorical"
+    n_logit_samples: int = 8  # reparameterised z samples averaged in the Gaussian training NLL
+    use_action_rtg_tokens: bool = True  # False: state tokens only (paper's "w/o action + RTG")
+    use_goal_conditioning: bool = True  # False: no goal / sub-goal tokens (LEAP without GC)
+    n_object_types: int = 11  # MiniGrid OBJECT_TO_IDX, agent = 10
+    n_colors: int = 6  # MiniGrid COLOR_TO_IDX
+    n_states: int = 4  # door states (open/closed/locked) and the agent's direction share channel 3
+    n_carry_types: int = 11  # carried object type index, 0 = nothing
+    rel_goal_clip: int = 7  # relative goal offsets clipped to [-clip, clip]; beyond, "far" suffices
+    rtg_scale: float = 10.0  # returns-to-go are ~-20..1; divide so the RTG token starts near unit scale
+    cnn_channels: int = 32  # map CNN width; small because a 10x10 symbolic grid needs little
+
+    def __post_init__(self):
+        if self.policy_head not in ("gaussian", "categorical"):
+            raise ValueError(f"policy_head must be 'gaussian' or 'categorical', got {self.policy_head!r}")
+        if self.d_model % self.n_heads:
+            raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ModelConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown model config key(s) {unknown}; known keys: {sorted(known)}")
+        return cls(**d)
+
+
+def check_compatible(config: ModelConfig, grid_shape) -> None:
+    """Raise a one-line ValueError when a grid is larger than the model's position vocabulary."""
+    W, H = int(grid_shape[0]), int(grid_shape[1])
+    g = config.grid_size
+    if max(W, H) > g:
+        raise ValueError(
+            f"model trained for {g}x{g} grids cannot plan on {W}x{H} grids; "
+            f"retrain with model.grid_size={max(W, H)} (or larger)"
+        )
+
+
+@dataclass
+class ModelOutput:
+    action_mean: torch.Tensor  # (B, T, 6) Gaussian mean of the logits, or the logits (categorical)
+    action_logvar: torch.Tensor | None  # (B, T, 6) log sigma^2 of the logits; None for categorical
+    x_logits: torch.Tensor  # (B, T, grid_size)
+    y_logits: torch.Tensor  # (B, T, grid_size)
+    dir_logits: torch.Tensor  # (B, T, 4)
+    hidden: torch.Tensor  # (B, T, d) the final hidden state the action is read from
+
+
+def _mlp(d_in: int, d_hidden: int, d_out: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(d_in, d_hidden), nn.GELU(), nn.Linear(d_hidden, d_out))
+
+
+class GridEncoder(nn.Module):
+    """Embeds the 3 symbolic channels, runs a small CNN: per-cell features and a pooled map token."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        c, d = cfg.cnn_channels, cfg.d_model
+        self.obj = nn.Embedding(cfg.n_object_types, c)
+        self.color = nn.Embedding(cfg.n_colors, c)
+        self.state = nn.Embedding(cfg.n_states, c)
+        self.conv = nn.Sequential(
+            nn.Conv2d(c, c, 3, padding=1), nn.GELU(), nn.Conv2d(c, c, 3, padding=1), nn.GELU()
+        )
+        self.cell_proj = nn.Linear(2 * c, d)  # local embedding + conv context per cell
+        self.map_proj = nn.Linear(2 * c, d)  # mean- and max-pooled conv features
+
+    def forward(self, grid: torch.Tensor):
+        B, W, H, _ = grid.shape
+        e = self.obj(grid[..., 0]) + self.color(grid[..., 1]) + self.state(grid[..., 2])  # (B, W, H, c)
+        h = self.conv(e.permute(0, 3, 1, 2))  # (B, c, W, H)
+        h = h.permute(0, 2, 3, 1)  # (B, W, H, c)
+        cells = self.cell_proj(torch.cat([e, h], -1)).reshape(B, W * H, -1)  # (B, W*H, d), cell = x*H + y
+        pooled = torch.cat([h.mean((1, 2)), h.amax((1, 2))], -1)  # (B, 2c)
+        return cells, self.map_proj(pooled)  # (B, W*H, d), (B, d)
+
+
+class TextEncoder(nn.Module):
+    """A GRU over mission tokens, trained from scratch; returns the hidden state at the last token."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.max_len = cfg.max_mission_len
+        self.embed = nn.Embedding(cfg.vocab_size, cfg.d_model, padding_idx=0)
+        self.gru = nn.GRU(cfg.d_model, cfg.d_model, batch_first=True)
+
+    def forward(self, tokens: torch.Tensor):
+        tokens = tokens[:, : self.max_len]  # (N, L)
+        lengths = (tokens != 0).sum(1)  # (N,)
+        packed = pack_padded_sequence(
+            self.embed(tokens), lengths.clamp(min=1).cpu(), batch_first=True, enforce_sorted=False
+        )
+        _, h = self.gru(packed)  # (1, N, d)
+        return h[0], lengths > 0  # (N, d), (N,) False for an empty text
+
+
+class EnergyTransformer(nn.Module):
+    """Masked bidirectional transformer over [map, mission, goals, sub-goal] + (s_t, a_t, R_t) tokens."""
+
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        self.config = cfg = config
+        d, g = cfg.d_model, cfg.grid_size
+        self.grid_encoder = GridEncoder(cfg)
+        self.text_encoder = TextEncoder(cfg)
+        # state token pieces; x/y tables are shared with goal tokens so "same cell" is the same vector
+        self.x_embed = nn.Embedding(g, d)
+        self.y_embed = nn.Embedding(g, d)
+        self.dir_embed = nn.Embedding(N_DIRECTIONS, d)
+        self.carry_embed = nn.Embedding(cfg.n_carry_types, d)
+        n_rel = 2 * cfg.rel_goal_clip + 2  # offsets -clip..clip, plus one "no goal" index
+        self.rel_forward = nn.Embedding(n_rel, d)
+        self.rel_right = nn.Embedding(n_rel, d)
+        self.rel_sub_forward = nn.Embedding(n_rel, d)
+        self.rel_sub_right = nn.Embedding(n_rel, d)
+        self.action_embed = nn.Embedding(N_ACTIONS + 1, d)  # + PAD_ACTION
+        self.rtg_embed = nn.Linear(1, d)
+        # learned [M] embeddings replace masked state, action and return-to-go tokens
+        self.mask_state = nn.Parameter(torch.randn(d) * 0.02)
+        self.mask_action = nn.Parameter(torch.randn(d) * 0.02)
+        self.mask_rtg = nn.Parameter(torch.randn(d) * 0.02)
+        self.time_embed = nn.Embedding(cfg.horizon, d)
+        # token types: 0 map, 1 mission, 2 goal, 3 sub-goal, 4 state, 5 action, 6 rtg
+        self.type_embed = nn.Embedding(7, d)
+        layer = nn.TransformerEncoderLayer(
+            d, cfg.n_heads, 4 * d, cfg.dropout, activation="gelu", batch_first=True, norm_first=True
+        )
+        self.encoder = nn.TransformerEncoder(layer, cfg.n_layers, enable_nested_tensor=False)
+        self.ln_f = nn.LayerNorm(d)
+        self.action_mean_head = _mlp(d, d, N_ACTIONS)
+        self.action_logvar_head = _mlp(d, d, N_ACTIONS) if cfg.policy_head == "gaussian" else None
+        self.x_head = nn.Linear(d, g)
+        self.y_head = nn.Linear(d, g)
+        self.dir_head = nn.Linear(d, N_DIRECTIONS)
+
+    # ---------------------------------------------------------------- tokens
+    def _cell_embed(self, xy: torch.Tensor) -> torch.Tensor:
+        """(..., 2) long cells, -1 allowed (clamped; callers mask them) -> (..., d)."""
+        g = self.config.grid_size
+        return self.x_embed(xy[..., 0].clamp(0, g - 1)) + self.y_embed(xy[..., 1].clamp(0, g - 1))
+
+    def _pose_embed(self, pos, direction, carrying) -> torch.Tensor:
+        return self._cell_embed(pos) + self.dir_embed(direction) + self.carry_embed(carrying)
+
+    def _relative(self, target: torch.Tensor, pos: torch.Tensor, direction: torch.Tensor):
+        """Offset of target (B, 2) from the agent (B, T, 2) in the agent's frame -> (forward, right) indices (B, T)."""
+        c = self.config.rel_goal_clip
+        dv = torch.tensor(DIR_VEC, device=pos.device)[direction]  # (B, T, 2)
+        off = target[:, None, :] - pos  # (B, T, 2)
+        fwd = off[..., 0] * dv[..., 0] + off[..., 1] * dv[..., 1]  # (B, T)
+        right = -off[..., 0] * dv[..., 1] + off[..., 1] * dv[..., 0]  # MiniGrid right_vec = (-dy, dx)
+        none = (target[:, 0] < 0)[:, None].expand_as(fwd)  # (B, T)
+        fwd = torch.where(none, 2 * c + 1, fwd.clamp(-c, c) + c)
+        right = torch.where(none, 2 * c + 1, right.clamp(-c, c) + c)
+        return fwd, right
+
+    def _goals(self, batch):
+        B, dev = batch["pos"].shape[0], batch["pos"].device
+        goals = batch.get("goals")
+        if goals is None:
+            goals = torch.full((B, 0, 2), -1, dtype=torch.long, device=dev)
+        goals = goals[:, : self.config.max_goals]  # (B, G, 2)
+        subgoal = batch.get("subgoal")
+        if subgoal is None:
+            subgoal = torch.full((B, 2), -1, dtype=torch.long, device=dev)
+        return goals, subgoal
+
+    def _condition_tokens(self, batch):
+        """Map, mission, goal and sub-goal tokens (B, Nc, d) with their key-padding mask (B, Nc)."""
+        cfg = self.config
+        _, map_tok = self.grid_encoder(batch["grid"])  # (B, d)
+        mission, has_mission = self.text_encoder(batch["mission"])  # (B, d), (B,)
+        toks = [map_tok + self.type_embed.weight[0], mission + self.type_embed.weight[1]]
+        pad = [torch.zeros_like(has_mission), ~has_mission]
+        if cfg.use_goal_conditioning:
+            goals, subgoal = self._goals(batch)
+            toks += list((self._cell_embed(goals) + self.type_embed.weight[2]).unbind(1))  # G x (B, d)
+            pad += list((goals[..., 0] < 0).unbind(1))
+            toks.append(self._cell_embed(subgoal) + self.type_embed.weight[3])
+            pad.append(subgoal[:, 0] < 0)
+        return torch.stack(toks, 1), torch.stack(pad, 1)  # (B, Nc, d), (B, Nc)
+
+    def _step_tokens(self, batch, mask):
+        """Per-step tokens (B, T*n, d), n = 3 (s, a, R) or 1 (s only)."""
+        cfg = self.config
+        pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
+        B, T = direction.shape
+        s = self._pose_embed(pos, direction, batch["carrying"])  # (B, T, d)
+        if cfg.use_goal_conditioning:
+            goals, subgoal = self._goals(batch)
+            first = goals[:, 0] if goals.shape[1] else torch.full_like(subgoal, -1)  # (B, 2)
+            f, r = self._relative(first, pos, direction)
+            s = s + self.rel_forward(f) + self.rel_right(r)
+            f, r = self._relative(subgoal, pos, direction)
+            s = s + self.rel_sub_forward(f) + self.rel_sub_right(r)
+        m = mask[..., None]  # (B, T, 1)
+        time = self.time_embed(torch.arange(T, device=pos.device))  # (T, d)
+        s = torch.where(m, self.mask_state, s) + time + self.type_embed.weight[4]
+        if not cfg.use_action_rtg_tokens:
+            return s  # (B, T, d)
+        a = torch.where(m, self.mask_action, self.action_embed(batch["actions"]))
+        a = a + time + self.type_embed.weight[5]
+        rtg = self.rtg_embed(batch["rtg"].float()[..., None] / cfg.rtg_scale)  # (B, T, d)
+        R = torch.where(m, self.mask_rtg, rtg) + time + self.type_embed.weight[6]
+        return torch.stack([s, a, R], 2).reshape(B, 3 * T, -1)  # (B, 3T, d) as s1 a1 R1 s2 ...
+
+    # ---------------------------------------------------------------- forward
+    def forward(self, batch: dict, mask: torch.Tensor) -> ModelOutput:
+        """mask (B, T) bool: steps whose s_t, a_t, R_t are replaced by [M]."""
+        check_compatible(self.config, batch["grid"].shape[1:3])
+        B, T = batch["direction"].shape
+        n = 3 if self.config.use_action_rtg_tokens else 1
+        cond, cond_pad = self._condition_tokens(batch)  # (B, Nc, d), (B, Nc)
+        steps = self._step_tokens(batch, mask)  # (B, nT, d)
+        step_pad = (~batch["valid"]).repeat_interleave(n, dim=1)  # (B, nT)
+        x = torch.cat([cond, steps], 1)  # (B, Nc + nT, d)
+        pad = torch.cat([cond_pad, step_pad], 1)  # (B, Nc + nT)
+        h = self.ln_f(self.encoder(x, src_key_padding_mask=pad))  # (B, Nc + nT, d)
+        h = h[:, cond.shape[1]:].reshape(B, T, n, -1)  # (B, T, n, d)
+        h_state, h_action = h[:, :, 0], h[:, :, 1 if n == 3 else 0]  # (B, T, d) each
+        return ModelOutput(
+            action_mean=self.action_mean_head(h_action),
+            action_logvar=(
+                self.action_logvar_head(h_action).clamp(LOGVAR_MIN, LOGVAR_MAX)
+                if self.action_logvar_head is not None else None
+            ),
+            x_logits=self.x_head(h_state),
+            y_logits=self.y_head(h_state),
+            dir_logits=self.dir_head(h_state),
+            hidden=h_action,
+        )
+
+    # ---------------------------------------------------------------- policy
+    @staticmethod
+    def _gather(logp: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """log p (..., B, T, 6) at actions (B, T); 0 where the action is PAD_ACTION."""
+        is_pad = actions == PAD_ACTION
+        idx = actions.masked_fill(is_pad, 0)[..., None].expand(*logp.shape[:-1], 1)
+        return logp.gather(-1, idx)[..., 0].masked_fill(is_pad, 0.0)
+
+    def action_log_prob(self, out: ModelOutput, actions: torch.Tensor) -> torch.Tensor:
+        """Deterministic log pi(a_t) = log softmax(mu)[a_t] -> (B, T); used for the energy."""
+        return self._gather(F.log_softmax(out.action_mean, -1), actions)
+
+    def action_nll(self, out: ModelOutput, actions: torch.Tensor, training: bool) -> torch.Tensor:
+        """-log pi(a_t) -> (B, T); Gaussian head in training: mean over reparameterised z ~ N(mu, sigma^2)."""
+        if out.action_logvar is None or not training:
+            return -self.action_log_prob(out, actions)
+        std = (0.5 * out.action_logvar).exp()  # (B, T, 6)
+        eps = torch.randn((self.config.n_logit_samples, *std.shape), device=std.device, dtype=std.dtype)
+        z = out.action_mean + std * eps  # (S, B, T, 6)
+        return -self._gather(F.log_softmax(z, -1), actions).mean(0)  # (B, T)
+
+    def action_entropy(self, out: ModelOutput) -> torch.Tensor:
+        """(B, T): Gaussian 0.5 * sum log(2 pi e sigma^2) over the logits, or the categorical entropy."""
+        if out.action_logvar is None:
+            logp = F.log_softmax(out.action_mean, -1)
+            return -(logp.exp() * logp).sum(-1)
+        return 0.5 * (math.log(2 * math.pi * math.e) + out.action_logvar).sum(-1)
+
+    def sample_actions(self, out: ModelOutput, generator: torch.Generator | None = None,
+                       temperature: float = 1.0) -> torch.Tensor:
+        """Draw a_t (B, T): z ~ N(mu, sigma^2) then a ~ softmax(z / temperature) (or the logits)."""
+        z = out.action_mean
+        if out.action_logvar is not None:
+            eps = torch.randn(z.shape, generator=generator, device=z.device, dtype=z.dtype)
+            z = z + (0.5 * out.action_logvar).exp() * eps
+        return _sample(z / temperature, generator)
+
+    def sample_states(self, out: ModelOutput, generator: torch.Generator | None = None,
+                      temperature: float = 1.0) -> dict:
+        """Draw states from the state heads: {"pos": (B, T, 2), "direction": (B, T)}."""
+        x = _sample(out.x_logits / temperature, generator)
+        y = _sample(out.y_logits / temperature, generator)
+        return {"pos": torch.stack([x, y], -1), "direction": _sample(out.dir_logits / temperature, generator)}
+
+    # ---------------------------------------------------------------- energy
+    def masked_copies(self, batch: dict, copies: int | None = None,
+                      generator: torch.Generator | None = None):
+        """Repeat each sequence k times, copy j masking one step -> (batch of B*k, mask (B*k, T)).
+
+        copies=None: k = T and copy t masks step t. copies=k < T: k distinct steps per window,
+        drawn at random among valid steps first. Rows b*k .. b*k+k-1 are the copies of sequence b.
+        """
+        valid = batch["valid"]  # (B, T)
+        B, T = valid.shape
+        if copies is None or copies >= T:
+            steps = torch.arange(T, device=valid.device).expand(B, T)  # (B, T)
+        else:
+            score = torch.rand((B, T), generator=generator, device=valid.device) + valid.float()
+            steps = score.topk(copies, dim=1).indices  # (B, k)
+        k = steps.shape[1]
+        mask = F.one_hot(steps, T).bool().reshape(B * k, T)  # (B*k, T)
+        expanded = {key: v.repeat_interleave(k, dim=0) if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == B
+                    else v for key, v in batch.items()}
+        return expanded, mask
+
+    def energy(self, batch: dict, entropy_weight: float = 0.0) -> torch.Tensor:
+        """E(tau) = sum over valid t of [-log pi(a_t | tau without step t) - w * H_t] -> (B,), one forward pass."""
+        B, T = batch["valid"].shape
+        expanded, mask = self.masked_copies(batch)  # B*T rows, row b*T + t masks step t
+        out = self.forward(expanded, mask)
+        per_step = -self.action_log_prob(out, expanded["actions"])  # (B*T, T)
+        if entropy_weight:
+            per_step = per_step - entropy_weight * self.action_entropy(out)
+        per_step = (per_step * mask).sum(1).reshape(B, T)  # (B, T) term of the masked step of each copy
+        return (per_step * batch["valid"]).sum(1)  # (B,)
+
+    # ---------------------------------------------------------------- context
+    def encode_context(self, batch: dict) -> dict:
+        """Embeddings the goal-augmentation plug-in reads; pose is step 0 and sees no goal."""
+        cells, map_tok = self.grid_encoder(batch["grid"])  # (B, W*H, d), (B, d)
+        mission, _ = self.text_encoder(batch["mission"])  # (B, d)
+        B = mission.shape[0]
+        clauses = batch.get("mission_clauses")
+        if clauses is None:
+            clauses = batch["mission"][:, None]  # one clause: the whole mission
+        clauses = clauses[:, : self.config.max_clauses]  # (B, C, L)
+        C = clauses.shape[1]
+        clause_emb, clause_mask = self.text_encoder(clauses.reshape(B * C, -1))
+        pose = self._pose_embed(batch["pos"][:, 0], batch["direction"][:, 0], batch["carrying"][:, 0])
+        W, H = batch["grid"].shape[1:3]
+        return {
+            "map": map_tok,  # (B, d)
+            "cells": cells,  # (B, W*H, d), cell index = x * H + y
+            "mission": mission,  # (B, d)
+            "clauses": clause_emb.reshape(B, C, -1),  # (B, C, d)
+            "clause_mask": clause_mask.reshape(B, C),  # (B, C) True where the clause exists
+            "pose": pose,  # (B, d)
+            "pos": batch["pos"][:, 0],  # (B, 2) agent cell at step 0
+            "grid_shape": (int(W), int(H)),
+        }
+
+
+def _sample(logits: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+    """Categorical sample over the last dim of (..., n) logits -> (...) long."""
+    probs = F.softmax(logits.float(), -1)
+    flat = probs.reshape(-1, probs.shape[-1])
+    return torch.multinomial(flat, 1, generator=generator).reshape(probs.shape[:-1])
