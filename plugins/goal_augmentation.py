@@ -1,0 +1,116 @@
+"""Goal augmentation: a heat map over grid cells, per mission clause, proposing goals and a sub-goal."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from plugins.registry import Plugin, register_plugin
+
+
+@register_plugin("goal_augmentation")
+class GoalAugmentation(Plugin):
+    """Goal augmentation: per-clause cell heat maps -> top-K goal proposals and a sub-goal waypoint."""
+
+    def __init__(self, d_model: int = 128, max_goals: int = 4, hidden: int = 128,
+                 rel_threshold: float = 0.5, subgoal_weight: float = 1.0):
+        super().__init__()
+        self.max_goals = max_goals  # K proposals at most (more than training shows)
+        # a cell is proposed only if its probability is at least this fraction of its clause's best
+        self.rel_threshold = rel_threshold
+        self.subgoal_weight = subgoal_weight
+        # scoring every (clause, cell) pair separately is what lets a 2-clause mission, never seen
+        # in training, give two peaks: each clause looks like a training mission on its own
+        self.cell = nn.Linear(d_model, hidden)
+        self.query = nn.Linear(d_model, hidden)  # clause embedding (goals) / mission (sub-goal)
+        self.pose = nn.Linear(d_model, hidden)
+        self.map = nn.Linear(d_model, hidden)
+        self.goal_mlp = nn.Sequential(nn.GELU(), nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, 1))
+        self.sub_query = nn.Linear(d_model, hidden)
+        self.sub_mlp = nn.Sequential(nn.GELU(), nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, 1))
+
+    def heatmaps(self, context: dict):
+        """Logits (B, C, N) per clause over the N = W*H cells, and sub-goal logits (B, N)."""
+        c = self.cell(context["cells"])  # (B, N, h)
+        scene = (self.pose(context["pose"]) + self.map(context["map"]))[:, None, None]  # (B, 1, 1, h)
+        q = self.query(context["clauses"])[:, :, None]  # (B, C, 1, h)
+        goal = self.goal_mlp(c[:, None] * q + c[:, None] + q + scene)[..., 0]  # (B, C, N)
+        s = self.sub_query(context["mission"])[:, None]  # (B, 1, h)
+        sub = self.sub_mlp(c * s + c + s + scene[:, 0])[..., 0]  # (B, N)
+        return goal, sub
+
+    @staticmethod
+    def _cell_index(xy: torch.Tensor, H: int) -> torch.Tensor:
+        return xy[..., 0] * H + xy[..., 1]  # cell index = x * H + y (grid is (W, H))
+
+    def training_loss(self, model, batch: dict, context: dict | None = None):
+        """Any-of NLL of the goal cells per clause + NLL of the sub-goal cell. Returns (loss, logs).
+
+        Goals are not assigned to clauses in the data: each clause is asked to put its mass on
+        some listed goal (-log sum over goal cells of p), which for one clause is the exact label.
+        """
+        if context is None:
+            context = model.encode_context(batch)
+        W, H = context["grid_shape"]
+        goal_logits, sub_logits = self.heatmaps(context)  # (B, C, N), (B, N)
+        goals = batch["goals"]  # (B, G, 2)
+        gvalid = goals[..., 0] >= 0  # (B, G)
+        N = W * H
+        idx = torch.where(gvalid, self._cell_index(goals.clamp(min=0), H), N)  # padding -> spare cell N
+        target = torch.zeros(goal_logits.shape[0], N + 1, dtype=torch.bool, device=goals.device)
+        target = target.scatter(1, idx, True)[:, :N]  # (B, N) multi-hot goal cells
+        logp = F.log_softmax(goal_logits, -1)  # (B, C, N)
+        any_goal = torch.logsumexp(logp.masked_fill(~target[:, None], float("-inf")), -1)  # (B, C)
+        use = context["clause_mask"] & target.any(1, keepdim=True)  # (B, C)
+        goal_nll = -(any_goal.masked_fill(~use, 0.0)).sum() / use.sum().clamp(min=1)
+        sub = batch.get("subgoal")
+        if sub is not None and self.subgoal_weight:
+            svalid = sub[:, 0] >= 0  # (B,)
+            ce = F.cross_entropy(sub_logits, self._cell_index(sub.clamp(min=0), H), reduction="none")
+            sub_nll = (ce * svalid).sum() / svalid.sum().clamp(min=1)
+        else:
+            sub_nll = goal_nll.new_zeros(())
+        with torch.no_grad():
+            proposals, _ = self._propose(goal_logits.detach(), sub_logits.detach(), context, self.max_goals)
+            rec = self.recall(proposals, goals)
+        logs = {"ga/goal_nll": float(goal_nll), "ga/subgoal_nll": float(sub_nll), "ga/recall": rec}
+        return goal_nll + self.subgoal_weight * sub_nll, logs
+
+    @torch.no_grad()
+    def propose(self, context: dict, k: int | None = None):
+        """-> goals (B, K, 2) long, -1 padded; subgoal (B, 2) long (the sub-goal heat map's argmax)."""
+        goal_logits, sub_logits = self.heatmaps(context)
+        return self._propose(goal_logits, sub_logits, context, k or self.max_goals)
+
+    def _propose(self, goal_logits, sub_logits, context, k: int):
+        W, H = context["grid_shape"]
+        B, C, N = goal_logits.shape
+        m = min(k, N)
+        prob = F.softmax(goal_logits, -1)  # (B, C, N)
+        top_p, top_i = prob.topk(m, -1)  # (B, C, m)
+        keep = (top_p >= self.rel_threshold * top_p[..., :1]) & context["clause_mask"][..., None]
+        # round robin: every clause's best cell first, then every clause's second best, ...
+        order_i = top_i.transpose(1, 2).reshape(B, -1).tolist()  # (B, m*C)
+        order_k = keep.transpose(1, 2).reshape(B, -1).tolist()
+        goals = torch.full((B, k, 2), -1, dtype=torch.long, device=goal_logits.device)
+        for b in range(B):
+            chosen: list[int] = []
+            for i, ok in zip(order_i[b], order_k[b]):
+                if ok and i not in chosen:
+                    chosen.append(i)
+                    if len(chosen) == k:
+                        break
+            if chosen:
+                idx = torch.tensor(chosen, device=goals.device)
+                goals[b, : len(chosen), 0], goals[b, : len(chosen), 1] = idx // H, idx % H
+        s = sub_logits.argmax(-1)  # (B,)
+        return goals, torch.stack([s // H, s % H], -1)
+
+    @staticmethod
+    def recall(proposals: torch.Tensor, true_goals: torch.Tensor) -> float:
+        """Fraction of the true goals (B, G, 2), -1 padded, found among proposals (B, K, 2); nan if none."""
+        valid = true_goals[..., 0] >= 0  # (B, G)
+        hit = (true_goals[:, :, None] == proposals[:, None]).all(-1).any(-1)  # (B, G)
+        n = int(valid.sum())
+        return float((hit & valid).sum()) / n if n else float("nan")
