@@ -1,0 +1,167 @@
+"""Experts that produce demonstrations: the BabyAI bot, an optimal planner, a random walk."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from adaptformer.envs.registry import ENV_INFO, G_MAX, make_env, short_name
+from adaptformer.envs.search import UnsupportedMission, plan_env
+from adaptformer.envs.state import extract_state, padded_goals
+
+EXPERTS = ("bot", "bfs", "random")
+RANDOM_WALK_STEPS = 100
+RANDOM_WALK_ACTIONS = (0, 1, 2)  # left, right, forward
+
+
+class ExpertError(ValueError):
+    """An expert that cannot run on the given level."""
+
+
+@dataclass
+class EpisodeRecord:
+    grid: np.ndarray  # (T+1, W, H, 3) uint8
+    pos: np.ndarray  # (T+1, 2) int64
+    direction: np.ndarray  # (T+1,) int64
+    carrying: np.ndarray  # (T+1,) int64
+    goals: np.ndarray  # (T+1, G_MAX, 2) int64, -1 padded
+    actions: np.ndarray  # (T,) int64 in 0..5
+    rewards: np.ndarray  # (T,) float32
+    mission: str
+    env_id: str
+    seed: int
+    success: bool
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+
+class _Recorder:
+    def __init__(self, env):
+        self.env = env
+        self.states, self.goals, self.actions, self.rewards = [], [], [], []
+        self._snap()
+
+    def _snap(self):
+        self.states.append(extract_state(self.env))
+        self.goals.append(padded_goals(self.env, G_MAX))
+
+    def step(self, a):
+        a = int(a)
+        if not 0 <= a <= 5:
+            raise ValueError(f"expert produced action {a} outside 0..5")
+        _, r, term, trunc, _ = self.env.step(a)
+        self.actions.append(a)
+        self.rewards.append(float(r))
+        self._snap()
+        return r, term, trunc
+
+    def record(self, env_id, seed, success) -> EpisodeRecord:
+        s = self.states
+        return EpisodeRecord(
+            grid=np.stack([x["grid"] for x in s]).astype(np.uint8),
+            pos=np.stack([x["pos"] for x in s]).astype(np.int64),
+            direction=np.array([x["direction"] for x in s], dtype=np.int64),
+            carrying=np.array([x["carrying"] for x in s], dtype=np.int64),
+            goals=np.stack(self.goals).astype(np.int64),
+            actions=np.array(self.actions, dtype=np.int64),
+            rewards=np.array(self.rewards, dtype=np.float32),
+            mission=s[0]["mission"],
+            env_id=env_id,
+            seed=int(seed),
+            success=bool(success),
+        )
+
+
+def bfs_plan(env) -> list[int] | None:
+    """Shortest action list from the env's current state, or None (see ``search.plan``)."""
+    try:
+        return plan_env(env)
+    except UnsupportedMission:
+        return None
+
+
+def bfs_optimal_length(env_id: str, seed: int, start_index: int = 0) -> int | None:
+    """Length of a shortest successful action sequence on (env_id, seed, start_index)."""
+    env = make_env(env_id)
+    try:
+        env.reset(seed=seed, options={"start_index": start_index})
+        p = bfs_plan(env)
+        return None if p is None else len(p)
+    finally:
+        env.close()
+
+
+def expert_episode(
+    env_id: str,
+    seed: int,
+    expert: str,
+    max_steps: int | None = None,
+    start_index: int = 0,
+) -> EpisodeRecord | None:
+    """Run one expert episode; None when the bot / planner fails (never for ``random``).
+
+    ``bot``: BabyAI's ``BabyAIBot`` replanned every step (BabyAI levels only).
+    ``bfs``: the optimal planner of ``adaptformer.envs.search``, executed open loop.
+    ``random``: exactly ``RANDOM_WALK_STEPS`` uniform left/right/forward actions (seeded by
+    ``seed``), stopping early only if the episode terminates; kept whether or not it succeeds.
+    ``max_steps`` caps the episode (default: the level's own limit).
+    """
+    name = short_name(env_id)
+    if expert not in EXPERTS:
+        raise ExpertError(f"unknown expert {expert!r}; choose one of {', '.join(EXPERTS)}")
+    env = make_env(name)
+    try:
+        env.reset(seed=seed, options={"start_index": start_index})
+        u = env.unwrapped
+        limit = u.max_steps if max_steps is None else min(int(max_steps), u.max_steps)
+        rec = _Recorder(env)
+        success = False
+        if expert == "bot":
+            if not hasattr(u, "instrs"):
+                raise ExpertError(
+                    f"the 'bot' expert needs a BabyAI level; {name} has no BabyAI instruction "
+                    f"(use expert='bfs')"
+                )
+            from minigrid.utils.baby_ai_bot import BabyAIBot
+
+            bot = BabyAIBot(env)
+            for _ in range(limit):
+                try:
+                    a = int(bot.replan())
+                except Exception:
+                    return None
+                if a == int(u.actions.done):
+                    return None
+                r, term, trunc = rec.step(a)
+                if term or trunc:
+                    success = term and r > 0
+                    break
+            if not success:
+                return None
+        elif expert == "bfs":
+            actions = bfs_plan(env)
+            if actions is None or len(actions) > limit:
+                return None
+            for a in actions:
+                r, term, trunc = rec.step(a)
+                if term or trunc:
+                    success = term and r > 0
+                    break
+            if not success:
+                return None
+        else:
+            rng = np.random.default_rng([int(seed), int(start_index), 0xA11])
+            for _ in range(min(RANDOM_WALK_STEPS, limit) if max_steps is not None else RANDOM_WALK_STEPS):
+                r, term, trunc = rec.step(RANDOM_WALK_ACTIONS[int(rng.integers(3))])
+                if term:
+                    success = r > 0
+                    break
+        return rec.record(name, seed, success)
+    finally:
+        env.close()
+
+
+def default_expert(env_id: str) -> str:
+    return ENV_INFO[short_name(env_id)].expert

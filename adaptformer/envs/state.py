@@ -1,0 +1,122 @@
+"""State extraction and the goal oracle (numpy only)."""
+
+from __future__ import annotations
+
+import numpy as np
+from minigrid.core.constants import OBJECT_TO_IDX
+
+AGENT_IDX = OBJECT_TO_IDX["agent"]  # 10
+
+
+def extract_state(env) -> dict:
+    """Full-grid state: ``grid (W, H, 3) uint8`` with the agent cell set to ``(10, 0, dir)``,
+    ``pos (2,) int64``, ``direction int``, ``carrying int`` (type index, 0 = nothing),
+    ``mission str``."""
+    u = env.unwrapped
+    grid = u.grid.encode().astype(np.uint8)
+    x, y = int(u.agent_pos[0]), int(u.agent_pos[1])
+    d = int(u.agent_dir)
+    grid[x, y] = (AGENT_IDX, 0, d)
+    carrying = 0 if u.carrying is None else int(OBJECT_TO_IDX[u.carrying.type])
+    return {
+        "grid": grid,
+        "pos": np.array([x, y], dtype=np.int64),
+        "direction": d,
+        "carrying": carrying,
+        "mission": str(u.mission),
+    }
+
+
+def _cells(poss):
+    return [(int(p[0]), int(p[1])) for p in poss]
+
+
+def _obj_cells(env, objs):
+    out = []
+    for o in objs:
+        if o is env.unwrapped.carrying:
+            continue
+        if o.cur_pos is not None and o.cur_pos[0] >= 0:
+            out.append((int(o.cur_pos[0]), int(o.cur_pos[1])))
+    return out
+
+
+def _groups(instr, env, done: bool):
+    """Remaining goal cells per open clause, in the order the clauses must be done."""
+    from minigrid.envs.babyai.core.verifier import (
+        AfterInstr,
+        AndInstr,
+        BeforeInstr,
+        GoToInstr,
+        OpenInstr,
+        PickupInstr,
+        PutNextInstr,
+    )
+
+    if done:
+        return []
+    if isinstance(instr, GoToInstr):
+        return [_cells(instr.desc.obj_poss)]
+    if isinstance(instr, OpenInstr):
+        return [[c for c, o in zip(_cells(instr.desc.obj_poss), instr.desc.obj_set) if not o.is_open]
+                or _cells(instr.desc.obj_poss)]
+    if isinstance(instr, PickupInstr):
+        return [_obj_cells(env, instr.desc.obj_set)]
+    if isinstance(instr, PutNextInstr):
+        carried = env.unwrapped.carrying
+        move = [] if carried is not None and any(carried is o for o in instr.desc_move.obj_set) \
+            else _obj_cells(env, instr.desc_move.obj_set)
+        return [move + _cells(instr.desc_fixed.obj_poss)]
+    if isinstance(instr, AndInstr):
+        return _groups(instr.instr_a, env, instr.a_done == "success") + _groups(
+            instr.instr_b, env, instr.b_done == "success")
+    if isinstance(instr, BeforeInstr):
+        return _groups(instr.instr_a, env, instr.a_done == "success") + _groups(
+            instr.instr_b, env, instr.b_done == "success")
+    if isinstance(instr, AfterInstr):
+        return _groups(instr.instr_b, env, instr.b_done == "success") + _groups(
+            instr.instr_a, env, instr.a_done == "success")
+    raise TypeError(f"unsupported instruction {type(instr).__name__}")
+
+
+def remaining_goal_groups(env) -> list[np.ndarray]:
+    """Like :func:`remaining_goals` but one ``(n_i, 2)`` array per open clause (in order)."""
+    u = env.unwrapped
+    done = bool(getattr(u, "mission_done", False))
+    instr = getattr(u, "instrs", None)
+    if instr is not None:
+        groups = _groups(instr, env, done)
+    else:
+        groups = [] if done else [[
+            (x, y) for x in range(u.width) for y in range(u.height)
+            if (c := u.grid.get(x, y)) is not None and c.type == "goal"
+        ]]
+    return [np.array(g, dtype=np.int64).reshape(-1, 2) for g in groups]
+
+
+def remaining_goals(env) -> np.ndarray:
+    """``(G, 2) int64`` cells of the mission's targets not yet reached.
+
+    All objects matching a description count. Clauses are interleaved round-robin in the order
+    they must be done (row 0 is a target of the first open clause, row 1 of the second one, ...),
+    so truncating to ``G_MAX`` rows keeps every clause represented. MultiRoom: the goal square.
+    Empty ``(0, 2)`` once the mission is complete.
+    """
+    groups = remaining_goal_groups(env)
+    out, seen = [], set()
+    for i in range(max((len(g) for g in groups), default=0)):
+        for g in groups:
+            if i < len(g):
+                c = (int(g[i][0]), int(g[i][1]))
+                if c not in seen:
+                    seen.add(c)
+                    out.append(c)
+    return np.array(out, dtype=np.int64).reshape(-1, 2)
+
+
+def padded_goals(env, g_max: int) -> np.ndarray:
+    """``remaining_goals`` truncated / padded with ``-1`` to ``(g_max, 2)``."""
+    g = remaining_goals(env)[:g_max]
+    out = np.full((g_max, 2), -1, dtype=np.int64)
+    out[: len(g)] = g
+    return out
