@@ -1,0 +1,301 @@
+"""Demonstration generation: run an expert over seeds, keep its successful episodes, store them.
+
+Determinism: candidate episode i uses seed ``seed + i``; seeds are tried in increasing order
+and the first ``episodes`` successes are kept (the random walk keeps every episode). Seeds are
+handed to workers in ordered batches and results are consumed in seed order, so the kept
+seeds, and the data, are the same for any number of workers.
+
+This module imports no torch, so ``adaptformer demos`` starts fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import multiprocessing as mp
+import os
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Sequence
+
+from .storage import (
+    DatasetError,
+    check_metadata,
+    data_root,
+    dataset_path,
+    generate_hint,
+    is_complete,
+    write_dataset,
+)
+from .tokenizer import MissionTokenizer
+
+EXPERTS = ("bot", "bfs", "random")
+DEFAULT_START_METHOD = "fork" if sys.platform.startswith("linux") else "spawn"
+
+
+class DemosError(ValueError):
+    """Bad request for demonstrations (episodes < 1, unknown expert, unwritable output, ...)."""
+
+
+# ----------------------------------------------------------------------------- workers
+
+
+def _one(job: tuple) -> Any:
+    """Run the expert on one seed; ``None`` when it failed. Level-generation chatter on
+    stdout ("Sampling rejected: ...") is swallowed here."""
+    env_id, seed, expert, max_steps = job
+    from adaptformer.envs.experts import expert_episode
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        return expert_episode(env_id, seed, expert, max_steps=max_steps)
+
+
+def _keep(rec: Any, expert: str) -> bool:
+    if rec is None:
+        return False
+    return expert == "random" or bool(getattr(rec, "success", True))
+
+
+def collect_episodes(
+    env_id: str,
+    episodes: int,
+    expert: str,
+    seed: int,
+    workers: int = 2,
+    progress: bool = True,
+    max_steps: int | None = None,
+    start_method: str | None = None,
+    max_attempts: int | None = None,
+) -> tuple[list[Any], int]:
+    """The first ``episodes`` kept episodes over seeds ``seed, seed+1, ...``, and the number of
+    seeds tried up to the last kept one. Identical for any ``workers``."""
+    from tqdm import tqdm
+
+    max_attempts = max_attempts or max(200, 20 * episodes)
+    kept: list[Any] = []
+    tried = 0
+    next_seed = seed
+    bar = tqdm(total=episodes, desc=f"demos {env_id} ({expert})", unit="ep", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True, leave=False)
+    pool = None
+    try:
+        if workers > 1:
+            pool = mp.get_context(start_method or DEFAULT_START_METHOD).Pool(workers)
+        while len(kept) < episodes:
+            if next_seed - seed >= max_attempts:
+                raise DemosError(
+                    f"the {expert} expert succeeded on only {len(kept)} of {next_seed - seed} seeds of {env_id}; "
+                    f"ask for fewer episodes or use another expert"
+                )
+            need = episodes - len(kept)
+            # Over-provision a little so one batch usually suffices; results past the N-th
+            # success are discarded, which keeps the output independent of the batch size.
+            n = min(max(need + need // 8 + 2 * workers, workers), max_attempts - (next_seed - seed))
+            jobs = [(env_id, s, expert, max_steps) for s in range(next_seed, next_seed + n)]
+            next_seed += n
+            if pool is None:
+                results = map(_one, jobs)
+            else:
+                results = pool.imap(_one, jobs, chunksize=max(1, min(16, n // (4 * workers))))
+            for job, rec in zip(jobs, results):
+                if len(kept) >= episodes:
+                    break
+                tried = job[1] - seed + 1
+                if _keep(rec, expert):
+                    kept.append(rec)
+                    bar.update(1)
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+    return kept, tried
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+def _validate(env_id: str, episodes: int, expert: str, workers: int) -> str:
+    """Check a request; returns the suite's short env name."""
+    if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
+        raise DemosError(f"--episodes must be an integer >= 1, got {episodes!r}")
+    if expert not in EXPERTS:
+        raise DemosError(f"unknown expert {expert!r}; choose one of: {', '.join(EXPERTS)}")
+    if not isinstance(workers, int) or workers < 1:
+        raise DemosError(f"--workers must be an integer >= 1, got {workers!r}")
+    from adaptformer.envs import short_name
+
+    # Raises adaptformer.envs.UnknownEnvError (with suggestions) for a bad id.
+    return short_name(env_id)
+
+
+def _env_spec(name: str):
+    try:
+        import gymnasium as gym
+
+        from adaptformer.envs import full_id
+
+        spec = gym.spec(full_id(name))
+        spec.to_json()
+        return spec
+    except Exception:
+        return None
+
+
+def _check_writable(folder: Path) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".write-test-{os.getpid()}-{uuid.uuid4().hex[:6]}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise DemosError(f"cannot write to the output folder {folder}: {e.strerror or e}") from None
+
+
+# ----------------------------------------------------------------------------- API
+
+
+def generate_demos(
+    env_id: str,
+    episodes: int,
+    expert: str = "bot",
+    seed: int = 0,
+    out: str | os.PathLike | None = None,
+    workers: int = 2,
+    progress: bool = True,
+    *,
+    max_steps: int | None = None,
+    overwrite: bool = False,
+    start_method: str | None = None,
+) -> Path:
+    """Generate ``episodes`` expert demonstrations of ``env_id`` and write them atomically.
+
+    ``out`` is the dataset root (default ``$ADAPTFORMER_DATA`` or ``./data/datasets``); the
+    dataset goes to ``<out>/adaptformer/<Env>-<expert>-<episodes>-s<seed>-v0``, which is
+    returned. An existing complete dataset for the same request is returned as is unless
+    ``overwrite``. Raises ``DemosError`` / ``DatasetError`` (one line) on bad input and
+    ``adaptformer.envs.UnknownEnvError`` for an unknown env id.
+    """
+    env_id = _validate(env_id, episodes, expert, workers)
+    path = dataset_path(env_id, expert, episodes, seed, out)
+    if is_complete(path) and not overwrite:
+        check_metadata(path, env_id, {"expert": expert, "seed": seed, "episodes": episodes})
+        return path
+    _check_writable(path.parent)
+    t0 = time.perf_counter()
+    from adaptformer.envs import ExpertError
+
+    try:
+        records, tried = collect_episodes(
+            env_id, episodes, expert, seed, workers=workers, progress=progress,
+            max_steps=max_steps, start_method=start_method,
+        )
+    except ExpertError as e:
+        raise DemosError(str(e).splitlines()[0]) from None
+    seconds = time.perf_counter() - t0
+    n_success = sum(bool(getattr(r, "success", False)) for r in records)
+    lengths = [int(len(r.actions)) for r in records]
+    extra = {
+        "seeds_tried": tried,
+        "expert_success_rate": (n_success / tried) if tried else 0.0,
+        "mean_length": sum(lengths) / len(lengths),
+        "max_steps": max_steps,
+        "generation": {"workers": workers, "seconds": round(seconds, 3)},
+    }
+    write_dataset(records, path, env_id=env_id, expert=expert, seed=seed,
+                  tokenizer=MissionTokenizer(), extra=extra, overwrite=overwrite,
+                  env_spec=_env_spec(env_id))
+    return path
+
+
+def ensure_dataset(
+    env_id: str,
+    episodes: int,
+    expert: str = "bot",
+    seed: int = 0,
+    root: str | os.PathLike | None = None,
+    *,
+    workers: int = 2,
+    progress: bool = True,
+) -> Path:
+    """Path of the dataset for this request, generating it first when it does not exist.
+
+    An existing dataset is checked against the request (env, expert, seed, episodes, schema
+    version) and a mismatch is a ``DatasetError``.
+    """
+    from adaptformer.envs import short_name
+
+    env_id = short_name(env_id)
+    path = dataset_path(env_id, expert, episodes, seed, root)
+    if path.exists():
+        check_metadata(path, env_id, {"expert": expert, "seed": seed, "episodes": episodes})
+        return path
+    return generate_demos(env_id, episodes, expert, seed, root, workers=workers, progress=progress)
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+def build_parser(prog: str = "adaptformer demos") -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description="Generate expert demonstrations as a Minari dataset.")
+    p.add_argument("--env", required=True, help="suite env id (see adaptformer.envs.list_envs())")
+    p.add_argument("--episodes", type=int, default=500, help="number of kept episodes (default 500)")
+    p.add_argument("--expert", default="bot", help=f"one of {', '.join(EXPERTS)} (default bot)")
+    p.add_argument("--seed", type=int, default=0, help="first seed; episode i uses seed+i, failures skipped (default 0)")
+    p.add_argument("--out", default=None, help="dataset root (default $ADAPTFORMER_DATA or ./data/datasets)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--max-steps", type=int, default=None, help="episode step cap passed to the expert")
+    p.add_argument("--overwrite", action="store_true", help="regenerate even if the dataset exists")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.error = _one_line_error(p)  # type: ignore[method-assign]
+    return p
+
+
+def _one_line_error(parser: argparse.ArgumentParser):
+    def error(message: str):
+        print(f"{parser.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+    return error
+
+
+def demos_main(argv: Sequence[str] | None = None) -> int:
+    """``adaptformer demos ...``: print one summary line; one error line and exit 2 on bad input."""
+    args = build_parser().parse_args(argv)
+    try:
+        from adaptformer.envs import UnknownEnvError
+    except Exception:  # pragma: no cover - envs package broken
+        UnknownEnvError = LookupError  # type: ignore[misc,assignment]
+    t0 = time.perf_counter()
+    try:
+        path = generate_demos(
+            args.env, args.episodes, args.expert, args.seed, args.out, workers=args.workers,
+            progress=not args.no_progress, max_steps=args.max_steps, overwrite=args.overwrite,
+        )
+        meta = check_metadata(path)
+    except (DemosError, DatasetError, UnknownEnvError) as e:
+        msg = str(e.args[0]) if isinstance(e, KeyError) and e.args else str(e)
+        print(f"adaptformer demos: error: {msg.splitlines()[0] if msg else type(e).__name__}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("adaptformer demos: interrupted; no dataset was written", file=sys.stderr)
+        return 130
+    secs = time.perf_counter() - t0
+    rate = meta.get("expert_success_rate")
+    mean_len = meta.get("mean_length")
+    rate_s = f"{100 * rate:.1f}% over {meta.get('seeds_tried')} seeds" if rate is not None else "n/a"
+    len_s = f"{mean_len:.1f}" if mean_len is not None else "n/a"
+    print(
+        f"{path}: {meta.get('episodes')} episodes of {meta.get('env_id')} ({meta.get('expert')}), "
+        f"expert success {rate_s}, mean length {len_s} steps, {secs:.1f} s"
+    )
+    return 0
+
+
+__all__ = [
+    "EXPERTS", "DemosError", "collect_episodes", "generate_demos", "ensure_dataset",
+    "demos_main", "build_parser", "generate_hint", "data_root",
+]
