@@ -1,0 +1,221 @@
+"""Energy transformer: energy = summed masked NLLs, entropy, masking, ablations, checkpoints."""
+
+import math
+
+import pytest
+import torch
+
+from adaptformer import PAD_ACTION
+from adaptformer.model import EnergyTransformer, ModelConfig, ModelOutput, check_compatible
+
+
+def make_batch(B=3, T=6, grid=8, vocab=20, seed=0):
+    """A random batch in the DataModule format of docs/architecture.md (row 0 padded after step 4)."""
+    g = torch.Generator().manual_seed(seed)
+    ri = lambda hi, *shape: torch.randint(0, hi, shape, generator=g)  # noqa: E731
+    valid = torch.ones(B, T, dtype=torch.bool)
+    valid[0, 4:] = False
+    goals = ri(grid, B, 2, 2)
+    goals[1, 1] = -1
+    subgoal = ri(grid, B, 2)
+    subgoal[2] = -1
+    return {
+        "grid": torch.stack([ri(11, B, grid, grid), ri(6, B, grid, grid), ri(4, B, grid, grid)], -1),
+        "pos": ri(grid, B, T, 2), "direction": ri(4, B, T), "carrying": ri(11, B, T),
+        "actions": ri(6, B, T).masked_fill(~valid, PAD_ACTION),
+        "rtg": -torch.arange(T, dtype=torch.float).flip(0).expand(B, T).clone(),
+        "valid": valid, "mission": ri(vocab - 1, B, 7) + 1, "mission_clauses": ri(vocab, B, 2, 5),
+        "goals": goals, "subgoal": subgoal,
+    }
+
+
+def tiny(**kw):
+    base = dict(grid_size=8, horizon=6, d_model=32, n_layers=2, n_heads=2, vocab_size=20, cnn_channels=8)
+    base.update(kw)
+    torch.manual_seed(0)
+    return EnergyTransformer(ModelConfig(**base)).eval()
+
+
+@pytest.mark.parametrize("head", ["gaussian", "categorical"])
+def test_energy_equals_sum_of_separately_masked_nlls(head):
+    model, batch = tiny(policy_head=head), make_batch()
+    B, T = batch["valid"].shape
+    with torch.no_grad():
+        energy = model.energy(batch)
+        reference = torch.zeros(B)
+        for t in range(T):
+            mask = torch.zeros(B, T, dtype=torch.bool)
+            mask[:, t] = True
+            nll = -model.action_log_prob(model(batch, mask), batch["actions"])[:, t]
+            reference += nll * batch["valid"][:, t]
+    torch.testing.assert_close(energy, reference, atol=1e-5, rtol=0)
+    assert (energy > 0).all()
+
+
+def test_energy_entropy_weight_subtracts_masked_entropies():
+    model, batch = tiny(), make_batch()
+    B, T = batch["valid"].shape
+    with torch.no_grad():
+        expanded, mask = model.masked_copies(batch)
+        H = (model.action_entropy(model(expanded, mask)) * mask).sum(1).reshape(B, T)
+        expected = model.energy(batch) - 0.5 * (H * batch["valid"]).sum(1)
+        torch.testing.assert_close(model.energy(batch, entropy_weight=0.5), expected, atol=1e-5, rtol=0)
+
+
+def test_masked_step_is_hidden_and_reads_its_neighbours():
+    model, batch = tiny(), make_batch()
+    mask = torch.zeros(3, 6, dtype=torch.bool)
+    mask[:, 2] = True
+    hidden_change = {k: v.clone() for k, v in batch.items()}
+    hidden_change["actions"][:, 2] = (batch["actions"][:, 2] + 1) % 6
+    hidden_change["pos"][:, 2] = (batch["pos"][:, 2] + 1) % 8
+    hidden_change["rtg"][:, 2] += 5.0
+    neighbour_change = {k: v.clone() for k, v in batch.items()}
+    neighbour_change["actions"][:, 3] = (batch["actions"][:, 3] + 1) % 6
+    with torch.no_grad():
+        a, b, c = model(batch, mask), model(hidden_change, mask), model(neighbour_change, mask)
+    torch.testing.assert_close(a.action_mean, b.action_mean)  # [M] replaced all of step 2
+    torch.testing.assert_close(a.x_logits, b.x_logits)
+    assert (a.action_mean[:, 2] - c.action_mean[:, 2]).abs().amax() > 1e-4  # bidirectional context
+
+
+def test_padding_steps_change_nothing():
+    model, batch = tiny(), make_batch()
+    other = {k: v.clone() for k, v in batch.items()}
+    other["pos"][0, 4:] = 0
+    other["direction"][0, 4:] = 3
+    other["rtg"][0, 4:] = 9.0
+    with torch.no_grad():
+        torch.testing.assert_close(model.energy(batch), model.energy(other))
+        no_mask = torch.zeros(3, 6, dtype=torch.bool)
+        torch.testing.assert_close(model(batch, no_mask).action_mean[0, :4], model(other, no_mask).action_mean[0, :4])
+
+
+def test_gaussian_entropy_matches_monte_carlo():
+    torch.manual_seed(1)
+    mu, logvar = torch.randn(2, 3, 6), torch.randn(2, 3, 6).clamp(-2, 1)
+    out = ModelOutput(mu, logvar, None, None, None, None)
+    closed = tiny().action_entropy(out)  # (2, 3)
+    z = mu + (0.5 * logvar).exp() * torch.randn(20000, 2, 3, 6)
+    log_density = torch.distributions.Normal(mu, (0.5 * logvar).exp()).log_prob(z).sum(-1)
+    torch.testing.assert_close(closed, -log_density.mean(0), atol=0.05, rtol=0)
+    assert closed.shape == (2, 3)
+
+
+def test_categorical_entropy_and_nll():
+    model = tiny(policy_head="categorical")
+    logits = torch.log(torch.tensor([0.5, 0.25, 0.25, 1e-9, 1e-9, 1e-9]))[None, None]
+    out = ModelOutput(logits, None, None, None, None, None)
+    assert model.action_entropy(out).item() == pytest.approx(1.5 * math.log(2), abs=1e-5)
+    nll = model.action_nll(out, torch.tensor([[1]]), training=True)
+    assert nll.item() == pytest.approx(math.log(4), abs=1e-5)
+
+
+def test_training_nll_averages_reparameterised_samples():
+    model = tiny(n_logit_samples=4000)
+    mu = torch.tensor([[[2.0, 0.0, 0.0, 0.0, 0.0, 0.0]]])
+    actions = torch.tensor([[0]])
+    sharp = ModelOutput(mu, torch.full_like(mu, -5.0), None, None, None, None)
+    wide = ModelOutput(mu, torch.full_like(mu, 2.0), None, None, None, None)
+    det = model.action_nll(sharp, actions, training=False)
+    assert model.action_nll(sharp, actions, training=True).item() == pytest.approx(det.item(), abs=0.02)
+    # wide logit noise lowers the expected probability of the mode: a larger training NLL
+    assert model.action_nll(wide, actions, training=True).item() > det.item() + 0.2
+    assert model.action_nll(wide, actions, training=False).item() == pytest.approx(det.item())
+    pad = model.action_nll(sharp, torch.tensor([[PAD_ACTION]]), training=True)
+    assert pad.item() == 0.0
+
+
+def test_masked_copies_subset_picks_distinct_valid_steps():
+    model, batch = tiny(), make_batch()
+    expanded, mask = model.masked_copies(batch, copies=3, generator=torch.Generator().manual_seed(0))
+    assert mask.shape == (9, 6) and expanded["grid"].shape[0] == 9
+    assert (mask.sum(1) == 1).all()
+    per_row = mask.reshape(3, 3, 6)
+    assert (per_row.sum(1) <= 1).all()  # distinct steps within a window
+    assert not (per_row[0].any(0) & ~batch["valid"][0]).any()  # row 0 has 4 valid steps: all picked valid
+    torch.testing.assert_close(expanded["actions"][3:6], batch["actions"][1:2].expand(3, 6))
+
+
+@pytest.mark.parametrize("flags", [dict(use_action_rtg_tokens=False), dict(use_goal_conditioning=False),
+                                   dict(use_action_rtg_tokens=False, use_goal_conditioning=False)])
+def test_ablations_run_and_ignore_what_they_drop(flags):
+    model, batch = tiny(**flags), make_batch()
+    other = {k: v.clone() for k, v in batch.items()}
+    if not flags.get("use_action_rtg_tokens", True):
+        other["actions"] = torch.randint(0, 6, (3, 6)).masked_fill(~batch["valid"], PAD_ACTION)
+        other["rtg"] = other["rtg"] + 3.0
+    if not flags.get("use_goal_conditioning", True):
+        other["goals"] = torch.randint(0, 8, (3, 2, 2))
+        other["subgoal"] = torch.randint(0, 8, (3, 2))
+    mask = torch.zeros(3, 6, dtype=torch.bool)
+    mask[:, 1] = True
+    with torch.no_grad():
+        a, b = model(batch, mask), model(other, mask)
+        energy = model.energy(batch)
+    torch.testing.assert_close(a.action_mean, b.action_mean)
+    assert energy.shape == (3,) and torch.isfinite(energy).all()
+
+
+def test_goal_conditioning_is_used():
+    model, batch = tiny(), make_batch()
+    other = {k: v.clone() for k, v in batch.items()}
+    other["goals"][:, 0] = (other["goals"][:, 0] + 3) % 8
+    mask = torch.zeros(3, 6, dtype=torch.bool)
+    with torch.no_grad():
+        assert not torch.allclose(model(batch, mask).action_mean, model(other, mask).action_mean)
+
+
+def test_state_dict_round_trip_gives_identical_outputs():
+    model, batch = tiny(), make_batch()
+    clone = EnergyTransformer(model.config).eval()
+    clone.load_state_dict(model.state_dict())
+    with torch.no_grad():
+        assert torch.equal(model.energy(batch), clone.energy(batch))
+        out_a, out_b = model(batch, batch["valid"]), clone(batch, batch["valid"])
+        assert torch.equal(out_a.action_logvar, out_b.action_logvar)
+
+
+def test_sampling_is_reproducible_with_a_generator():
+    model, batch = tiny(), make_batch()
+    with torch.no_grad():
+        out = model(batch, torch.ones(3, 6, dtype=torch.bool))
+    a = model.sample_actions(out, torch.Generator().manual_seed(3))
+    b = model.sample_actions(out, torch.Generator().manual_seed(3))
+    s = model.sample_states(out, torch.Generator().manual_seed(3))
+    assert torch.equal(a, b) and a.shape == (3, 6) and int(a.max()) < 6
+    assert s["pos"].shape == (3, 6, 2) and s["direction"].shape == (3, 6) and int(s["pos"].max()) < 8
+
+
+def test_check_compatible_names_the_fix():
+    cfg = ModelConfig(grid_size=10)
+    check_compatible(cfg, (8, 8))
+    with pytest.raises(ValueError, match=r"^model trained for 10x10 grids cannot plan on 25x25 .*retrain with"):
+        check_compatible(cfg, (25, 25, 3))
+    model, batch = tiny(), make_batch(grid=9)
+    with pytest.raises(ValueError, match="8x8 grids cannot plan on 9x9"):
+        model(batch, batch["valid"])
+
+
+def test_unknown_config_key_is_one_clear_error():
+    with pytest.raises(ValueError, match="unknown model config key.*d_modle"):
+        ModelConfig.from_dict({"d_modle": 64})
+
+
+def test_training_lowers_the_energy_of_demonstrated_actions():
+    """A few updates on one action pattern make it lower-energy than a shuffled pattern."""
+    model, batch = tiny().train(), make_batch(B=8, seed=2)
+    batch["valid"][:] = True
+    batch["actions"] = torch.tensor([2, 2, 0, 2, 1, 2]).expand(8, 6).clone()
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    for _ in range(40):
+        expanded, mask = model.masked_copies(batch, copies=3)
+        nll = model.action_nll(model(expanded, mask), expanded["actions"], training=True)
+        loss = (nll * mask).sum() / mask.sum()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    shuffled = dict(batch, actions=torch.tensor([1, 0, 2, 1, 0, 0]).expand(8, 6).clone())
+    with torch.no_grad():
+        model.eval()
+        assert (model.energy(batch) + 3.0 < model.energy(shuffled)).all()
