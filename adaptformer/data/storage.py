@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import threading
 import uuid
@@ -242,6 +243,8 @@ def write_dataset(
     import minari
 
     out = Path(out_dir)
+    if not re.fullmatch(r"[\w.\-]+-v\d+", out.name):
+        raise DatasetError(f"dataset folder name {out.name!r} must end in -v<version> (a Minari id), e.g. GoToObjMazeS4-bot-500-s0-v0")
     records = list(records)
     if not records:
         raise DatasetError("write_dataset: no episodes to write")

@@ -1,0 +1,205 @@
+"""LightningDataModule over the demonstration windows (batch format: docs/architecture.md)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+from pathlib import Path
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+from torch.utils.data import BatchSampler, DataLoader, Dataset, RandomSampler, SequentialSampler
+
+from .storage import check_metadata, dataset_path, load_dataset
+from .tokenizer import MissionTokenizer
+from .windows import WindowDataset, split_episodes
+
+
+class _Batched(Dataset):
+    """Index a WindowDataset by whole batches (one gather per batch, no per-item collate)."""
+
+    def __init__(self, windows: WindowDataset):
+        self.windows = windows
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def __getitem__(self, index):
+        return self.windows.batch(index)
+
+
+class AdaptformerDataModule(pl.LightningDataModule):
+    """Demonstrations of one suite level, cut into windows of ``horizon`` steps.
+
+    ``fit`` on a dataset that does not exist yet generates it first (``prepare_data``).
+    """
+
+    def __init__(
+        self,
+        env: str,
+        episodes: int = 500,
+        expert: str = "bot",
+        seed: int = 0,
+        horizon: int = 8,
+        batch_size: int = 64,
+        val_fraction: float = 0.1,
+        num_workers: int = 0,
+        data_root: str | None = None,
+        max_mission_len: int = 32,
+        max_clauses: int = 4,
+    ):
+        """
+        Args:
+            env: suite level whose demonstrations are used, e.g. GoToObjMazeS4 (see `adaptformer envs`).
+            episodes: number of demonstration episodes (generated on first use if missing).
+            expert: demonstrator: bot (BabyAI bot), bfs (shortest paths) or random (random walk).
+            seed: first demonstration seed (episode i uses seed+i) and seed of the train/val split.
+            horizon: window length H in steps (the planning horizon).
+            batch_size: windows per training batch.
+            val_fraction: fraction of episodes held out for validation (split by episode).
+            num_workers: DataLoader worker processes (0 = load in the main process).
+            data_root: dataset root folder (default: $ADAPTFORMER_DATA or ./data/datasets).
+            max_mission_len: mission tokens kept per mission and per clause (0-padded; longer ones are cut).
+            max_clauses: mission clauses kept (test missions may have more clauses than the demos).
+        """
+        super().__init__()
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
+        if horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon}")
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if not 0.0 <= val_fraction < 1.0:
+            raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+        self.save_hyperparameters()
+        self.env = env
+        self.episodes = int(episodes)
+        self.expert = expert
+        self.seed = int(seed)
+        self.horizon = int(horizon)
+        self.batch_size = int(batch_size)
+        self.val_fraction = float(val_fraction)
+        self.num_workers = int(num_workers)
+        self.data_root = data_root
+        self._max_mission_len = int(max_mission_len)
+        self._max_clauses = int(max_clauses)
+        self._tokenizer = MissionTokenizer()
+        self._grid_shape: tuple[int, int] | None = None
+        self.metadata: dict | None = None
+        self.train_set: WindowDataset | None = None
+        self.val_set: WindowDataset | None = None
+        self.train_episodes: np.ndarray | None = None
+        self.val_episodes: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ model-facing sizes
+
+    @property
+    def env_name(self) -> str:
+        from adaptformer.envs import short_name
+
+        return short_name(self.env)
+
+    @property
+    def dataset_path(self) -> Path:
+        """Folder of the dataset this module reads (it may not exist before ``prepare_data``)."""
+        return dataset_path(self.env_name, self.expert, self.episodes, self.seed, self.data_root)
+
+    @property
+    def tokenizer(self) -> MissionTokenizer:
+        """The mission tokenizer (the dataset's saved vocabulary once set up)."""
+        return self._tokenizer
+
+    @property
+    def vocab_size(self) -> int:
+        return self._tokenizer.vocab_size
+
+    @property
+    def max_mission_len(self) -> int:
+        return self._max_mission_len
+
+    @property
+    def max_clauses(self) -> int:
+        return self._max_clauses
+
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        """``(W, H)`` of the level's grid: from the dataset if it exists, else from the env."""
+        if self._grid_shape is None:
+            path = self.dataset_path
+            if path.exists():
+                meta = check_metadata(path, self.env_name)
+                self._grid_shape = (int(meta["grid_size"][0]), int(meta["grid_size"][1]))
+            else:
+                from adaptformer.envs import make_env
+
+                with contextlib.redirect_stdout(io.StringIO()):
+                    e = make_env(self.env_name)
+                    e.reset(seed=self.seed)
+                u = e.unwrapped
+                self._grid_shape = (int(u.width), int(u.height))
+                e.close()
+        return self._grid_shape
+
+    @property
+    def grid_size(self) -> int:
+        """``max(W, H)`` of the level's grid (what the model's x/y heads cover)."""
+        return max(self.grid_shape)
+
+    # ------------------------------------------------------------------ Lightning hooks
+
+    def prepare_data(self) -> None:
+        from .demos import ensure_dataset
+
+        ensure_dataset(self.env_name, self.episodes, self.expert, self.seed, self.data_root,
+                       workers=min(2, os.cpu_count() or 1))
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.train_set is not None:
+            return
+        episodes, meta = load_dataset(
+            self.dataset_path, self.env_name,
+            expected={"expert": self.expert, "seed": self.seed, "episodes": self.episodes},
+        )
+        self.metadata = meta
+        self._tokenizer = MissionTokenizer.from_dict(meta["tokenizer"])
+        self._grid_shape = (int(meta["grid_size"][0]), int(meta["grid_size"][1]))
+        tr, va = split_episodes(len(episodes), self.val_fraction, self.seed)
+        self.train_episodes, self.val_episodes = tr, va
+        kw = dict(horizon=self.horizon, tokenizer=self._tokenizer, max_mission_len=self._max_mission_len,
+                  max_clauses=self._max_clauses, grid_size=self._grid_shape)
+        self.train_set = WindowDataset([episodes[i] for i in tr], **kw)
+        self.val_set = WindowDataset([episodes[i] for i in va], **kw)
+
+    def _loader(self, ds: WindowDataset, shuffle: bool) -> DataLoader:
+        sampler = RandomSampler(ds) if shuffle else SequentialSampler(ds)
+        return DataLoader(
+            _Batched(ds),
+            batch_size=None,
+            sampler=BatchSampler(sampler, self.batch_size, drop_last=False),
+            num_workers=self.num_workers,
+            persistent_workers=self.num_workers > 0,
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        if self.train_set is None:
+            self.setup("fit")
+        return self._loader(self.train_set, shuffle=True)
+
+    def val_dataloader(self):
+        if self.val_set is None:
+            self.setup("validate")
+        if len(self.val_set) == 0:
+            return []
+        return self._loader(self.val_set, shuffle=False)
+
+    def state_dict(self) -> dict:
+        return {"tokenizer": self._tokenizer.to_dict()}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        if "tokenizer" in state_dict:
+            self._tokenizer = MissionTokenizer.from_dict(state_dict["tokenizer"])
+
+
+__all__ = ["AdaptformerDataModule"]
