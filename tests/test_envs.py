@@ -233,6 +233,7 @@ def test_bot_rejects_multiroom():
 def test_random_walk():
     rec = expert_episode("MultiRoomN2S4", 0, "random")
     assert len(rec.actions) == 100 and set(rec.actions.tolist()) <= {0, 1, 2}
+    assert len(rec.pos) == 101 and not rec.success  # the closed door stops a walk without toggle
 
 
 def test_records_deterministic():

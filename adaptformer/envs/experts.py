@@ -104,8 +104,9 @@ def expert_episode(
 
     ``bot``: BabyAI's ``BabyAIBot`` replanned every step (BabyAI levels only).
     ``bfs``: the optimal planner of ``adaptformer.envs.search``, executed open loop.
-    ``random``: exactly ``RANDOM_WALK_STEPS`` uniform left/right/forward actions (seeded by
-    ``seed``), stopping early only if the episode terminates; kept whether or not it succeeds.
+    ``random``: exactly ``RANDOM_WALK_STEPS`` (100) uniform left/right/forward actions (seeded by
+    ``(seed, start_index)``; the level's step limit is raised to 100 for it), stopping early only
+    if the mission completes; kept whether or not it succeeds.
     ``max_steps`` caps the episode (default: the level's own limit).
     """
     name = short_name(env_id)
@@ -153,7 +154,10 @@ def expert_episode(
                 return None
         else:
             rng = np.random.default_rng([int(seed), int(start_index), 0xA11])
-            for _ in range(min(RANDOM_WALK_STEPS, limit) if max_steps is not None else RANDOM_WALK_STEPS):
+            n = RANDOM_WALK_STEPS if max_steps is None else min(RANDOM_WALK_STEPS, int(max_steps))
+            # the walk has a fixed length: lift a shorter level limit (MultiRoom-N2 has 40 steps)
+            u.max_steps = max(int(u.max_steps), n)
+            for _ in range(n):
                 r, term, trunc = rec.step(RANDOM_WALK_ACTIONS[int(rng.integers(3))])
                 if term:
                     success = r > 0

@@ -215,7 +215,7 @@ def _clause_h(clause, x, y, objpos):
     return 0
 
 
-def plan(problem: Problem, max_expansions: int = 300_000):
+def plan(problem: Problem, max_expansions: int = 1_000_000):
     """Shortest action sequence (list of ints in 0..5) completing the mission, or None."""
     pr = problem
     walls = pr.walls
@@ -228,8 +228,14 @@ def plan(problem: Problem, max_expansions: int = 300_000):
     def heur(x, y, objpos, stage, mask):
         if stage >= n_stages:
             return 0
+        # every open clause (this stage and later ones) must still be done from here: the
+        # largest single lower bound is admissible
         cl = pr.stages[stage]
-        return min(_clause_h(c, x, y, objpos) for i, c in enumerate(cl) if not mask >> i & 1)
+        h = max(_clause_h(c, x, y, objpos) for i, c in enumerate(cl) if not mask >> i & 1)
+        for later in pr.stages[stage + 1 :]:
+            for c in later:
+                h = max(h, _clause_h(c, x, y, objpos))
+        return h
 
     start = (pr.start[0], pr.start[1], pr.start[2], pr.carried, pr.obj_pos, pr.door_state, 0, 0)
     counter = itertools.count()
@@ -325,7 +331,7 @@ def plan(problem: Problem, max_expansions: int = 300_000):
     return None
 
 
-def plan_env(env, movable: bool = True, ignore_cells=(), max_expansions: int = 300_000):
+def plan_env(env, movable: bool = True, ignore_cells=(), max_expansions: int = 1_000_000):
     """Shortest plan from the env's current state (see :func:`plan`)."""
     return plan(build_problem(env, movable=movable, ignore_cells=ignore_cells), max_expansions)
 
