@@ -23,6 +23,7 @@ from typing import Any, Sequence
 
 from .storage import (
     DatasetError,
+    DatasetExistsError,
     check_metadata,
     data_root,
     dataset_path,
@@ -205,9 +206,13 @@ def generate_demos(
         "max_steps": max_steps,
         "generation": {"workers": workers, "seconds": round(seconds, 3)},
     }
-    write_dataset(records, path, env_id=env_id, expert=expert, seed=seed,
-                  tokenizer=MissionTokenizer(), extra=extra, overwrite=overwrite,
-                  env_spec=_env_spec(env_id))
+    try:
+        write_dataset(records, path, env_id=env_id, expert=expert, seed=seed,
+                      tokenizer=MissionTokenizer(), extra=extra, overwrite=overwrite,
+                      env_spec=_env_spec(env_id))
+    except DatasetExistsError:
+        # Written concurrently by another process for the same request: same seeds, same data.
+        check_metadata(path, env_id, {"expert": expert, "seed": seed, "episodes": episodes})
     return path
 
 

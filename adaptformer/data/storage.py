@@ -53,6 +53,10 @@ class DatasetError(ValueError):
     """A dataset is missing, corrupt, of another schema version or of another environment."""
 
 
+class DatasetExistsError(DatasetError):
+    """The target folder already holds a dataset (and ``overwrite`` was not asked)."""
+
+
 @dataclass
 class StoredEpisode:
     """An episode read back from disk; same fields as ``adaptformer.envs.EpisodeRecord``."""
@@ -257,7 +261,7 @@ def write_dataset(
     for i, r in enumerate(records):
         _check_record(r, i, grid_shape, g_max)
     if out.exists() and not overwrite:
-        raise DatasetError(f"{out} already exists; delete it or pass overwrite=True")
+        raise DatasetExistsError(f"{out} already exists; delete it or pass overwrite=True")
     tokenizer = tokenizer or MissionTokenizer()
 
     parent = out.parent
@@ -329,7 +333,12 @@ def write_dataset(
         if out.exists():
             old = parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
             os.rename(out, old)
-        os.rename(staged, out)
+        try:
+            os.rename(staged, out)
+        except OSError:
+            if out.exists():  # another process finished the same dataset first
+                raise DatasetExistsError(f"{out} was written by another process meanwhile") from None
+            raise
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
     finally:
