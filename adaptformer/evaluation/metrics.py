@@ -1,0 +1,101 @@
+"""Episode metrics: success (mean / spread over groups), length vs the BFS optimum, SPL, stalling.
+
+Success alone misleads (random wandering succeeds ~50% of the time in GoToLocalS8N7, DESIGN.md),
+so every summary carries the mean successful length against the BFS optimum on the same map and
+start, and SPL (success weighted by optimal / max(optimal, actual) path length).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+import numpy as np
+
+LEFT, RIGHT = 0, 1
+
+
+def wasted_turns(actions) -> int:
+    """Turns in place beyond the fewest that give the same net rotation, summed over turn runs.
+
+    A run of consecutive left/right actions with net rotation r (mod 4) needs 0, 1 or 2 turns
+    (r = 0, 1 or 3, 2); every extra turn in the run is a stalling action (e.g. left-right, or
+    three lefts instead of one right).
+    """
+    total, run, net = 0, 0, 0
+
+    def close(run, net):
+        r = net % 4
+        return run - (0 if r == 0 else 2 if r == 2 else 1)
+
+    for a in actions:
+        a = int(a)
+        if a in (LEFT, RIGHT):
+            run += 1
+            net += 1 if a == RIGHT else -1
+        else:
+            total += close(run, net)
+            run, net = 0, 0
+    return total + close(run, net)
+
+
+def stalling_actions(actions, noops) -> int:
+    """Stalling actions of one episode: steps that left the state unchanged + wasted turns."""
+    return int(sum(bool(n) for n in noops)) + wasted_turns(actions)
+
+
+def spl(success, optimal, length) -> float:
+    """Success weighted by path length: mean of S_i * l_i / max(l_i, p_i) (l optimum, p actual).
+
+    Episodes without a known optimum (None) are left out; nan when none is left.
+    """
+    vals = []
+    for s, l, p in zip(success, optimal, length):
+        if l is None:
+            continue
+        vals.append(float(bool(s)) * (l / max(l, p, 1)) if s else 0.0)
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+def group_mean_std(values, groups) -> tuple[float, float, list[float]]:
+    """Mean and population std (ddof=0) over groups of the per-group means; and those means."""
+    by = defaultdict(list)
+    for v, g in zip(values, groups):
+        by[g].append(float(v))
+    means = [float(np.mean(by[g])) for g in sorted(by)]
+    if not means:
+        return float("nan"), float("nan"), []
+    return float(np.mean(means)), float(np.std(means)), means
+
+
+def summarize(results) -> dict:
+    """Summary of a list of EpisodeResult (one table row)."""
+    n = len(results)
+    if n == 0:
+        return {"episodes": 0}
+    succ = [r.success for r in results]
+    groups = [r.group for r in results]
+    mean, std, _ = group_mean_std(succ, groups)
+    ok = [r for r in results if r.success]
+    ok_known = [r for r in ok if r.optimal_length is not None and r.optimal_length > 0]
+    steps = sum(r.length for r in results)
+    return {
+        "episodes": n,
+        "groups": len(set(groups)),
+        "success_mean": mean,  # mean over groups (maps or seeds) of the per-group success rate
+        "success_std": std,  # population std over groups
+        "success_episodes": float(np.mean(succ)),  # pooled over episodes
+        "mean_length_success": float(np.mean([r.length for r in ok])) if ok else float("nan"),
+        "mean_optimal_success": float(np.mean([r.optimal_length for r in ok_known])) if ok_known else float("nan"),
+        "length_over_optimal": (float(np.mean([r.length / r.optimal_length for r in ok_known]))
+                                if ok_known else float("nan")),
+        "spl": spl(succ, [r.optimal_length for r in results], [r.length for r in results]),
+        "stall_rate": (sum(r.stalls for r in results) / steps) if steps else float("nan"),
+        "mean_length": float(np.mean([r.length for r in results])),
+    }
+
+
+def fmt(x, pct=False) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{100 * x:.1f}" if pct else f"{x:.2f}"

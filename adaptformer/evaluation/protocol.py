@@ -1,0 +1,65 @@
+"""The paper's evaluation protocol.
+
+* trajectory rows: 50 maps x 5 start positions; success mean and std over maps;
+* instruction rows: 3 seeds x 50 environment initialisations (150 maps); mean and std over seeds.
+
+Test maps start at ``EVAL_SEED_BASE`` (disjoint from training seeds); validation rollouts use
+``VAL_SEED_BASE`` (between the two) so model selection never sees the test maps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from adaptformer.envs import ENV_INFO, EVAL_SEED_BASE, short_name
+from adaptformer.evaluation.metrics import summarize
+from adaptformer.evaluation.report import save_gif, write_report
+from adaptformer.evaluation.rollout import run_episodes
+
+VAL_SEED_BASE = EVAL_SEED_BASE // 2  # held-out validation maps: neither training nor test seeds
+SEED_BLOCK = 10_000  # instruction rows: seed block s uses maps base + s * SEED_BLOCK + i
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    seed: int  # map seed
+    start_index: int  # 0 = the level's own start, k >= 1 another start on the same map
+    group: int  # map (trajectory) or seed block (instruction) the spread is taken over
+
+
+def protocol_specs(env_id: str, n_maps: int | None = None, n_starts: int | None = None,
+                   n_seeds: int | None = None, episodes: int | None = None,
+                   seed_base: int = EVAL_SEED_BASE) -> list[EpisodeSpec]:
+    """Episodes of one table row. Trajectory: n_maps (50) x n_starts (5), grouped by map.
+    Instruction: n_seeds (3) x episodes (50) maps from the level's own start, grouped by seed."""
+    proto = ENV_INFO[short_name(env_id)].protocol
+    if proto == "trajectory":
+        n_maps = 50 if n_maps is None else n_maps
+        n_starts = 5 if n_starts is None else n_starts
+        return [EpisodeSpec(seed_base + m, k, m) for m in range(n_maps) for k in range(n_starts)]
+    n_seeds = 3 if n_seeds is None else n_seeds
+    episodes = (50 if n_maps is None else n_maps) if episodes is None else episodes
+    return [EpisodeSpec(seed_base + s * SEED_BLOCK + i, 0, s) for s in range(n_seeds) for i in range(episodes)]
+
+
+def evaluate(planner, env_ids, stochastic: float = 0.0, out_dir=None, n_maps: int | None = None,
+             n_starts: int | None = None, n_seeds: int | None = None, episodes: int | None = None,
+             batch_envs: int = 50, record: int = 0, progress: bool = True, seed_base: int = EVAL_SEED_BASE,
+             meta: dict | None = None) -> dict:
+    """Run the protocol on each env id; returns row name -> summary, writes a report if out_dir."""
+    rows = {}
+    for env_id in env_ids:
+        specs = protocol_specs(env_id, n_maps, n_starts, n_seeds, episodes, seed_base)
+        name = short_name(env_id) + (f" (stochastic {stochastic:g})" if stochastic else "")
+        res = run_episodes(planner, env_id, specs, stochastic=stochastic, batch_envs=batch_envs,
+                           record=record, progress=progress)
+        rows[name] = res
+        if out_dir is not None:
+            for i, r in enumerate(res[:record]):
+                if r.frames:
+                    save_gif(r.frames, Path(out_dir) / "gifs" / f"{short_name(env_id)}_{r.seed}_{r.start_index}.gif")
+    if out_dir is not None:
+        write_report(rows, out_dir, meta={**(meta or {}), "stochastic": stochastic,
+                                          "planner": dict(planner.config.__dict__)})
+    return {k: summarize(v) for k, v in rows.items()}

@@ -1,0 +1,109 @@
+"""Reports: JSON + markdown table written atomically, and GIFs of recorded episodes."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from adaptformer.evaluation.metrics import fmt, summarize
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write text to a temp file in the same folder, fsync, then rename over path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with _suppress():
+            os.unlink(tmp)
+        raise
+
+
+class _suppress:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return True
+
+
+def _row_summary(v) -> tuple[dict, list]:
+    if isinstance(v, dict):
+        return v, []
+    return summarize(v), [r.to_dict() for r in v]
+
+
+def markdown_table(summaries: dict[str, dict]) -> str:
+    head = ("| row | episodes | success % (mean ± std over groups) | SPL | successful length / BFS optimum "
+            "| stall rate |\n|---|---|---|---|---|---|\n")
+    lines = []
+    for name, s in summaries.items():
+        if not s.get("episodes"):
+            lines.append(f"| {name} | 0 | - | - | - | - |")
+            continue
+        lines.append(
+            f"| {name} | {s['episodes']} | {fmt(s['success_mean'], True)} ± {fmt(s['success_std'], True)} "
+            f"| {fmt(s['spl'])} | {fmt(s['mean_length_success'])} / {fmt(s['mean_optimal_success'])} "
+            f"| {fmt(s['stall_rate'])} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def write_report(results: dict, out_dir, meta: dict | None = None) -> dict[str, Path]:
+    """results: row name -> list[EpisodeResult] (or an already computed summary dict).
+
+    Writes ``results.json`` (summaries, per-episode records, meta) and ``results.md`` (the table),
+    each atomically. Returns their paths.
+    """
+    out = Path(out_dir)
+    summaries, episodes = {}, {}
+    for name, v in results.items():
+        summaries[name], episodes[name] = _row_summary(v)
+    payload = {"meta": meta or {}, "summaries": summaries, "episodes": episodes}
+    paths = {"json": out / "results.json", "markdown": out / "results.md"}
+    atomic_write_text(paths["json"], json.dumps(payload, indent=2, default=_json_default) + "\n")
+    atomic_write_text(paths["markdown"], markdown_table(summaries))
+    return paths
+
+
+def _json_default(o):
+    try:
+        import numpy as np
+
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+    except ImportError:
+        pass
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def save_gif(frames, path, fps: int = 4) -> Path:
+    """Frames (list of (H, W, 3) uint8) -> animated GIF, written atomically."""
+    from PIL import Image
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    images = [Image.fromarray(f) for f in frames]
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".gif", dir=path.parent)
+    os.close(fd)
+    try:
+        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
+                       duration=int(1000 / fps), loop=0)
+        os.replace(tmp, path)
+    except BaseException:
+        with _suppress():
+            os.unlink(tmp)
+        raise
+    return path

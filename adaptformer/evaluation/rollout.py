@@ -1,0 +1,162 @@
+"""Lock-step rollouts of a batched planner over many environments.
+
+``run_episodes`` keeps up to ``batch_envs`` episodes in flight; every step asks the planner for
+all their actions in one call (one batched replan), steps each env, and refills the slot of a
+finished episode from the queue. Because the planner's random streams are keyed by episode,
+results do not depend on batch_envs or on which episodes share a batch.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from adaptformer import envs as envs_mod
+from adaptformer.evaluation.metrics import stalling_actions, wasted_turns
+
+_OPTIMAL_CACHE: dict[tuple, int | None] = {}
+
+
+@dataclass
+class EpisodeResult:
+    env_id: str
+    seed: int
+    start_index: int
+    group: int  # map (trajectory rows) or seed block (instruction rows) the spread is taken over
+    success: bool  # positive reward before the level's max_steps (all goals of an And-mission)
+    length: int  # actions taken
+    optimal_length: int | None  # BFS optimum on the same map and start (None: unknown / unreachable)
+    stalls: int  # no-op steps + wasted turns in place
+    noops: int  # steps that did not change (grid, pose, carrying)
+    turns_wasted: int
+    reward: float
+    mission: str
+    actions: list = field(default_factory=list)  # executed actions
+    frames: list | None = None  # (H, W, 3) uint8 frames, only for recorded episodes
+
+    def to_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d.pop("frames")
+        return d
+
+
+def episode_key(seed: int, start_index: int) -> int:
+    """The planner's random-stream key of an episode (32 bits)."""
+    return (int(seed) * 1_000_003 + int(start_index)) & 0xFFFFFFFF
+
+
+def optimal_length(env_id: str, seed: int, start_index: int) -> int | None:
+    k = (env_id, int(seed), int(start_index))
+    if k not in _OPTIMAL_CACHE:
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                _OPTIMAL_CACHE[k] = envs_mod.bfs_optimal_length(env_id, int(seed), int(start_index))
+        except Exception:  # unsupported mission for the search: no optimum, SPL leaves it out
+            _OPTIMAL_CACHE[k] = None
+    return _OPTIMAL_CACHE[k]
+
+
+def _spec(item):
+    """(seed, start) | (seed, start, group) | object with seed/start_index/group -> tuple."""
+    if hasattr(item, "seed"):
+        return int(item.seed), int(getattr(item, "start_index", 0)), int(getattr(item, "group", item.seed))
+    item = tuple(item)
+    seed, start = int(item[0]), int(item[1]) if len(item) > 1 else 0
+    return seed, start, int(item[2]) if len(item) > 2 else seed
+
+
+def _frame(env):
+    if getattr(env, "render_mode", None) == "rgb_array":
+        return np.asarray(env.render())
+    return np.asarray(env.unwrapped.get_frame())
+
+
+def _same_state(a: dict, b: dict) -> bool:
+    return (a["direction"] == b["direction"] and a["carrying"] == b["carrying"]
+            and np.array_equal(a["pos"], b["pos"]) and np.array_equal(a["grid"], b["grid"]))
+
+
+class _Slot:
+    def __init__(self, env):
+        self.env = env
+
+    def start(self, env_id, spec, planner, record):
+        self.seed, self.start_index, self.group = spec
+        with contextlib.redirect_stdout(io.StringIO()):  # level generation prints "Sampling rejected"
+            envs_mod.reset_with_start(self.env, self.seed, self.start_index)
+        self.state = envs_mod.extract_state(self.env)
+        self.memory = planner.new_episode(episode_key(self.seed, self.start_index))
+        self.actions, self.noops, self.reward, self.success = [], [], 0.0, False
+        self.frames = [_frame(self.env)] if record else None
+
+
+def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0, batch_envs: int = 50,
+                 record: int = 0, progress: bool = True, optimal: bool = True,
+                 env_kwargs: dict | None = None) -> list[EpisodeResult]:
+    """Run one episode per (seed, start_index[, group]) with the planner, batch_envs in lock-step.
+
+    record: the first `record` episodes keep their frames (for GIFs). optimal: compute the BFS
+    optimum per episode (cached). env_kwargs go to ``make_env`` (e.g. ``max_steps``). The oracle (``remaining_goals``) is read only when the planner's
+    goal_source is "oracle". Results come back in the order of seeds_and_starts.
+    """
+    specs = [_spec(s) for s in seeds_and_starts]
+    queue = deque(enumerate(specs))
+    n_slots = max(1, min(batch_envs, len(specs)))
+    slots = [_Slot(envs_mod.make_env(env_id, stochastic=stochastic, **(env_kwargs or {}))) for _ in range(n_slots)]
+    free = list(range(n_slots))
+    active: dict[int, tuple[int, _Slot]] = {}  # slot id -> (episode index, slot)
+    results: list[EpisodeResult | None] = [None] * len(specs)
+    use_oracle = planner.goal_source == "oracle"
+    bar = None
+    if progress:
+        try:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(specs), desc=f"rollouts {env_id}", file=sys.stderr, leave=False)
+        except ImportError:
+            bar = None
+    try:
+        while queue or active:
+            while queue and free:
+                sid = free.pop()
+                idx, spec = queue.popleft()
+                slots[sid].start(env_id, spec, planner, idx < record)
+                active[sid] = (idx, slots[sid])
+            order = sorted(active)
+            live = [active[s][1] for s in order]
+            oracle = [envs_mod.remaining_goals(sl.env) for sl in live] if use_oracle else None
+            acts = planner.act([sl.state for sl in live], [sl.memory for sl in live], oracle)  # (n,)
+            for sid, sl, a in zip(order, live, acts):
+                _, r, term, trunc, info = sl.env.step(int(a))
+                new = envs_mod.extract_state(sl.env)
+                sl.actions.append(int(info.get("executed_action", a)))
+                sl.noops.append(_same_state(sl.state, new))
+                sl.state = new
+                sl.reward += float(r)
+                sl.success = sl.success or r > 0
+                if sl.frames is not None:
+                    sl.frames.append(_frame(sl.env))
+                if term or trunc:
+                    idx, _ = active.pop(sid)
+                    free.append(sid)
+                    results[idx] = EpisodeResult(
+                        env_id=env_id, seed=sl.seed, start_index=sl.start_index, group=sl.group,
+                        success=bool(sl.success), length=len(sl.actions),
+                        optimal_length=optimal_length(env_id, sl.seed, sl.start_index) if optimal else None,
+                        stalls=stalling_actions(sl.actions, sl.noops), noops=int(sum(sl.noops)),
+                        turns_wasted=wasted_turns(sl.actions), reward=sl.reward,
+                        mission=sl.state["mission"], actions=sl.actions, frames=sl.frames,
+                    )
+                    if bar is not None:
+                        bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+        for sl in slots:
+            sl.env.close()
+    return results

@@ -1,0 +1,442 @@
+"""Batched Gibbs-sampling planner (the paper's Algorithm 2) over many environments at once.
+
+One replan for N environments with S chains each works on B = N * S windows of T = horizon steps:
+
+* step 0 holds the current state (pose, carrying); steps 1..T-1 start masked;
+* the map token is the current grid (agent included), the goal tokens come from the goal source;
+* an initial pass samples every step, then K iterations each mask random indices I of every chain
+  (all envs x samples at once), run ONE forward pass, sample actions and states at I, score the
+  proposal with the model energy (``energy(batch, entropy_weight=lambda1)``, the paper's
+  E = sum_t [-log pi(a_t | tau\\t) - lambda1 H_t]) and keep, per chain, the lower-energy plan;
+* the lowest-energy chain of each env is its plan.
+
+Randomness is counter-based: every draw is a hash of (planner seed, episode key, replan index,
+iteration, purpose, lane). So a plan depends only on its own episode, never on which other episodes
+share the batch: planning N envs together gives the same actions as planning each alone (up to
+floating-point differences of batched matrix products), and rollouts can be sharded exactly.
+
+No Lightning here; the planner knows no environment either: callers pass states as the dicts of
+``adaptformer.envs.extract_state`` and, for the LEAP baseline only, the oracle's remaining goals.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from adaptformer import N_ACTIONS
+
+# MiniGrid direction vectors: 0 = +x, 1 = +y, 2 = -x, 3 = -y.
+DIR_VEC = np.array([(1, 0), (0, 1), (-1, 0), (0, -1)], dtype=np.int64)
+GOAL_SOURCES = ("augmentation", "oracle", "none")
+EXECUTE_MODES = ("first", "horizon")
+
+# Hash purposes (one stream each, so changing one draw never shifts another).
+_P_MASK, _P_EPS1, _P_EPS2, _P_ACT, _P_X, _P_Y, _P_DIR = range(7)
+
+
+@dataclass
+class PlannerConfig:
+    # T: steps per planned window; must not exceed the model's trained horizon (time embedding).
+    horizon: int = 8
+    # K: Gibbs refinement iterations per replan; DESIGN.md measured K=0/10/20 -> 65/69/74% success.
+    iterations: int = 10
+    # |I|: steps masked and resampled per iteration; small so each proposal is a local move.
+    n_mask: int = 2
+    # S: parallel chains per env; the lowest-energy one is executed. All chains share one pass.
+    n_samples: int = 4
+    # "first": execute a_0 and replan every step (Adaptformer); "horizon": run the plan open-loop (LEAP).
+    execute: str = "first"
+    # False: sample actions/states (stochastic policy, the paper); True: greedy argmax (LEAP).
+    argmax: bool = False
+    # Softmax temperature of the sampled actions and states; 1 = the model's own distribution.
+    temperature: float = 1.0
+    # "augmentation" (learned proposals, no oracle), "oracle" (LEAP), "none" (LEAP without GC).
+    goal_source: str = "augmentation"
+    # K of goal_augmentation.propose: more than training shows so multi-goal missions fit.
+    n_goals: int = 4
+    # Return-to-go written at step 0 of unmasked steps (rtg_t = R0 + t, capped at 1); None means
+    # 2 - horizon, the return of reaching the goal at the window's last step.
+    target_return: float | None = None
+    # Seed of the counter-based random streams; with the episode key it fixes every draw.
+    seed: int = 0
+    # Accumulate wall-clock time of model calls in GibbsPlanner.stats (benchmark; syncs CUDA).
+    timing: bool = False
+
+    def __post_init__(self):
+        if self.goal_source not in GOAL_SOURCES:
+            raise ValueError(f"goal_source must be one of {GOAL_SOURCES}, got {self.goal_source!r}")
+        if self.execute not in EXECUTE_MODES:
+            raise ValueError(f"execute must be one of {EXECUTE_MODES}, got {self.execute!r}")
+        if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
+            raise ValueError("horizon, n_samples, n_mask must be >= 1 and iterations >= 0")
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "PlannerConfig":
+        d = dict(d or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown planner config key(s) {unknown}; known keys: {sorted(known)}")
+        return cls(**d)
+
+
+# ------------------------------------------------------------------ counter-based random numbers
+_M32 = 0xFFFFFFFF
+
+
+def _mul32(x: torch.Tensor, c: int) -> torch.Tensor:
+    """(x * c) mod 2^32 for int64 x in [0, 2^32) without signed overflow."""
+    lo, hi = c & 0x7FFFFFFF, c >> 31
+    return (x * lo + ((x & 1) << 31) * hi) & _M32
+
+
+def _mix(x: torch.Tensor) -> torch.Tensor:
+    """A 32-bit integer finaliser (lowbias32): good avalanche, pure int64 tensor ops."""
+    x = x ^ (x >> 16)
+    x = _mul32(x, 0x7FEB352D)
+    x = x ^ (x >> 15)
+    x = _mul32(x, 0x846CA68B)
+    return x ^ (x >> 16)
+
+
+def hash_uniform(*parts) -> torch.Tensor:
+    """Uniform (0, 1) float64 from broadcastable int64 tensors / ints: a keyed counter-based RNG."""
+    h = None
+    for p in parts:
+        p = torch.as_tensor(p, dtype=torch.long) & _M32
+        h = _mix(p ^ 0x9E3779B9) if h is None else _mix(p ^ _mul32((h + 0x9E3779B9) & _M32, 0x85EBCA6B))
+    return ((h >> 8).double() + 0.5) / float(1 << 24)
+
+
+# ------------------------------------------------------------------ per-episode bookkeeping
+@dataclass
+class EpisodeMemory:
+    """What the planner remembers about one episode between steps."""
+
+    key: int  # identifies the episode's random streams (e.g. from map seed and start index)
+    replans: int = 0  # replans so far: the counter of the random streams
+    steps: int = 0  # act() calls so far
+    queue: list = field(default_factory=list)  # remaining open-loop actions (execute="horizon")
+    reached: set = field(default_factory=set)  # proposal cells already reached: never proposed again
+    goals: np.ndarray | None = None  # (G, 2) goals conditioned on at the last replan, -1 padded
+    subgoal: np.ndarray | None = None  # (2,) sub-goal of the last replan, -1 when none
+    last_energy: float = float("nan")  # energy of the executed plan of the last replan
+
+    def observe(self, state: dict) -> None:
+        """Mark last proposals as reached when the agent stands on them or faces them."""
+        cells = []
+        if self.goals is not None:
+            cells += [tuple(int(v) for v in g) for g in self.goals if g[0] >= 0]
+        if self.subgoal is not None and self.subgoal[0] >= 0:
+            cells.append(tuple(int(v) for v in self.subgoal))
+        if not cells:
+            return
+        pos = tuple(int(v) for v in state["pos"])
+        front = tuple(int(v) for v in np.asarray(state["pos"]) + DIR_VEC[int(state["direction"])])
+        for c in cells:
+            if c == pos or c == front:
+                self.reached.add(c)
+
+
+def drop_reached(goals: np.ndarray, subgoal: np.ndarray, reached: set, max_goals: int):
+    """Remove reached cells from proposals (B-free, one env): goals (K, 2) -> (max_goals, 2), subgoal (2,)."""
+    kept = [g for g in np.asarray(goals).reshape(-1, 2) if g[0] >= 0 and (int(g[0]), int(g[1])) not in reached]
+    # de-duplicate, keep the proposal order
+    uniq, seen = [], set()
+    for g in kept:
+        t = (int(g[0]), int(g[1]))
+        if t not in seen:
+            seen.add(t)
+            uniq.append(t)
+    out = np.full((max_goals, 2), -1, dtype=np.int64)
+    if uniq:
+        out[: min(len(uniq), max_goals)] = np.array(uniq[:max_goals], dtype=np.int64)
+    sg = np.asarray(subgoal, dtype=np.int64).reshape(2).copy()
+    if sg[0] >= 0 and (int(sg[0]), int(sg[1])) in reached:
+        sg[:] = -1
+    return out, sg
+
+
+def nearest_goal(goals: np.ndarray, pos, max_goals: int) -> np.ndarray:
+    """The oracle's nearest remaining goal (Manhattan) in slot 0 of a (max_goals, 2) -1 padded array."""
+    out = np.full((max_goals, 2), -1, dtype=np.int64)
+    goals = np.asarray(goals, dtype=np.int64).reshape(-1, 2)
+    goals = goals[goals[:, 0] >= 0]
+    if len(goals):
+        d = np.abs(goals - np.asarray(pos, dtype=np.int64)[None]).sum(1)  # (G,)
+        out[0] = goals[int(np.argmin(d))]
+    return out
+
+
+@dataclass
+class Plan:
+    """Plans of N envs: the best chain of each."""
+
+    actions: torch.Tensor  # (N, T) long
+    pos: torch.Tensor  # (N, T, 2) long, step 0 = current position
+    direction: torch.Tensor  # (N, T) long
+    energy: torch.Tensor  # (N,) energy of the kept plan
+    energy_trace: torch.Tensor  # (N, S, K + 1) kept energy of every chain after init and each iteration
+    goals: torch.Tensor  # (N, G, 2) goal tokens used
+    subgoal: torch.Tensor  # (N, 2)
+
+
+class GibbsPlanner:
+    """Algorithm 2 batched over environments and chains; see the module docstring.
+
+    model: an ``EnergyTransformer`` (forward, action_log_prob, energy, encode_context, config).
+    goal_augmentation: plug-in with ``propose(context, k) -> (goals (B, K, 2), subgoal (B, 2))``,
+    needed for goal_source "augmentation". lambda1: entropy weight of the energy (the entropy
+    plug-in's buffer; a float or a module with a ``lambda1`` buffer, read at every replan).
+    """
+
+    def __init__(self, model, config: PlannerConfig | dict | None = None, goal_augmentation=None,
+                 goal_source: str | None = None, lambda1=0.0, tokenizer=None):
+        if isinstance(config, dict) or config is None:
+            config = PlannerConfig.from_dict(config)
+        if goal_source is not None and goal_source != config.goal_source:
+            config = PlannerConfig(**{**config.__dict__, "goal_source": goal_source})
+        self.config = config
+        self.model = model
+        self.goal_augmentation = goal_augmentation
+        self._lambda1 = lambda1
+        if tokenizer is None:
+            from adaptformer.data.tokenizer import MissionTokenizer
+
+            tokenizer = MissionTokenizer()
+        self.tokenizer = tokenizer
+        mcfg = model.config
+        if config.horizon > mcfg.horizon:
+            raise ValueError(f"planner horizon {config.horizon} exceeds the model's trained horizon {mcfg.horizon}")
+        if config.goal_source == "augmentation" and goal_augmentation is None and getattr(
+                mcfg, "use_goal_conditioning", True):
+            raise ValueError("goal_source 'augmentation' needs the goal_augmentation plug-in")
+        self.max_goals = int(getattr(mcfg, "max_goals", 4))
+        self.stats = {"plan_s": 0.0, "forward_s": 0.0, "energy_s": 0.0, "context_s": 0.0,
+                      "n_plans": 0, "n_forward_rows": 0, "n_energy_rows": 0}
+        self._mission_cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def goal_source(self) -> str:
+        return self.config.goal_source
+
+    @property
+    def lambda1(self) -> float:
+        lam = self._lambda1
+        if hasattr(lam, "lambda1"):
+            lam = lam.lambda1
+        return float(lam)
+
+    def new_episode(self, key: int) -> EpisodeMemory:
+        """Fresh bookkeeping for one episode; key picks its random streams (e.g. seed * 1000 + start)."""
+        return EpisodeMemory(key=int(key))
+
+    @torch.no_grad()
+    def act(self, states: list[dict], memories: list[EpisodeMemory], oracle_goals=None) -> np.ndarray:
+        """One action per env (N,) int64. Replans, in one batched call, the envs whose queue is empty.
+
+        states: ``extract_state`` dicts; oracle_goals: list of (G, 2) arrays, only for goal_source
+        "oracle" (never read otherwise).
+        """
+        for st, mem in zip(states, memories):
+            mem.observe(st)
+        need = [i for i, m in enumerate(memories) if not m.queue]
+        if need:
+            plan = self.plan([states[i] for i in need], [memories[i] for i in need],
+                             None if oracle_goals is None else [oracle_goals[i] for i in need])
+            acts = plan.actions.cpu().numpy()  # (n, T)
+            n_exec = 1 if self.config.execute == "first" else acts.shape[1]
+            for j, i in enumerate(need):
+                memories[i].queue = [int(a) for a in acts[j, :n_exec]]
+        out = np.empty(len(memories), dtype=np.int64)
+        for i, m in enumerate(memories):
+            out[i] = m.queue.pop(0)
+            m.steps += 1
+        return out
+
+    @torch.no_grad()
+    def plan(self, states: list[dict], memories: list[EpisodeMemory], oracle_goals=None) -> Plan:
+        """Plan a window for each of N envs (one replan each); advances each memory's replan counter."""
+        t_start = self._now()
+        cfg, T, S = self.config, self.config.horizon, self.config.n_samples
+        N = len(states)
+        dev = self._device()
+        base = self._base_batch(states, dev)  # N rows
+        goals, subgoal = self._goal_tokens(base, states, memories, oracle_goals, dev)  # (N, G, 2), (N, 2)
+        base["goals"], base["subgoal"] = goals, subgoal
+        for i, m in enumerate(memories):
+            m.goals, m.subgoal = goals[i].cpu().numpy(), subgoal[i].cpu().numpy()
+
+        # chain rows: b = n * S + s
+        batch = {k: v.repeat_interleave(S, 0) for k, v in base.items()}
+        B = N * S
+        keys = torch.tensor([[cfg.seed, m.key, m.replans] for m in memories], dtype=torch.long, device=dev)
+        keys = keys.repeat_interleave(S, 0)  # (B, 3)
+        chain = torch.arange(S, device=dev).repeat(N)  # (B,) sample index s of each row
+        for m in memories:
+            m.replans += 1
+
+        lam = self.lambda1
+        # initial proposal: every step masked (tau^0 = (s_1, [M], ..., [M]); the current pose stays
+        # visible through the agent cell of the map token and is restored at step 0 after sampling)
+        all_mask = torch.ones(B, T, dtype=torch.bool, device=dev)  # (B, T)
+        self._propose(batch, all_mask, keys, chain, 0)
+        energy = self._energy(batch, lam)  # (B,)
+        trace = [energy]
+        for it in range(1, cfg.iterations + 1):
+            mask = self._random_mask(keys, chain, it, B, T, dev)  # (B, T)
+            prop = dict(batch)
+            prop["actions"], prop["pos"], prop["direction"] = (
+                batch["actions"].clone(), batch["pos"].clone(), batch["direction"].clone())
+            self._propose(prop, mask, keys, chain, it)
+            e_new = self._energy(prop, lam)  # (B,)
+            better = e_new < energy  # (B,) keep the lower-energy trajectory
+            for k in ("actions", "pos", "direction"):
+                sel = better.view(B, *([1] * (batch[k].dim() - 1)))
+                batch[k] = torch.where(sel, prop[k], batch[k])
+            energy = torch.where(better, e_new, energy)
+            trace.append(energy)
+
+        e = energy.view(N, S)  # (N, S)
+        best = e.argmin(1)  # (N,) lowest index wins ties: deterministic
+        rows = torch.arange(N, device=dev) * S + best  # (N,)
+        plan = Plan(
+            actions=batch["actions"][rows], pos=batch["pos"][rows], direction=batch["direction"][rows],
+            energy=energy[rows], energy_trace=torch.stack(trace, 1).view(N, S, -1),
+            goals=goals, subgoal=subgoal,
+        )
+        for i, m in enumerate(memories):
+            m.last_energy = float(plan.energy[i])
+        self.stats["plan_s"] += self._now() - t_start
+        self.stats["n_plans"] += N
+        return plan
+
+    # ------------------------------------------------------------------ internals
+    def _device(self):
+        try:
+            return next(self.model.parameters()).device
+        except (StopIteration, AttributeError):
+            return torch.device("cpu")
+
+    def _now(self) -> float:
+        if self.config.timing and torch.cuda.is_available():
+            torch.cuda.synchronize()
+        return time.perf_counter()
+
+    def _mission_tokens(self, mission: str):
+        if mission not in self._mission_cache:
+            mcfg = self.model.config
+            L, C = int(mcfg.max_mission_len), int(mcfg.max_clauses)
+            self._mission_cache[mission] = (
+                np.asarray(self.tokenizer.encode(mission, L), dtype=np.int64),  # (L,)
+                np.asarray(self.tokenizer.encode_clauses(mission, C, L), dtype=np.int64),  # (C, L)
+            )
+        return self._mission_cache[mission]
+
+    def _base_batch(self, states: list[dict], dev) -> dict:
+        """One window per env (N rows); steps >= 1 hold step 0's pose until sampled."""
+        T = self.config.horizon
+        N = len(states)
+        grid = torch.as_tensor(np.stack([s["grid"] for s in states]), dtype=torch.long, device=dev)  # (N, W, H, 3)
+        pos0 = torch.as_tensor(np.stack([np.asarray(s["pos"]) for s in states]), dtype=torch.long, device=dev)  # (N, 2)
+        dir0 = torch.tensor([int(s["direction"]) for s in states], dtype=torch.long, device=dev)  # (N,)
+        carry0 = torch.tensor([int(s.get("carrying", 0)) for s in states], dtype=torch.long, device=dev)  # (N,)
+        toks = [self._mission_tokens(s["mission"]) for s in states]
+        r0 = self.config.target_return if self.config.target_return is not None else 2.0 - T
+        rtg = (r0 + torch.arange(T, device=dev, dtype=torch.float32)).clamp(max=1.0)  # (T,)
+        return {
+            "grid": grid,
+            "pos": pos0[:, None].expand(N, T, 2).clone(),  # (N, T, 2)
+            "direction": dir0[:, None].expand(N, T).clone(),  # (N, T)
+            "carrying": carry0[:, None].expand(N, T).clone(),  # (N, T) copied from step 0
+            "actions": torch.zeros(N, T, dtype=torch.long, device=dev),  # (N, T) overwritten by sampling
+            "rtg": rtg[None].expand(N, T).clone(),  # (N, T)
+            "valid": torch.ones(N, T, dtype=torch.bool, device=dev),  # (N, T)
+            "mission": torch.as_tensor(np.stack([t[0] for t in toks]), device=dev),  # (N, L)
+            "mission_clauses": torch.as_tensor(np.stack([t[1] for t in toks]), device=dev),  # (N, C, L)
+        }
+
+    def _goal_tokens(self, base, states, memories, oracle_goals, dev):
+        G, N = self.max_goals, len(states)
+        goals = np.full((N, G, 2), -1, dtype=np.int64)
+        subgoal = np.full((N, 2), -1, dtype=np.int64)
+        src = self.config.goal_source
+        if src == "augmentation" and self.goal_augmentation is not None:
+            t0 = self._now()
+            ctx_batch = dict(base, goals=torch.full((N, G, 2), -1, dtype=torch.long, device=dev),
+                             subgoal=torch.full((N, 2), -1, dtype=torch.long, device=dev))
+            context = self.model.encode_context(ctx_batch)
+            prop_goals, prop_sub = self.goal_augmentation.propose(context, self.config.n_goals)  # (N, K, 2), (N, 2)
+            prop_goals, prop_sub = prop_goals.cpu().numpy(), prop_sub.cpu().numpy()
+            for i, m in enumerate(memories):
+                # a proposal the agent is on / facing right now counts as reached before conditioning
+                m.goals, m.subgoal = prop_goals[i], prop_sub[i]
+                m.observe(states[i])
+                goals[i], subgoal[i] = drop_reached(prop_goals[i], prop_sub[i], m.reached, G)
+            self.stats["context_s"] += self._now() - t0
+        elif src == "oracle":
+            if oracle_goals is None:
+                raise ValueError("goal_source 'oracle' needs oracle_goals (remaining_goals of each env)")
+            for i, st in enumerate(states):
+                goals[i] = nearest_goal(oracle_goals[i], st["pos"], G)
+        return torch.as_tensor(goals, device=dev), torch.as_tensor(subgoal, device=dev)
+
+    def _random_mask(self, keys, chain, it, B, T, dev) -> torch.Tensor:
+        """n_mask distinct random steps per chain -> (B, T) bool."""
+        k = min(self.config.n_mask, T)
+        lane = torch.arange(T, device=dev)
+        u = hash_uniform(keys[:, :1], keys[:, 1:2], keys[:, 2:3], chain[:, None], it, _P_MASK, lane[None])  # (B, T)
+        idx = u.topk(k, dim=1).indices  # (B, k)
+        return F.one_hot(idx, T).sum(1).bool()  # (B, T)
+
+    def _gumbel_pick(self, logits, keys, chain, it, purpose):
+        """Sample (or argmax) over the last dim of logits (B, T, D) -> (B, T) long."""
+        cfg = self.config
+        if cfg.argmax:
+            return logits.argmax(-1)
+        B, T, D = logits.shape
+        lane = torch.arange(T * D, device=logits.device).view(1, T, D)
+        u = hash_uniform(keys[:, 0, None, None], keys[:, 1, None, None], keys[:, 2, None, None],
+                         chain[:, None, None], it, purpose, lane)  # (B, T, D)
+        g = -torch.log(-torch.log(u))  # Gumbel(0, 1)
+        return (logits.double() / cfg.temperature + g).argmax(-1)
+
+    def _propose(self, batch, mask, keys, chain, it) -> None:
+        """One forward pass with `mask` steps masked; writes sampled actions/states at masked steps in place."""
+        t0 = self._now()
+        out = self.model(batch, mask)
+        self.stats["forward_s"] += self._now() - t0
+        self.stats["n_forward_rows"] += mask.shape[0]
+        z = out.action_mean  # (B, T, 6)
+        logvar = getattr(out, "action_logvar", None)
+        if logvar is not None and not self.config.argmax:
+            # Gaussian policy over logits: z ~ N(mu, sigma^2), then a ~ softmax(z) (model.sample_actions)
+            B, T, D = z.shape
+            lane = torch.arange(T * D, device=z.device).view(1, T, D)
+            k0, k1, k2 = keys[:, 0, None, None], keys[:, 1, None, None], keys[:, 2, None, None]
+            u1 = hash_uniform(k0, k1, k2, chain[:, None, None], it, _P_EPS1, lane)
+            u2 = hash_uniform(k0, k1, k2, chain[:, None, None], it, _P_EPS2, lane)
+            eps = torch.sqrt(-2.0 * torch.log(u1)) * torch.cos(2 * np.pi * u2)  # (B, T, 6) N(0, 1), Box-Muller
+            z = z.double() + (0.5 * logvar.double()).exp() * eps
+        a = self._gumbel_pick(z[..., :N_ACTIONS], keys, chain, it, _P_ACT)  # (B, T)
+        x = self._gumbel_pick(out.x_logits, keys, chain, it, _P_X)  # (B, T)
+        y = self._gumbel_pick(out.y_logits, keys, chain, it, _P_Y)  # (B, T)
+        d = self._gumbel_pick(out.dir_logits, keys, chain, it, _P_DIR)  # (B, T)
+        state_mask = mask.clone()
+        state_mask[:, 0] = False  # step 0 is the observed current state: never overwritten
+        batch["actions"] = torch.where(mask, a, batch["actions"])
+        batch["pos"] = torch.where(state_mask[..., None], torch.stack([x, y], -1), batch["pos"])
+        batch["direction"] = torch.where(state_mask, d, batch["direction"])
+
+    def _energy(self, batch, lam) -> torch.Tensor:
+        t0 = self._now()
+        e = self.model.energy(batch, lam)  # (B,)
+        self.stats["energy_s"] += self._now() - t0
+        self.stats["n_energy_rows"] += batch["valid"].shape[0] * batch["valid"].shape[1]
+        return e.double()
