@@ -74,7 +74,7 @@ class GoalAugmentation(Plugin):
         with torch.no_grad():
             proposals, _ = self._propose(goal_logits.detach(), sub_logits.detach(), context, self.max_goals)
             rec = self.recall(proposals, goals)
-        logs = {"ga/goal_nll": float(goal_nll), "ga/subgoal_nll": float(sub_nll), "ga/recall": rec}
+        logs = {"ga/goal_nll": float(goal_nll.detach()), "ga/subgoal_nll": float(sub_nll.detach()), "ga/recall": rec}
         return goal_nll + self.subgoal_weight * sub_nll, logs
 
     @torch.no_grad()

@@ -1,0 +1,219 @@
+"""Plug-ins: registry, entropy dual step, discriminator, goal augmentation's two-clause recall."""
+
+import pytest
+import torch
+
+from adaptformer.model import EnergyTransformer, ModelConfig
+from plugins import (
+    PLUGINS, EntropyConstraint, GoalAugmentation, Plugin, Registry, StateDiscriminator,
+    UnknownPluginError, build_plugins, get_plugin, list_plugins,
+)
+
+
+# ---------------------------------------------------------------- registry
+def test_duplicate_name_is_an_error():
+    reg = Registry()
+
+    @reg.register("thing")
+    class A(Plugin):
+        """First thing."""
+
+    with pytest.raises(ValueError, match="'thing' is already registered"):
+        @reg.register("thing")
+        class B(Plugin):
+            """Second thing."""
+
+    assert reg.list() == [("thing", "First thing.")]
+
+
+def test_unknown_name_lists_the_registered_ones():
+    with pytest.raises(UnknownPluginError) as err:
+        get_plugin("goal_augmentaton")
+    msg = str(err.value)
+    assert "\n" not in msg and "goal_augmentaton" in msg
+    assert "discriminator, entropy, goal_augmentation" in msg
+    assert isinstance(err.value, KeyError) and isinstance(err.value, ValueError)
+
+
+def test_wildcard_listing():
+    names = [n for n, _ in list_plugins()]
+    assert names == ["discriminator", "entropy", "goal_augmentation"]
+    assert [n for n, _ in list_plugins("*aug*")] == ["goal_augmentation"]
+    assert list_plugins("e*")[0][0] == "entropy" and list_plugins("e*")[0][1]
+    assert list_plugins("nothing*") == []
+
+
+def test_build_plugins_toggles_each_off_and_fills_defaults():
+    spec = {"goal_augmentation": {"max_goals": 3}, "discriminator": {"lambda2": 0.5}, "entropy": {"beta": 2.0}}
+    defaults = {"d_model": 32, "grid_size": 7, "horizon": 5}
+    built = build_plugins(spec, defaults)
+    assert set(built) == set(spec)
+    assert built["goal_augmentation"].max_goals == 3 and built["goal_augmentation"].cell.in_features == 32
+    assert built["discriminator"].grid_size == 7 and built["discriminator"].lambda2 == 0.5
+    assert built["entropy"].beta == 2.0
+    for name in spec:
+        for off in (False, None):
+            assert name not in build_plugins({**spec, name: off}, defaults)
+    assert set(build_plugins({"entropy": True})) == {"entropy"}
+    assert build_plugins(None) == {}
+
+
+def test_build_plugins_rejects_bad_names_and_arguments():
+    with pytest.raises(UnknownPluginError, match="registered plug-ins: discriminator"):
+        build_plugins({"entropyy": {}})
+    with pytest.raises(ValueError, match=r"'entropy' has no argument\(s\) \['betta'\]"):
+        build_plugins({"entropy": {"betta": 1.0}})
+    assert PLUGINS.get("entropy") is EntropyConstraint
+
+
+# ---------------------------------------------------------------- entropy
+def test_lambda1_rises_below_beta_and_falls_to_zero_above():
+    ent = EntropyConstraint(beta=1.0, lr=0.1, init_lambda=0.5)
+    for _ in range(5):
+        ent.dual_step(torch.tensor(0.2))  # H < beta: each step adds 0.1 * 0.8
+    assert float(ent.lambda1) == pytest.approx(0.5 + 5 * 0.08)
+    for _ in range(50):
+        logs = ent.dual_step(torch.tensor(3.0))  # H > beta: decays by 0.2, clamped at 0
+    assert float(ent.lambda1) == 0.0 and logs["entropy/lambda1"] == 0.0
+    h = torch.tensor(0.7, requires_grad=True)
+    ent.lambda1.fill_(2.0)
+    ent.policy_term(h).backward()
+    assert h.grad.item() == pytest.approx(-2.0) and ent.lambda1.grad is None
+    restored = EntropyConstraint()
+    restored.load_state_dict(ent.state_dict())  # lambda1 is a buffer: checkpointed
+    assert float(restored.lambda1) == 2.0
+
+
+# ---------------------------------------------------------------- discriminator
+def random_walks(B, T, grid, g):
+    """Plausible state sequences: turn or step forward each step, inside the grid."""
+    pos = torch.empty(B, T, 2, dtype=torch.long)
+    direction = torch.empty(B, T, dtype=torch.long)
+    pos[:, 0] = torch.randint(1, grid - 1, (B, 2), generator=g)
+    direction[:, 0] = torch.randint(0, 4, (B,), generator=g)
+    vec = torch.tensor([[1, 0], [0, 1], [-1, 0], [0, -1]])
+    for t in range(1, T):
+        act = torch.randint(0, 3, (B,), generator=g)  # left, right, forward
+        direction[:, t] = (direction[:, t - 1] + torch.where(act == 0, -1, torch.where(act == 1, 1, 0))) % 4
+        step = torch.where((act == 2)[:, None], vec[direction[:, t - 1]], 0)
+        pos[:, t] = (pos[:, t - 1] + step).clamp(0, grid - 1)
+        direction[:, t] = torch.where(act == 2, direction[:, t - 1], direction[:, t])
+    return pos, direction
+
+
+def test_discriminator_separates_real_from_time_shuffled_sequences():
+    torch.manual_seed(0)
+    g = torch.Generator().manual_seed(0)
+    disc = StateDiscriminator(grid_size=8, horizon=6, hidden=128, lr=1e-3)
+    opt = disc.configure_optimizer()
+    valid = torch.ones(64, 6, dtype=torch.bool)
+
+    def pair():
+        pos, direction = random_walks(64, 6, 8, g)
+        perm = torch.rand(64, 6, generator=g).argsort(1)  # a random time order per sequence
+        real = disc.encode_states(pos, direction, valid)
+        fake = disc.encode_states(pos.gather(1, perm[..., None].expand(-1, -1, 2)), direction.gather(1, perm), valid)
+        return real, fake
+
+    for _ in range(300):
+        loss, logs = disc.discriminator_loss(*pair())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        _, logs = disc.discriminator_loss(*pair())  # fresh sequences
+    assert logs["disc/accuracy"] > 0.9, logs
+    assert logs["disc/d_real"] > 0.7 and logs["disc/d_fake"] < 0.3
+
+
+@pytest.mark.parametrize("non_saturating", [False, True])
+def test_generator_loss_sends_gradient_to_the_state_head_only(non_saturating):
+    torch.manual_seed(0)
+    cfg = ModelConfig(grid_size=8, horizon=6, d_model=32, n_layers=1, n_heads=2, vocab_size=20, cnn_channels=8)
+    model = EnergyTransformer(cfg)
+    disc = StateDiscriminator(grid_size=8, horizon=6, hidden=32, non_saturating=non_saturating)
+    pos, direction = random_walks(4, 6, 8, torch.Generator().manual_seed(1))
+    valid = torch.ones(4, 6, dtype=torch.bool)
+    valid[0, 4:] = False
+    batch = {
+        "grid": torch.zeros(4, 8, 8, 3, dtype=torch.long), "pos": pos, "direction": direction,
+        "carrying": torch.zeros(4, 6, dtype=torch.long), "actions": torch.zeros(4, 6, dtype=torch.long),
+        "rtg": torch.zeros(4, 6), "valid": valid, "mission": torch.ones(4, 3, dtype=torch.long),
+    }
+    expanded, mask = model.masked_copies(batch, copies=2)
+    real = disc.encode_states(pos, direction, valid)
+    fake = disc.encode_predictions(model(expanded, mask), mask, real)
+    assert fake.shape == real.shape
+    assert torch.equal(fake[0, 4:], torch.zeros_like(fake[0, 4:]))  # padding stays empty
+    changed_or_kept = fake.reshape(4, 6, -1)[..., :-1].sum(-1)  # three one-hots per valid step
+    assert torch.equal(changed_or_kept, 3.0 * valid)
+    unmasked = ~mask.reshape(4, 2, 6).any(1)
+    assert torch.equal(fake[unmasked], real[unmasked])  # steps no copy masked keep the real state
+    loss = disc.generator_loss(fake)
+    loss.backward()
+    assert model.x_head.weight.grad.abs().sum() > 0 and model.dir_head.weight.grad.abs().sum() > 0
+    assert all(p.grad is None for p in disc.parameters())
+    d_fake = torch.sigmoid(disc.logits(fake.detach())).mean()
+    expected = -torch.log(d_fake) if non_saturating else torch.log(1 - d_fake)
+    assert loss.item() == pytest.approx(disc.lambda2 * expected.item(), rel=0.05)  # batch of near-equal D
+
+
+# ---------------------------------------------------------------- goal augmentation
+COLORS, TYPES = (0, 1, 2), (5, 6, 7)  # red green blue; key ball box (MiniGrid ids)
+VOCAB = {"go": 1, "to": 2, "the": 3, "and": 4, **{f"c{c}": 5 + i for i, c in enumerate(COLORS)},
+         **{f"t{t}": 8 + i for i, t in enumerate(TYPES)}}
+
+
+def toy_scenes(B, n_clauses, g, W=7, n_objects=4):
+    """Walled 7x7 rooms with 4 distinct objects; missions "go to the C T [and go to the C T]"."""
+    grid = torch.zeros(B, W, W, 3, dtype=torch.long)
+    grid[..., 0] = 1  # empty
+    grid[:, 0, :, 0] = grid[:, -1, :, 0] = grid[:, :, 0, 0] = grid[:, :, -1, 0] = 2  # walls
+    inner = W - 2
+    cells = torch.rand(B, inner * inner, generator=g).argsort(1)[:, : n_objects + 1]  # distinct cells
+    xy = torch.stack([cells // inner + 1, cells % inner + 1], -1)  # (B, n+1, 2)
+    kinds = torch.rand(B, len(COLORS) * len(TYPES), generator=g).argsort(1)[:, :n_objects]  # distinct kinds
+    color = torch.tensor(COLORS)[kinds // len(TYPES)]  # (B, n)
+    typ = torch.tensor(TYPES)[kinds % len(TYPES)]
+    rows = torch.arange(B)[:, None]
+    grid[rows, xy[:, :n_objects, 0], xy[:, :n_objects, 1]] = torch.stack([typ, color, torch.zeros_like(typ)], -1)
+    direction = torch.randint(0, 4, (B, 1), generator=g)
+    pos = xy[:, n_objects:]  # (B, 1, 2) the agent's cell
+    grid[rows, pos[:, :, 0], pos[:, :, 1]] = torch.stack([torch.full_like(direction, 10), 0 * direction, direction], -1)
+    color_word = 5 + kinds // len(TYPES)  # tokens of VOCAB
+    type_word = 8 + kinds % len(TYPES)
+    go_to_the = torch.tensor([VOCAB["go"], VOCAB["to"], VOCAB["the"]]).expand(B, 3)
+    clauses = torch.stack([torch.cat([go_to_the, color_word[:, j:j + 1], type_word[:, j:j + 1]], 1)
+                           for j in range(n_clauses)], 1)  # (B, C, 5)
+    joined = [clauses[:, 0]] + [torch.cat([torch.full((B, 1), VOCAB["and"]), clauses[:, j]], 1)
+                                for j in range(1, n_clauses)]
+    goals = torch.full((B, 2, 2), -1, dtype=torch.long)
+    goals[:, :n_clauses] = xy[:, :n_clauses]
+    return {"grid": grid, "pos": pos, "direction": direction, "carrying": torch.zeros(B, 1, dtype=torch.long),
+            "mission": torch.cat(joined, 1), "mission_clauses": clauses, "goals": goals, "subgoal": pos[:, 0].clone()}
+
+
+def test_goal_augmentation_trained_on_one_goal_proposes_both_goals_of_two():
+    torch.manual_seed(0)
+    g = torch.Generator().manual_seed(0)
+    cfg = ModelConfig(grid_size=7, horizon=1, d_model=32, n_layers=1, n_heads=2, vocab_size=12, cnn_channels=16)
+    model = EnergyTransformer(cfg)
+    ga = GoalAugmentation(d_model=32, max_goals=4, hidden=64)
+    opt = torch.optim.Adam([*model.parameters(), *ga.parameters()], lr=3e-3)
+    for _ in range(80):
+        loss, logs = ga.training_loss(model, toy_scenes(32, 1, g))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    test = toy_scenes(200, 2, g)
+    with torch.no_grad():
+        goals, subgoal = ga.propose(model.encode_context(test))
+    assert goals.shape == (200, 4, 2) and subgoal.shape == (200, 2)
+    assert ga.recall(goals, test["goals"]) > 0.9  # scoring the whole mission instead gives ~0.5
+    assert (goals[..., 0] >= 0).sum(1).float().mean() < 2.5  # two peaks, not K cells of noise
+
+
+def test_recall_counts_covered_goals():
+    proposals = torch.tensor([[[1, 2], [3, 4], [-1, -1]]])
+    true = torch.tensor([[[3, 4], [5, 5], [-1, -1]]])
+    assert GoalAugmentation.recall(proposals, true) == 0.5
