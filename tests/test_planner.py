@@ -1,0 +1,200 @@
+"""Planner: monotone kept energy, determinism, batch invariance, oracle isolation, goal bookkeeping."""
+
+import numpy as np
+import pytest
+import torch
+
+from adaptformer.data.tokenizer import MissionTokenizer
+from adaptformer.model.transformer import EnergyTransformer, ModelConfig
+from adaptformer.planner import EpisodeMemory, GibbsPlanner, PlannerConfig, drop_reached, hash_uniform
+from plugins.goal_augmentation import GoalAugmentation
+
+ENV = "GoToLocalS8N7G2"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)  # tiny models: threads only add overhead (and contention on 2 cores)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="module")
+def model():
+    torch.manual_seed(0)
+    cfg = ModelConfig(vocab_size=MissionTokenizer().vocab_size, d_model=32, n_layers=1, n_heads=2,
+                      horizon=4, cnn_channels=8)
+    return EnergyTransformer(cfg).eval()
+
+
+@pytest.fixture(scope="module")
+def ga():
+    torch.manual_seed(1)
+    return GoalAugmentation(d_model=32, hidden=32).eval()
+
+
+def make_planner(model, ga=None, **kw):
+    cfg = dict(horizon=4, iterations=3, n_samples=2, n_mask=1)
+    cfg.update(kw)
+    return GibbsPlanner(model, PlannerConfig(**cfg), goal_augmentation=ga, lambda1=0.1)
+
+
+def fake_state(x, y, d, mission="go to the red ball and go to the blue key"):
+    grid = np.zeros((8, 8, 3), dtype=np.uint8)
+    grid[:, :, 0] = 1  # empty floor
+    grid[0, :, 0] = grid[-1, :, 0] = grid[:, 0, 0] = grid[:, -1, 0] = 2  # walls
+    grid[5, 5] = (6, 0, 0)  # a ball
+    grid[x, y] = (10, 0, d)
+    return {"grid": grid, "pos": np.array([x, y]), "direction": d, "carrying": 0, "mission": mission}
+
+
+STATES = [fake_state(1 + i % 5, 1 + (2 * i) % 5, i % 4) for i in range(5)]
+
+
+def test_hash_uniform_in_range_and_keyed():
+    u = hash_uniform(7, 3, torch.arange(10000))
+    assert float(u.min()) > 0 and float(u.max()) < 1 and abs(float(u.mean()) - 0.5) < 0.02
+    assert not torch.equal(u, hash_uniform(8, 3, torch.arange(10000)))
+    assert torch.equal(u, hash_uniform(7, 3, torch.arange(10000)))
+
+
+def test_kept_energy_never_rises(model, ga):
+    p = make_planner(model, ga, iterations=8)
+    plan = p.plan(STATES, [p.new_episode(i) for i in range(len(STATES))])
+    trace = plan.energy_trace  # (N, S, K + 1)
+    assert trace.shape == (5, 2, 9)
+    assert bool((trace[..., 1:] <= trace[..., :-1]).all())
+    assert bool((trace[..., 1:] < trace[..., :-1]).any())  # some proposals were accepted
+    assert torch.allclose(plan.energy, trace[..., -1].min(1).values)
+
+
+def test_plan_keeps_step0_state_and_uses_six_actions(model, ga):
+    p = make_planner(model, ga)
+    plan = p.plan(STATES, [p.new_episode(i) for i in range(len(STATES))])
+    assert plan.actions.shape == (5, 4) and int(plan.actions.max()) < 6
+    assert np.array_equal(plan.pos[:, 0].numpy(), np.stack([s["pos"] for s in STATES]))
+    assert plan.direction[:, 0].tolist() == [s["direction"] for s in STATES]
+
+
+def test_same_seed_same_plan_other_seed_differs(model, ga):
+    a = make_planner(model, ga).plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    b = make_planner(model, ga).plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    c = make_planner(model, ga, seed=1).plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    assert torch.equal(a.actions, b.actions) and torch.equal(a.energy, b.energy)
+    assert not torch.equal(a.actions, c.actions)
+
+
+def test_batched_plan_equals_one_env_at_a_time(model, ga):
+    p = make_planner(model, ga)
+    batched = p.plan(STATES, [EpisodeMemory(i) for i in range(5)]).actions
+    alone = torch.cat([p.plan([s], [EpisodeMemory(i)]).actions for i, s in enumerate(STATES)])
+    assert torch.equal(batched, alone)
+
+
+def test_argmax_mode_is_greedy(model):
+    p = make_planner(model, goal_source="none", argmax=True, iterations=0, n_samples=1)
+    actions = p.plan(STATES, [EpisodeMemory(i) for i in range(5)]).actions
+    batch = p._base_batch(STATES, torch.device("cpu"))
+    batch["goals"], batch["subgoal"] = torch.full((5, 4, 2), -1), torch.full((5, 2), -1)
+    with torch.no_grad():
+        out = model(batch, torch.ones(5, 4, dtype=torch.bool))
+    assert torch.equal(actions, out.action_mean.argmax(-1))
+
+
+def test_horizon_execution_queues_the_plan(model):
+    p = make_planner(model, goal_source="none", execute="horizon")
+    mems = [EpisodeMemory(0)]
+    p.act([STATES[0]], mems)
+    assert len(mems[0].queue) == 3 and mems[0].replans == 1
+    p.act([STATES[0]], mems)
+    assert len(mems[0].queue) == 2 and mems[0].replans == 1
+
+
+class FixedProposals(torch.nn.Module):
+    """Always proposes the same goals and sub-goal (to test the planner's bookkeeping)."""
+
+    def __init__(self, goals, subgoal):
+        super().__init__()
+        self.goals, self.subgoal = torch.tensor(goals), torch.tensor(subgoal)
+
+    def propose(self, context, k=None):
+        B = context["map"].shape[0]
+        return self.goals[None].expand(B, -1, -1), self.subgoal[None].expand(B, -1)
+
+
+def test_reached_proposals_are_dropped(model):
+    p = make_planner(model, FixedProposals([[3, 2], [5, 5]], [3, 2]))
+    mem = p.new_episode(0)
+    plan = p.plan([fake_state(1, 2, 0)], [mem])  # far from both
+    assert plan.goals[0, :2].tolist() == [[3, 2], [5, 5]] and plan.subgoal[0].tolist() == [3, 2]
+    plan = p.plan([fake_state(2, 2, 0)], [mem])  # facing (3, 2): reached
+    assert (3, 2) in mem.reached
+    assert plan.goals[0].tolist() == [[5, 5], [-1, -1], [-1, -1], [-1, -1]]
+    assert plan.subgoal[0].tolist() == [-1, -1]
+    plan = p.plan([fake_state(1, 2, 2)], [mem])  # walked away: still dropped
+    assert plan.goals[0, 0].tolist() == [5, 5] and plan.subgoal[0].tolist() == [-1, -1]
+    # standing on a cell also counts
+    mem.goals = np.array([[5, 5]])
+    mem.observe(fake_state(5, 5, 1))
+    assert (5, 5) in mem.reached
+
+
+def test_drop_reached_pads_and_dedups():
+    g, s = drop_reached(np.array([[1, 1], [1, 1], [-1, -1], [2, 2]]), np.array([2, 2]), {(2, 2)}, 3)
+    assert g.tolist() == [[1, 1], [-1, -1], [-1, -1]] and s.tolist() == [-1, -1]
+
+
+def test_oracle_source_uses_nearest_goal(model):
+    p = make_planner(model, goal_source="oracle")
+    plan = p.plan([fake_state(1, 1, 0)], [EpisodeMemory(0)], [np.array([[6, 6], [2, 1]])])
+    assert plan.goals[0, 0].tolist() == [2, 1] and plan.goals[0, 1].tolist() == [-1, -1]
+    with pytest.raises(ValueError):
+        p.plan([fake_state(1, 1, 0)], [EpisodeMemory(0)])
+
+
+def test_config_validation():
+    with pytest.raises(ValueError):
+        PlannerConfig(goal_source="bot")
+    with pytest.raises(ValueError):
+        PlannerConfig.from_dict({"horizn": 3})
+
+
+# ------------------------------------------------------------------ rollouts in the real envs
+def test_augmentation_rollout_never_reads_the_oracle(model, ga, monkeypatch):
+    import adaptformer.envs as envs
+    import adaptformer.envs.state as state
+    from adaptformer.evaluation.rollout import run_episodes
+
+    def boom(env):
+        raise AssertionError("the Adaptformer path read the oracle")
+
+    monkeypatch.setattr(envs, "remaining_goals", boom)
+    monkeypatch.setattr(state, "remaining_goals", boom)
+    res = run_episodes(make_planner(model, ga), ENV, [(1_000_000, 0), (1_000_001, 1)], batch_envs=2,
+                       progress=False, optimal=False, env_kwargs={"max_steps": 8})
+    assert [r.length <= 8 for r in res] == [True, True]
+
+
+def test_oracle_rollout_reads_the_oracle(model, monkeypatch):
+    import adaptformer.envs as envs
+    from adaptformer.evaluation.rollout import run_episodes
+
+    calls = []
+    real = envs.remaining_goals
+    monkeypatch.setattr(envs, "remaining_goals", lambda env: calls.append(1) or real(env))
+    run_episodes(make_planner(model, goal_source="oracle"), ENV, [(1_000_000, 0)], progress=False,
+                 optimal=False, env_kwargs={"max_steps": 4})
+    assert len(calls) >= 1
+
+
+def test_rollouts_deterministic_and_batch_invariant(model, ga):
+    from adaptformer.evaluation.rollout import run_episodes
+
+    specs = [(1_000_000 + i, i % 2) for i in range(3)]
+    kw = dict(progress=False, optimal=False, env_kwargs={"max_steps": 10})
+    a = run_episodes(make_planner(model, ga), ENV, specs, batch_envs=3, **kw)
+    b = run_episodes(make_planner(model, ga), ENV, specs, batch_envs=3, **kw)
+    c = run_episodes(make_planner(model, ga), ENV, specs, batch_envs=1, **kw)
+    assert [r.actions for r in a] == [r.actions for r in b] == [r.actions for r in c]
+    assert [(r.seed, r.start_index) for r in a] == [(s, k) for s, k in specs]
