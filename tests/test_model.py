@@ -197,6 +197,12 @@ def test_check_compatible_names_the_fix():
         model(batch, batch["valid"])
 
 
+def test_window_longer_than_horizon_is_a_clear_error():
+    model, batch = tiny(horizon=4), make_batch()
+    with pytest.raises(ValueError, match="6 steps is longer than the model's horizon=4"):
+        model.energy(batch)
+
+
 def test_unknown_config_key_is_one_clear_error():
     with pytest.raises(ValueError, match="unknown model config key.*d_modle"):
         ModelConfig.from_dict({"d_modle": 64})

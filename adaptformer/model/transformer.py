@@ -244,6 +244,9 @@ class EnergyTransformer(nn.Module):
         """mask (B, T) bool: steps whose s_t, a_t, R_t are replaced by [M]."""
         check_compatible(self.config, batch["grid"].shape[1:3])
         B, T = batch["direction"].shape
+        if T > self.config.horizon:
+            raise ValueError(f"window of {T} steps is longer than the model's horizon={self.config.horizon}; "
+                             f"retrain with model.horizon={T} or use shorter windows")
         n = 3 if self.config.use_action_rtg_tokens else 1
         cond, cond_pad = self._condition_tokens(batch)  # (B, Nc, d), (B, Nc)
         steps = self._step_tokens(batch, mask)  # (B, nT, d)
