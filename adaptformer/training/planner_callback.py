@@ -1,0 +1,112 @@
+"""PlannerCallback: Gibbs rollouts on held-out maps during validation, logged as val/success.
+
+What it needs from the LightningModule (duck-typed):
+
+* preferably ``make_planner(**overrides) -> GibbsPlanner``;
+* otherwise the attributes ``model`` (EnergyTransformer), ``plugins`` (nn.ModuleDict by name:
+  ``goal_augmentation`` proposes goals, ``entropy`` holds the ``lambda1`` buffer), ``goal_source``
+  ("augmentation" | "oracle" | "none"), ``planner_config`` (dict of PlannerConfig fields) and,
+  optionally, ``tokenizer`` (a MissionTokenizer; the fixed default vocabulary otherwise).
+
+Maps are sharded across ranks (rank r takes maps r, r + world, ...); the means are torchmetrics
+``MeanMetric`` (synced across processes) logged with ``sync_dist=True`` so ModelCheckpoint can
+monitor ``val/success``. It never runs in Lightning's sanity check.
+"""
+
+from __future__ import annotations
+
+import lightning as L
+import torch
+from torchmetrics import MeanMetric
+
+from adaptformer.evaluation.rollout import run_episodes
+
+
+def build_planner(pl_module, **overrides):
+    """The module's planner: ``make_planner`` if it has one, else built from its attributes."""
+    if hasattr(pl_module, "make_planner"):
+        return pl_module.make_planner(**overrides)
+    from adaptformer.planner import GibbsPlanner, PlannerConfig
+
+    plugins = getattr(pl_module, "plugins", {}) or {}
+    cfg = {**dict(getattr(pl_module, "planner_config", None) or {}), **overrides}
+    return GibbsPlanner(
+        model=pl_module.model,
+        config=PlannerConfig.from_dict(cfg),
+        goal_augmentation=plugins["goal_augmentation"] if "goal_augmentation" in plugins else None,
+        goal_source=getattr(pl_module, "goal_source", None),
+        lambda1=plugins["entropy"] if "entropy" in plugins else 0.0,
+        tokenizer=getattr(pl_module, "tokenizer", None),
+    )
+
+
+class PlannerCallback(L.Callback):
+    """Run planner rollouts at the end of validation and log val/success, val/episode_len.
+
+    Args:
+        env_ids: suite env ids to roll out in (short names, e.g. "GoToLocalS8N7G2").
+        n_maps: held-out maps per env (seeds ``seed_base + m``); sharded across ranks.
+        n_starts: start positions per map (0 = the level's own start).
+        every_n_epochs: run on validation epochs whose (epoch + 1) is a multiple of this.
+        batch_envs: episodes in flight per rank.
+        stochastic: probability of the noisy-action wrapper (0 = deterministic envs).
+        seed_base: first validation map seed; default VAL_SEED_BASE, disjoint from train and test.
+        max_steps: cap on episode length (None: the level's own max_steps, the success definition).
+        planner: PlannerConfig overrides for validation (e.g. {"iterations": 4} to save time).
+    """
+
+    def __init__(self, env_ids: list[str] | str = ("GoToLocalS8N7G2",), n_maps: int = 10, n_starts: int = 1,
+                 every_n_epochs: int = 1, batch_envs: int = 50, stochastic: float = 0.0,
+                 seed_base: int | None = None, max_steps: int | None = None, planner: dict | None = None):
+        super().__init__()
+        from adaptformer.evaluation.protocol import VAL_SEED_BASE
+
+        self.env_ids = [env_ids] if isinstance(env_ids, str) else list(env_ids)
+        self.n_maps, self.n_starts = int(n_maps), int(n_starts)
+        self.every_n_epochs = max(1, int(every_n_epochs))
+        self.batch_envs, self.stochastic = int(batch_envs), float(stochastic)
+        self.seed_base = VAL_SEED_BASE if seed_base is None else int(seed_base)
+        self.max_steps = max_steps
+        self.planner_overrides = dict(planner or {})
+        self.success = MeanMetric()
+        self.episode_len = MeanMetric()
+        self.per_env = {e: MeanMetric() for e in self.env_ids}
+        self.runs = 0  # rollout rounds done (never counts the sanity check)
+
+    def shard(self, rank: int, world: int) -> list[tuple[int, int, int]]:
+        """(seed, start, map) of this rank: maps r, r + world, ..."""
+        return [(self.seed_base + m, k, m) for m in range(rank, self.n_maps, world) for k in range(self.n_starts)]
+
+    def _metrics(self):
+        return [self.success, self.episode_len, *self.per_env.values()]
+
+    def on_validation_epoch_end(self, trainer, pl_module) -> None:
+        if trainer.sanity_checking or (trainer.current_epoch + 1) % self.every_n_epochs:
+            return
+        for m in self._metrics():
+            m.to(pl_module.device)
+        planner = build_planner(pl_module, **self.planner_overrides)
+        specs = self.shard(trainer.global_rank, trainer.world_size)
+        env_kwargs = {"max_steps": int(self.max_steps)} if self.max_steps else None
+        was_training = pl_module.training
+        pl_module.eval()
+        try:
+            with torch.no_grad():
+                for env_id in self.env_ids:
+                    res = run_episodes(planner, env_id, specs, stochastic=self.stochastic,
+                                       batch_envs=self.batch_envs, progress=False, optimal=False,
+                                       env_kwargs=env_kwargs)
+                    for r in res:
+                        self.success.update(float(r.success))
+                        self.episode_len.update(float(r.length))
+                        self.per_env[env_id].update(float(r.success))
+        finally:
+            pl_module.train(was_training)
+        pl_module.log("val/success", self.success.compute(), sync_dist=True, prog_bar=True)
+        pl_module.log("val/episode_len", self.episode_len.compute(), sync_dist=True)
+        if len(self.env_ids) > 1:
+            for env_id, m in self.per_env.items():
+                pl_module.log(f"val/success/{env_id}", m.compute(), sync_dist=True)
+        for m in self._metrics():
+            m.reset()
+        self.runs += 1
