@@ -30,7 +30,8 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes-maze", type=int, default=500)
     ap.add_argument("--expert", default="bot")
     args = ap.parse_args(argv)
-    print(f"cpu cores: {os.cpu_count()}, python {sys.version.split()[0]}")
+    print(f"cpu cores: {os.cpu_count()}, python {sys.version.split()[0]}, "
+          f"load average at start {os.getloadavg()[0]:.2f} (other processes compete for the cores)")
     levels = (("GoToLocalS8N7", args.episodes_local), ("GoToObjMazeS4", args.episodes_maze))
     collect_episodes(levels[0][0], 20, args.expert, 10_000, workers=1, progress=False)  # warm imports
     for env, n in levels:
@@ -50,6 +51,7 @@ def main(argv=None) -> int:
                       f"= {n / secs:7.1f} episodes/s (incl. Minari write)")
         print(f"{env:14s} ratio 2w-fork/1w = {rates['2w-fork'] / rates['1w']:.2f}x, 2w-spawn/1w = "
               f"{rates['2w-spawn'] / rates['1w']:.2f}x, generate 2w/1w = {rates['gen2'] / rates['gen1']:.2f}x")
+    print(f"load average at end {os.getloadavg()[0]:.2f}")
     return 0
 
 
