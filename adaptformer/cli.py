@@ -64,8 +64,8 @@ def _envs(argv: list[str]) -> None:
     from adaptformer.envs import ENV_INFO, list_envs
 
     for name in list_envs():
-        info = ENV_INFO.get(name, {})
-        print(f"{name:<24} {info.get('protocol', ''):<12} {info.get('description', '')}")
+        info = ENV_INFO[name]
+        print(f"{name:<24} {info.protocol:<12} {info.description}")
 
 
 def _test(argv: list[str]) -> None:

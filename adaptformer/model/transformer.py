@@ -240,15 +240,29 @@ class EnergyTransformer(nn.Module):
         return torch.stack([s, a, R], 2).reshape(B, 3 * T, -1)  # (B, 3T, d) as s1 a1 R1 s2 ...
 
     # ---------------------------------------------------------------- forward
-    def forward(self, batch: dict, mask: torch.Tensor) -> ModelOutput:
-        """mask (B, T) bool: steps whose s_t, a_t, R_t are replaced by [M]."""
+    def condition(self, batch: dict, repeats: int = 1):
+        """Conditioning tokens of a batch, each row repeated `repeats` times -> (B*r, Nc, d), (B*r, Nc).
+
+        Masked copies of a window share its map, mission and goals: encoding them once and repeating
+        the tokens avoids running the CNN and the GRU k times over identical inputs.
+        """
+        cond, cond_pad = self._condition_tokens(batch)
+        if repeats > 1:
+            cond, cond_pad = cond.repeat_interleave(repeats, 0), cond_pad.repeat_interleave(repeats, 0)
+        return cond, cond_pad
+
+    def forward(self, batch: dict, mask: torch.Tensor, condition=None) -> ModelOutput:
+        """mask (B, T) bool: steps whose s_t, a_t, R_t are replaced by [M].
+
+        condition: precomputed `self.condition(...)` tokens for these rows (see `masked_forward`).
+        """
         check_compatible(self.config, batch["grid"].shape[1:3])
         B, T = batch["direction"].shape
         if T > self.config.horizon:
             raise ValueError(f"window of {T} steps is longer than the model's horizon={self.config.horizon}; "
                              f"retrain with model.horizon={T} or use shorter windows")
         n = 3 if self.config.use_action_rtg_tokens else 1
-        cond, cond_pad = self._condition_tokens(batch)  # (B, Nc, d), (B, Nc)
+        cond, cond_pad = condition if condition is not None else self._condition_tokens(batch)  # (B, Nc, d)
         steps = self._step_tokens(batch, mask)  # (B, nT, d)
         step_pad = (~batch["valid"]).repeat_interleave(n, dim=1)  # (B, nT)
         x = torch.cat([cond, steps], 1)  # (B, Nc + nT, d)
@@ -333,11 +347,17 @@ class EnergyTransformer(nn.Module):
                     else v for key, v in batch.items()}
         return expanded, mask
 
+    def masked_forward(self, batch: dict, copies: int | None = None, generator: torch.Generator | None = None):
+        """Forward pass over the masked copies of a batch -> (expanded batch, mask (B*k, T), ModelOutput)."""
+        expanded, mask = self.masked_copies(batch, copies=copies, generator=generator)
+        k = mask.shape[0] // batch["valid"].shape[0]
+        out = self.forward(expanded, mask, condition=self.condition(batch, repeats=k))
+        return expanded, mask, out
+
     def energy(self, batch: dict, entropy_weight: float = 0.0) -> torch.Tensor:
         """E(tau) = sum over valid t of [-log pi(a_t | tau without step t) - w * H_t] -> (B,), one forward pass."""
         B, T = batch["valid"].shape
-        expanded, mask = self.masked_copies(batch)  # B*T rows, row b*T + t masks step t
-        out = self.forward(expanded, mask)
+        expanded, mask, out = self.masked_forward(batch)  # B*T rows, row b*T + t masks step t
         per_step = -self.action_log_prob(out, expanded["actions"])  # (B*T, T)
         if entropy_weight:
             per_step = per_step - entropy_weight * self.action_entropy(out)

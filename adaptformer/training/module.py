@@ -12,7 +12,6 @@ with ``max_epochs`` (or ``limit_train_batches``); ``train/batches`` logs the num
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import lightning.pytorch as pl
@@ -60,7 +59,6 @@ class AdaptformerModule(pl.LightningModule):
         state_loss_weight: float = 1.0,
         lr: float = 6e-4,
         weight_decay: float = 0.1,
-        disc_lr: float = 2e-4,
         grad_clip: float = 1.0,
         planner: dict[str, Any] | None = None,
     ):
@@ -85,7 +83,6 @@ class AdaptformerModule(pl.LightningModule):
             state_loss_weight: weight of the state-head NLL at masked steps (the planner samples states).
             lr: AdamW learning rate of the policy (and goal augmentation).
             weight_decay: AdamW weight decay of the policy.
-            disc_lr: Adam learning rate of the discriminator.
             grad_clip: gradient-norm clip for both optimizers (0 disables).
             planner: planner settings used by validation rollouts and `adaptformer test`.
         """
@@ -111,7 +108,8 @@ class AdaptformerModule(pl.LightningModule):
             max_goals=max_goals,
         )
         self.model = EnergyTransformer(self.config)
-        self.plugins = torch.nn.ModuleDict(build_plugins(plugin_spec, self.config))
+        defaults = {"d_model": d_model, "grid_size": grid_size, "horizon": horizon, "max_goals": max_goals}
+        self.plugins = torch.nn.ModuleDict(build_plugins(plugin_spec, defaults))
         if goal_source == "augmentation" and "goal_augmentation" not in self.plugins and use_goal_conditioning:
             raise ValueError(
                 "goal_source 'augmentation' needs the goal_augmentation plug-in: enable it, "
@@ -143,8 +141,7 @@ class AdaptformerModule(pl.LightningModule):
         disc = self.plugin("discriminator")
         if disc is None:
             return policy_opt
-        disc_opt = torch.optim.Adam(disc.parameters(), lr=self.hparams.disc_lr, betas=(0.5, 0.999))
-        return [policy_opt, disc_opt]
+        return [policy_opt, disc.configure_optimizer()]
 
     def _optimizers(self):
         opts = self.optimizers()
@@ -155,8 +152,7 @@ class AdaptformerModule(pl.LightningModule):
     # ------------------------------------------------------------------ losses
     def _masked_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
         """Losses of Algorithm 1 on the masked copies of a batch of windows."""
-        copies, mask = self.model.masked_copies(batch, copies=self.hparams.masked_copies)
-        out = self.model(copies, mask)
+        copies, mask, out = self.model.masked_forward(batch, copies=self.hparams.masked_copies)
         sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
         n = sel.sum().clamp(min=1)
         nll = (self.model.action_nll(out, copies["actions"], training=training) * sel).sum() / n
@@ -168,10 +164,10 @@ class AdaptformerModule(pl.LightningModule):
         ) / n
         return {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
 
-    def _fake_states(self, losses: dict) -> tuple[torch.Tensor, torch.Tensor]:
-        """Generated state sequences Ŝ: at each step the state-head prediction from the copy that masked it."""
-        disc = self.plugin("discriminator")
-        return disc.generated_sequence(losses["out"], losses["mask"], losses["copies"]["valid"])
+    @staticmethod
+    def _prefixed(logs: dict[str, Any]) -> dict[str, Any]:
+        """Plug-in logs ("disc/d_real", "ga/recall") under the trainer's "train/" group."""
+        return {f"train/{k.split('/', 1)[-1]}": v for k, v in logs.items()}
 
     def _check_finite(self, name: str, value: torch.Tensor) -> None:
         if not torch.isfinite(value).all():
@@ -194,9 +190,10 @@ class AdaptformerModule(pl.LightningModule):
             loss = losses["nll"] + self.hparams.state_loss_weight * losses["state_nll"]
             if entropy_plugin is not None:
                 loss = loss + entropy_plugin.policy_term(losses["entropy"])
-            fake = None
+            fake = real = None
             if disc is not None:
-                fake = self._fake_states(losses)
+                real = disc.encode_states(batch["pos"], batch["direction"], batch["valid"])  # (B, T, F)
+                fake = disc.encode_predictions(losses["out"], losses["mask"], real)  # (B, T, F), differentiable
                 g_loss = disc.generator_loss(fake)
                 loss = loss + g_loss
                 logs["train/g_loss"] = g_loss.detach()
@@ -205,7 +202,7 @@ class AdaptformerModule(pl.LightningModule):
                 ga_loss, ga_logs = ga.training_loss(self.model, batch, context)
                 loss = loss + ga_loss
                 logs["train/ga_loss"] = ga_loss.detach()
-                logs.update({f"train/{k}": v for k, v in ga_logs.items()})
+                logs.update(self._prefixed(ga_logs))
             self._check_finite("train/loss", loss.detach())
             policy_opt.zero_grad()
             self.manual_backward(loss)
@@ -217,7 +214,6 @@ class AdaptformerModule(pl.LightningModule):
         if disc is not None:
             disc_opt = opts[1]
             with self.toggled_optimizer(disc_opt):
-                real = disc.real_sequence(batch)
                 d_loss, d_logs = disc.discriminator_loss(real, fake.detach())
                 self._check_finite("train/d_loss", d_loss.detach())
                 disc_opt.zero_grad()
@@ -226,7 +222,7 @@ class AdaptformerModule(pl.LightningModule):
                     self.clip_gradients(disc_opt, gradient_clip_val=self.hparams.grad_clip, gradient_clip_algorithm="norm")
                 disc_opt.step()
             logs["train/d_loss"] = d_loss.detach()
-            logs.update({f"train/{k}": v for k, v in d_logs.items()})
+            logs.update(self._prefixed(d_logs))
 
         # 3. dual step on λ1
         if entropy_plugin is not None:
@@ -256,7 +252,10 @@ class AdaptformerModule(pl.LightningModule):
         ga = self.plugin("goal_augmentation")
         if ga is not None:
             context = self.model.encode_context(batch)
-            self.log("val/goal_recall", ga.recall(context, batch), on_epoch=True, batch_size=b, sync_dist=True)
+            proposals, _ = ga.propose(context)
+            recall = ga.recall(proposals, batch["goals"])
+            if recall == recall:  # nan when the batch has no goal labels
+                self.log("val/goal_recall", recall, on_epoch=True, batch_size=b, sync_dist=True)
 
     # ------------------------------------------------------------------ checkpoints
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
@@ -289,7 +288,3 @@ def check_schema_version(checkpoint: dict[str, Any]) -> None:
             "retrain with `adaptformer fit` or install the adaptformer release that wrote it"
         )
 
-
-def entropy_upper_bound(n_actions: int = 6) -> float:
-    """Entropy of the uniform categorical policy (a sanity bound for β with the categorical head)."""
-    return math.log(n_actions)

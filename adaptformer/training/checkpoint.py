@@ -1,0 +1,54 @@
+"""Loading trained checkpoints with one-line errors for missing, corrupt or incompatible files."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import zipfile
+from pathlib import Path
+
+import torch
+
+from adaptformer.training.module import AdaptformerModule, check_schema_version
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used, with the reason and the fix in one line."""
+
+
+def resolve_checkpoint(path: str | os.PathLike) -> Path:
+    """A checkpoint file, or the newest `*.ckpt` (preferring `last.ckpt`) under a run folder."""
+    p = Path(path)
+    if p.is_dir():
+        found = sorted(p.rglob("last.ckpt")) or sorted(p.rglob("*.ckpt"), key=lambda f: f.stat().st_mtime)
+        if not found:
+            raise CheckpointError(f"no .ckpt file under {p}: train one with `adaptformer fit --config ...`")
+        return found[-1]
+    if not p.exists():
+        raise CheckpointError(f"checkpoint {p} does not exist: pass the .ckpt written by `adaptformer fit`")
+    return p
+
+
+def load_module(path: str | os.PathLike, map_location: str = "cpu") -> AdaptformerModule:
+    """Load an AdaptformerModule, checking the file, its schema version and its contents."""
+    p = resolve_checkpoint(path)
+    try:
+        raw = torch.load(p, map_location=map_location, weights_only=True)
+    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, OSError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(f"checkpoint {p} is corrupt or not a checkpoint ({first[:120]}): retrain or restore it") from None
+    if not isinstance(raw, dict) or "state_dict" not in raw or "hyper_parameters" not in raw:
+        raise CheckpointError(f"{p} is not an adaptformer checkpoint (no state_dict/hyper_parameters)")
+    try:
+        check_schema_version(raw)
+    except ValueError as err:
+        raise CheckpointError(f"{p}: {err}") from None
+    module = AdaptformerModule(**raw["hyper_parameters"])
+    missing, unexpected = module.load_state_dict(raw["state_dict"], strict=False)
+    if missing or unexpected:
+        raise CheckpointError(
+            f"{p} does not match this model ({len(missing)} missing, {len(unexpected)} unexpected weights): "
+            "it was written by another adaptformer version; retrain it"
+        )
+    module.eval()
+    return module
