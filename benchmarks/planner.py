@@ -100,15 +100,19 @@ def main():
     pb._bench_env = args.env
     S, T = cfg.n_samples, cfg.horizon
     c1 = per_sequence_forward_ms(model, pb, S, 20)  # one env alone: S chains per proposal pass
-    cN = per_sequence_forward_ms(model, pb, args.envs * S, 3)
+    cap = cfg.max_rows or 10**9  # the planner splits passes into calls of at most max_rows sequences
+    cN = per_sequence_forward_ms(model, pb, min(args.envs * S, cap), 3)
     e1 = per_sequence_forward_ms(model, pb, S * T, 10)  # energy pass: S*T masked copies
-    eN = per_sequence_forward_ms(model, pb, args.envs * S * T, 1)
+    eN = per_sequence_forward_ms(model, pb, min(args.envs * S * T, cap), 2)
+    big = per_sequence_forward_ms(model, pb, args.envs * S * T, 1)
+    print(f"forward ms/sequence in one call of all {args.envs * S * T} energy rows: {big:.3f} "
+          f"(why passes are split into calls of <= max_rows={cfg.max_rows})")
     b1 = per_sequence_forward_ms(model, pb, 1, 20)
-    print(f"forward ms/sequence at batch 1: {b1:.3f} vs batch {args.envs * S * T}: {eN:.3f} -> "
+    print(f"forward ms/sequence at batch 1: {b1:.3f} vs batch {min(args.envs * S * T, cap)}: {eN:.3f} -> "
           f"ratio {b1 / eN:.2f}x (the per-sequence bound if every pass ran at batch 1)")
     bound = (c1 + T * e1) / (cN + T * eN)  # ms of model work per replan, one env vs per env in a batch
-    print(f"forward ms/sequence: proposal pass batch {S}: {c1:.3f}, batch {args.envs * S}: {cN:.3f}; "
-          f"energy pass batch {S * T}: {e1:.3f}, batch {args.envs * S * T}: {eN:.3f}")
+    print(f"forward ms/sequence: proposal pass batch {S}: {c1:.3f}, batch {min(args.envs * S, cap)}: {cN:.3f}; "
+          f"energy pass batch {S * T}: {e1:.3f}, batch {min(args.envs * S * T, cap)}: {eN:.3f}")
     print(f"bound on the speed-up (per-sequence model cost one env vs batched): {bound:.2f}x; "
           f"planner reaches {speedup / bound:.0%} of it")
     for name, p, t in (("batched", pb, t_b), ("one at a time", p1, t_1)):

@@ -198,3 +198,10 @@ def test_rollouts_deterministic_and_batch_invariant(model, ga):
     c = run_episodes(make_planner(model, ga), ENV, specs, batch_envs=1, **kw)
     assert [r.actions for r in a] == [r.actions for r in b] == [r.actions for r in c]
     assert [(r.seed, r.start_index) for r in a] == [(s, k) for s, k in specs]
+
+
+def test_chunked_model_calls_match_one_call(model, ga):
+    one = make_planner(model, ga, max_rows=None).plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    chunked = make_planner(model, ga, max_rows=8).plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    assert torch.equal(one.actions, chunked.actions)
+    assert torch.allclose(one.energy, chunked.energy, atol=1e-4)

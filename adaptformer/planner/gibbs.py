@@ -64,6 +64,10 @@ class PlannerConfig:
     target_return: float | None = None
     # Seed of the counter-based random streams; with the episode key it fixes every draw.
     seed: int = 0
+    # Most sequences per model call: the batch of one iteration is split into calls of at most this
+    # many rows (the energy pass counts its T masked copies). On a 2-core CPU the per-sequence cost
+    # is lowest near 200 rows and rises ~1.6x at 1,600 (benchmarks/planner.py); None = one call.
+    max_rows: int | None = 256
     # Accumulate wall-clock time of model calls in GibbsPlanner.stats (benchmark; syncs CUDA).
     timing: bool = False
 
@@ -410,7 +414,7 @@ class GibbsPlanner:
     def _propose(self, batch, mask, keys, chain, it) -> None:
         """One forward pass with `mask` steps masked; writes sampled actions/states at masked steps in place."""
         t0 = self._now()
-        out = self.model(batch, mask)
+        out = self._chunked(lambda b, m: self.model(b, m), batch, mask, 1)
         self.stats["forward_s"] += self._now() - t0
         self.stats["n_forward_rows"] += mask.shape[0]
         z = out.action_mean  # (B, T, 6)
@@ -434,9 +438,27 @@ class GibbsPlanner:
         batch["pos"] = torch.where(state_mask[..., None], torch.stack([x, y], -1), batch["pos"])
         batch["direction"] = torch.where(state_mask, d, batch["direction"])
 
+    def _chunked(self, fn, batch, mask, rows_per_item):
+        """fn over row chunks of at most max_rows sequences; outputs concatenated along dim 0."""
+        B = batch["valid"].shape[0]
+        step = B if not self.config.max_rows else max(1, self.config.max_rows // rows_per_item)
+        if step >= B:
+            return fn(batch, mask)
+        outs = []
+        for i in range(0, B, step):
+            part = {k: v[i:i + step] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == B else v
+                    for k, v in batch.items()}
+            outs.append(fn(part, None if mask is None else mask[i:i + step]))
+        if torch.is_tensor(outs[0]):
+            return torch.cat(outs, 0)
+        first = outs[0]
+        return type(first)(**{f.name: None if getattr(first, f.name) is None
+                              else torch.cat([getattr(o, f.name) for o in outs], 0) for f in fields(first)})
+
     def _energy(self, batch, lam) -> torch.Tensor:
         t0 = self._now()
-        e = self.model.energy(batch, lam)  # (B,)
+        T = batch["valid"].shape[1]
+        e = self._chunked(lambda b, _: self.model.energy(b, lam), batch, None, T)  # (B,)
         self.stats["energy_s"] += self._now() - t0
         self.stats["n_energy_rows"] += batch["valid"].shape[0] * batch["valid"].shape[1]
         return e.double()
