@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+import logging
 import os
 import sys
 from typing import Sequence
@@ -24,8 +26,18 @@ class CLIError(Exception):
     """A user error reported as one line by `main`."""
 
 
+class _DropAdverts(logging.Filter):
+    """Lightning logs cloud-service tips at every fit; they are not about this run."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "Tip:" not in record.getMessage()
+
+
 def _lightning_cli(argv: list[str]) -> None:
     from lightning.pytorch.cli import LightningCLI
+
+    for name in ("lightning.pytorch", "lightning.pytorch.utilities.rank_zero"):
+        logging.getLogger(name).addFilter(_DropAdverts())
 
     from adaptformer.data.datamodule import AdaptformerDataModule
     from adaptformer.training.module import AdaptformerModule
@@ -40,10 +52,10 @@ def _lightning_cli(argv: list[str]) -> None:
     AdaptformerCLI(
         AdaptformerModule,
         AdaptformerDataModule,
-        args=argv,
+        args=None if argv == sys.argv[1:] else argv,  # LightningCLI warns when given its own argv
         seed_everything_default=0,
         save_config_kwargs={"overwrite": True},
-        parser_kwargs={"default_env": False},
+        parser_kwargs={"default_env": False, "exit_on_error": False},
         trainer_defaults={"max_epochs": 20, "log_every_n_steps": 10},
     )
 
@@ -99,6 +111,11 @@ def main(argv: Sequence[str] | None = None) -> None:
             _lightning_cli([command, *rest])
         else:
             raise CLIError(f"unknown command {command!r}; choose one of fit, validate, test, demos, envs, plugins")
+    except argparse.ArgumentError as err:
+        message = " ".join(str(err).split())
+        print(f"adaptformer: error: {message}; run `adaptformer {command} --help` for the accepted options",
+              file=sys.stderr)
+        raise SystemExit(2)
     except KeyboardInterrupt:
         print("adaptformer: interrupted", file=sys.stderr)
         raise SystemExit(130)

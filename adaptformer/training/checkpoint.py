@@ -50,5 +50,6 @@ def load_module(path: str | os.PathLike, map_location: str = "cpu") -> Adaptform
             f"{p} does not match this model ({len(missing)} missing, {len(unexpected)} unexpected weights): "
             "it was written by another adaptformer version; retrain it"
         )
+    module.on_load_checkpoint(raw)
     module.eval()
     return module

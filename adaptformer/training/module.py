@@ -18,6 +18,7 @@ import lightning.pytorch as pl
 import torch
 import torch.nn.functional as F
 
+from adaptformer.data.tokenizer import MissionTokenizer
 from adaptformer.model import EnergyTransformer, ModelConfig
 from plugins import build_plugins
 
@@ -118,6 +119,7 @@ class AdaptformerModule(pl.LightningModule):
         self.goal_source = goal_source
         self.planner_config = dict(planner or {})
         self.register_buffer("batches_seen", torch.zeros((), dtype=torch.long))
+        self.tokenizer = MissionTokenizer()  # replaced by the dataset's vocabulary at fit / load time
 
     # ------------------------------------------------------------------ plug-in access
     def plugin(self, name: str):
@@ -258,24 +260,33 @@ class AdaptformerModule(pl.LightningModule):
                 self.log("val/goal_recall", recall, on_epoch=True, batch_size=b, sync_dist=True)
 
     # ------------------------------------------------------------------ checkpoints
+    def on_fit_start(self) -> None:
+        datamodule = getattr(self.trainer, "datamodule", None)
+        if datamodule is not None and hasattr(datamodule, "tokenizer"):
+            self.tokenizer = datamodule.tokenizer
+
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["adaptformer_schema_version"] = CHECKPOINT_SCHEMA_VERSION
+        checkpoint["adaptformer_tokenizer"] = self.tokenizer.to_dict()
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         check_schema_version(checkpoint)
+        if "adaptformer_tokenizer" in checkpoint:
+            self.tokenizer = MissionTokenizer.from_dict(checkpoint["adaptformer_tokenizer"])
 
     # ------------------------------------------------------------------ planning
     def make_planner(self, **overrides):
         """The Gibbs planner over this module's model and plug-ins (used by validation and `test`)."""
         from adaptformer.planner import GibbsPlanner, PlannerConfig
 
-        cfg = {**self.planner_config, **overrides}
+        cfg = {"horizon": self.config.horizon, **self.planner_config, **overrides}
         return GibbsPlanner(
             model=self.model,
+            config=PlannerConfig.from_dict(cfg),
             goal_augmentation=self.plugin("goal_augmentation"),
             goal_source=self.goal_source if self.config.use_goal_conditioning else "none",
-            lambda1=self.lambda1,
-            config=PlannerConfig(**cfg),
+            lambda1=self.plugin("entropy") or 0.0,
+            tokenizer=self.tokenizer,
         )
 
 
