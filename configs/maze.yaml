@@ -23,6 +23,7 @@ trainer:
         monitor: val/success   # select by planning success: val NLL rises while success still improves
         mode: max
         save_last: true
+        every_n_epochs: 5     # the epochs the PlannerCallback logs val/success
         filename: "best-{epoch}"
 model:
   d_model: 128

@@ -84,7 +84,7 @@ def data_root(root: str | os.PathLike | None = None) -> Path:
     """Dataset root: the argument, else ``$ADAPTFORMER_DATA``, else ``./data/datasets``."""
     if root is None:
         root = os.environ.get("ADAPTFORMER_DATA") or DEFAULT_ROOT
-    return Path(root).expanduser()
+    return Path(root).expanduser().absolute()  # Minari joins relative roots twice
 
 
 def dataset_name(env_id: str, expert: str, episodes: int, seed: int) -> str:

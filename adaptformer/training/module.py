@@ -120,6 +120,7 @@ class AdaptformerModule(pl.LightningModule):
         self.planner_config = dict(planner or {})
         self.register_buffer("batches_seen", torch.zeros((), dtype=torch.long))
         self.tokenizer = MissionTokenizer()  # replaced by the dataset's vocabulary at fit / load time
+        self.train_env: str | None = None  # the level of the demonstrations, set at fit time
 
     # ------------------------------------------------------------------ plug-in access
     def plugin(self, name: str):
@@ -168,8 +169,14 @@ class AdaptformerModule(pl.LightningModule):
 
     @staticmethod
     def _prefixed(logs: dict[str, Any]) -> dict[str, Any]:
-        """Plug-in logs ("disc/d_real", "ga/recall") under the trainer's "train/" group."""
-        return {f"train/{k.split('/', 1)[-1]}": v for k, v in logs.items()}
+        """Plug-in logs under "train/": "disc/d_real" -> "train/d_real", "ga/recall" -> "train/ga_recall"."""
+        short = {"disc": "d_", "ga": "ga_"}
+        renamed = {}
+        for key, value in logs.items():
+            group, _, name = key.rpartition("/")
+            prefix = short.get(group, f"{group}_" if group else "")
+            renamed[f"train/{name if name.startswith(prefix) else prefix + name}"] = value
+        return renamed
 
     def _check_finite(self, name: str, value: torch.Tensor) -> None:
         if not torch.isfinite(value).all():
@@ -264,15 +271,20 @@ class AdaptformerModule(pl.LightningModule):
         datamodule = getattr(self.trainer, "datamodule", None)
         if datamodule is not None and hasattr(datamodule, "tokenizer"):
             self.tokenizer = datamodule.tokenizer
+            self.train_env = getattr(datamodule, "env", None)
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["adaptformer_schema_version"] = CHECKPOINT_SCHEMA_VERSION
         checkpoint["adaptformer_tokenizer"] = self.tokenizer.to_dict()
+        checkpoint["adaptformer_train_env"] = self.train_env
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         check_schema_version(checkpoint)
         if "adaptformer_tokenizer" in checkpoint:
             self.tokenizer = MissionTokenizer.from_dict(checkpoint["adaptformer_tokenizer"])
+        self.train_env = checkpoint.get("adaptformer_train_env") or checkpoint.get(
+            "datamodule_hyper_parameters", {}
+        ).get("env")
 
     # ------------------------------------------------------------------ planning
     def make_planner(self, **overrides):

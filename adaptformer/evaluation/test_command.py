@@ -1,0 +1,111 @@
+"""`adaptformer test --ckpt PATH`: plan with a trained checkpoint in the env suite under the paper's protocol."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+DESCRIPTION = """Plan with a trained checkpoint and report success under the paper's protocol:
+trajectory rows 50 maps x 5 start positions (mean and std over maps), instruction rows
+3 seeds x 50 initialisations (mean and std over seeds). Maps come from evaluation seeds,
+disjoint from training seeds. Writes results.json and results.md to --out."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="adaptformer test", description=DESCRIPTION)
+    p.add_argument("--ckpt", required=True, help="checkpoint file (.ckpt) or a run folder holding one")
+    p.add_argument("--env", action="append", default=None, metavar="ID",
+                   help="env to plan in (repeatable); default: the test rows of the level the model was trained on")
+    p.add_argument("--stochastic", type=float, default=0.0, metavar="P",
+                   help="probability that a chosen left/right action is replaced by a uniform pick (0..1)")
+    p.add_argument("--episodes", type=int, default=None, metavar="N",
+                   help="trajectory rows: maps (x --starts starts); instruction rows: initialisations per seed")
+    p.add_argument("--starts", type=int, default=None, metavar="K", help="start positions per map (default 5)")
+    p.add_argument("--seeds", type=int, default=None, metavar="S",
+                   help="seed blocks of instruction rows (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the planner's sampling")
+    p.add_argument("--record", type=int, default=0, metavar="N", help="save GIFs of the first N rollouts per env")
+    p.add_argument("--out", default=None, help="output folder (default runs/test/<checkpoint name>)")
+    p.add_argument("--batch-envs", type=int, default=50, help="episodes planned together in one batch")
+    p.add_argument("--iterations", type=int, default=None, help="Gibbs iterations per replan (planner override)")
+    p.add_argument("--samples", type=int, default=None, help="parallel chains per env (planner override)")
+    p.add_argument("--execute", choices=("first", "horizon"), default=None,
+                   help="execute the first planned action or the whole horizon before replanning")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's own)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def default_envs(train_env: str | None) -> list[str]:
+    """The evaluation rows of a training level (itself when it is its own test level)."""
+    from adaptformer.envs import ENV_INFO, short_name
+
+    if train_env is None:
+        raise ValueError("the checkpoint does not record its training env: pass --env ID")
+    train = short_name(train_env)
+    rows = [n for n, info in ENV_INFO.items() if info.train_level == train and info.split == "test"]
+    return rows or [train]
+
+
+def check_env_fits(module, env_id: str) -> None:
+    """One-line error when the env's grid is larger than the model's (it cannot plan there)."""
+    from adaptformer.envs import make_env
+    from adaptformer.model import check_compatible
+
+    env = make_env(env_id)
+    try:
+        env.reset(seed=0)
+        u = env.unwrapped
+        try:
+            check_compatible(module.config, (u.width, u.height))
+        except ValueError as err:
+            raise ValueError(f"cannot test on {env_id}: {err}") from None
+    finally:
+        env.close()
+
+
+def test_main(argv: list[str]) -> dict:
+    args = build_parser().parse_args(argv)
+    if not 0.0 <= args.stochastic <= 1.0:
+        raise ValueError(f"--stochastic must be a probability in [0, 1], got {args.stochastic}")
+    for flag in ("episodes", "starts", "seeds", "batch_envs", "iterations", "samples", "threads"):
+        value = getattr(args, flag)
+        if value is not None and value < (0 if flag in ("iterations",) else 1):
+            raise ValueError(f"--{flag.replace('_', '-')} must be >= 1, got {value}")
+    if args.record < 0:
+        raise ValueError(f"--record must be >= 0, got {args.record}")
+
+    import torch
+
+    from adaptformer.envs import short_name
+    from adaptformer.evaluation.protocol import evaluate
+    from adaptformer.evaluation.report import markdown_table
+    from adaptformer.training.checkpoint import load_module, resolve_checkpoint
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    ckpt = resolve_checkpoint(args.ckpt)
+    module = load_module(ckpt)
+    env_ids = [short_name(e) for e in args.env] if args.env else default_envs(module.train_env)
+    for env_id in env_ids:
+        check_env_fits(module, env_id)
+
+    overrides = {"seed": args.seed}
+    for key, value in (("iterations", args.iterations), ("n_samples", args.samples), ("execute", args.execute)):
+        if value is not None:
+            overrides[key] = value
+    planner = module.make_planner(**overrides)
+    out = Path(args.out) if args.out else Path("runs") / "test" / ckpt.stem
+    t0 = time.perf_counter()
+    summaries = evaluate(
+        planner, env_ids, stochastic=args.stochastic, out_dir=out, n_maps=args.episodes, n_starts=args.starts,
+        n_seeds=args.seeds, batch_envs=args.batch_envs, record=args.record, progress=not args.no_progress,
+        meta={"checkpoint": str(ckpt), "train_env": module.train_env, "goal_source": planner.goal_source,
+              "command": "adaptformer test " + " ".join(argv)},
+    )
+    seconds = time.perf_counter() - t0
+    print(markdown_table(summaries), end="")
+    print(f"wrote {out / 'results.json'} and {out / 'results.md'} ({seconds:.0f} s)")
+    return summaries
+
