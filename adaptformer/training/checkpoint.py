@@ -43,7 +43,13 @@ def load_module(path: str | os.PathLike, map_location: str = "cpu") -> Adaptform
         check_schema_version(raw)
     except ValueError as err:
         raise CheckpointError(f"{p}: {err}") from None
-    module = AdaptformerModule(**raw["hyper_parameters"])
+    # LightningCLI adds private keys (e.g. "_instantiator") to the saved hyperparameters: not init arguments
+    hparams = {k: v for k, v in raw["hyper_parameters"].items() if not str(k).startswith("_")}
+    try:
+        module = AdaptformerModule(**hparams)
+    except (TypeError, ValueError) as err:
+        first = " ".join(str(err).split())[:200]
+        raise CheckpointError(f"{p} has hyperparameters this adaptformer cannot build ({first}): retrain it") from None
     missing, unexpected = module.load_state_dict(raw["state_dict"], strict=False)
     if missing or unexpected:
         raise CheckpointError(
