@@ -150,13 +150,11 @@ class EnergyTransformer(nn.Module):
         self.rel_sub_right = nn.Embedding(n_rel, d)
         self.action_embed = nn.Embedding(N_ACTIONS + 1, d)  # + PAD_ACTION
         self.rtg_embed = nn.Linear(1, d)
-        # learned [M] embeddings replace masked state, action and return-to-go tokens
-        self.mask_state = nn.Parameter(torch.randn(d) * 0.02)
-        self.mask_action = nn.Parameter(torch.randn(d) * 0.02)
-        self.mask_rtg = nn.Parameter(torch.randn(d) * 0.02)
+        # the learned [M] embedding replaces a masked step's (s_t, a_t, R_t) token
+        self.mask_step = nn.Parameter(torch.randn(d) * 0.02)
         self.time_embed = nn.Embedding(cfg.horizon, d)
-        # token types: 0 map, 1 mission, 2 goal, 3 sub-goal, 4 state, 5 action, 6 rtg
-        self.type_embed = nn.Embedding(7, d)
+        # token types: 0 map, 1 mission, 2 goal, 3 sub-goal, 4 step (fused s_t + a_t + R_t)
+        self.type_embed = nn.Embedding(5, d)
         layer = nn.TransformerEncoderLayer(
             d, cfg.n_heads, 4 * d, cfg.dropout, activation="gelu", batch_first=True, norm_first=True
         )
@@ -216,7 +214,12 @@ class EnergyTransformer(nn.Module):
         return torch.stack(toks, 1), torch.stack(pad, 1)  # (B, Nc, d), (B, Nc)
 
     def _step_tokens(self, batch, mask):
-        """Per-step tokens (B, T*n, d), n = 3 (s, a, R) or 1 (s only)."""
+        """One token per step (B, T, d): the sum of the s_t, a_t and R_t embeddings.
+
+        A masked step hides s_t, a_t and R_t together, so one fused token carries exactly the
+        information of three separate ones at a third of the sequence length (attention and MLP
+        cost scale with it). Without action/RTG tokens (the ablation) the token is s_t alone.
+        """
         cfg = self.config
         pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
         B, T = direction.shape
@@ -228,16 +231,13 @@ class EnergyTransformer(nn.Module):
             s = s + self.rel_forward(f) + self.rel_right(r)
             f, r = self._relative(subgoal, pos, direction)
             s = s + self.rel_sub_forward(f) + self.rel_sub_right(r)
-        m = mask[..., None]  # (B, T, 1)
+        if cfg.use_action_rtg_tokens:
+            a = self.action_embed(batch["actions"])  # (B, T, d)
+            rtg = self.rtg_embed(batch["rtg"].float()[..., None] / cfg.rtg_scale)  # (B, T, d)
+            s = s + a + rtg
+        tok = torch.where(mask[..., None], self.mask_step, s)  # (B, T, d)
         time = self.time_embed(torch.arange(T, device=pos.device))  # (T, d)
-        s = torch.where(m, self.mask_state, s) + time + self.type_embed.weight[4]
-        if not cfg.use_action_rtg_tokens:
-            return s  # (B, T, d)
-        a = torch.where(m, self.mask_action, self.action_embed(batch["actions"]))
-        a = a + time + self.type_embed.weight[5]
-        rtg = self.rtg_embed(batch["rtg"].float()[..., None] / cfg.rtg_scale)  # (B, T, d)
-        R = torch.where(m, self.mask_rtg, rtg) + time + self.type_embed.weight[6]
-        return torch.stack([s, a, R], 2).reshape(B, 3 * T, -1)  # (B, 3T, d) as s1 a1 R1 s2 ...
+        return tok + time + self.type_embed.weight[4]  # (B, T, d)
 
     # ---------------------------------------------------------------- forward
     def condition(self, batch: dict, repeats: int = 1):
@@ -261,15 +261,12 @@ class EnergyTransformer(nn.Module):
         if T > self.config.horizon:
             raise ValueError(f"window of {T} steps is longer than the model's horizon={self.config.horizon}; "
                              f"retrain with model.horizon={T} or use shorter windows")
-        n = 3 if self.config.use_action_rtg_tokens else 1
         cond, cond_pad = condition if condition is not None else self._condition_tokens(batch)  # (B, Nc, d)
-        steps = self._step_tokens(batch, mask)  # (B, nT, d)
-        step_pad = (~batch["valid"]).repeat_interleave(n, dim=1)  # (B, nT)
-        x = torch.cat([cond, steps], 1)  # (B, Nc + nT, d)
-        pad = torch.cat([cond_pad, step_pad], 1)  # (B, Nc + nT)
-        h = self.ln_f(self.encoder(x, src_key_padding_mask=pad))  # (B, Nc + nT, d)
-        h = h[:, cond.shape[1]:].reshape(B, T, n, -1)  # (B, T, n, d)
-        h_state, h_action = h[:, :, 0], h[:, :, 1 if n == 3 else 0]  # (B, T, d) each
+        steps = self._step_tokens(batch, mask)  # (B, T, d)
+        x = torch.cat([cond, steps], 1)  # (B, Nc + T, d)
+        pad = torch.cat([cond_pad, ~batch["valid"]], 1)  # (B, Nc + T)
+        h = self.ln_f(self.encoder(x, src_key_padding_mask=pad))  # (B, Nc + T, d)
+        h_state = h_action = h[:, cond.shape[1]:]  # (B, T, d): both heads read the step's token
         return ModelOutput(
             action_mean=self.action_mean_head(h_action),
             action_logvar=(

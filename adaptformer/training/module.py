@@ -53,6 +53,7 @@ class AdaptformerModule(pl.LightningModule):
         policy_head: str = "gaussian",
         use_action_rtg_tokens: bool = True,
         use_goal_conditioning: bool = True,
+        use_subgoal: bool = True,
         max_goals: int = 4,
         plugins: dict[str, Any] | None = None,
         goal_source: str = "augmentation",
@@ -77,6 +78,7 @@ class AdaptformerModule(pl.LightningModule):
             policy_head: "gaussian" (the paper: Gaussian over action logits) or "categorical".
             use_action_rtg_tokens: False is the paper's "without action token + RTG" ablation.
             use_goal_conditioning: False removes goal and sub-goal tokens (LEAP without GC, "w/o GC").
+            use_subgoal: False hides the demonstrations' sub-goal token (LEAP conditions on the goal only).
             max_goals: K, the most goals conditioned on / proposed (more than seen in training).
             plugins: plug-in name -> init args, or false to switch it off. See `adaptformer plugins`.
             goal_source: where plans get goals: "augmentation" (Adaptformer), "oracle" (LEAP), "none".
@@ -155,6 +157,8 @@ class AdaptformerModule(pl.LightningModule):
     # ------------------------------------------------------------------ losses
     def _masked_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
         """Losses of Algorithm 1 on the masked copies of a batch of windows."""
+        if not self.hparams.use_subgoal and "subgoal" in batch:
+            batch = {**batch, "subgoal": torch.full_like(batch["subgoal"], -1)}
         copies, mask, out = self.model.masked_forward(batch, copies=self.hparams.masked_copies)
         sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
         n = sel.sum().clamp(min=1)
@@ -233,9 +237,12 @@ class AdaptformerModule(pl.LightningModule):
             logs["train/d_loss"] = d_loss.detach()
             logs.update(self._prefixed(d_logs))
 
-        # 3. dual step on λ1
+        # 3. dual step on λ1 (with the entropy averaged over processes, so every rank keeps the same λ1)
         if entropy_plugin is not None:
-            entropy_plugin.dual_step(losses["entropy"].detach())
+            h = losses["entropy"].detach()
+            if self.trainer is not None and self.trainer.world_size > 1:
+                h = self.trainer.strategy.reduce(h, reduce_op="mean")
+            entropy_plugin.dual_step(h)
             logs["train/lambda1"] = entropy_plugin.lambda1.detach().clone()
 
         self.batches_seen += 1
@@ -277,6 +284,8 @@ class AdaptformerModule(pl.LightningModule):
         checkpoint["adaptformer_schema_version"] = CHECKPOINT_SCHEMA_VERSION
         checkpoint["adaptformer_tokenizer"] = self.tokenizer.to_dict()
         checkpoint["adaptformer_train_env"] = self.train_env
+        # RNG streams, so a run resumed from a mid-epoch checkpoint draws the same masks and samples
+        checkpoint["adaptformer_rng"] = _rng_state()
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         check_schema_version(checkpoint)
@@ -285,6 +294,14 @@ class AdaptformerModule(pl.LightningModule):
         self.train_env = checkpoint.get("adaptformer_train_env") or checkpoint.get(
             "datamodule_hyper_parameters", {}
         ).get("env")
+        self._rng_to_restore = checkpoint.get("adaptformer_rng")
+
+    def on_train_start(self) -> None:
+        # restored here, after Lightning's sanity check, right before the first resumed batch
+        state = getattr(self, "_rng_to_restore", None)
+        if state is not None:
+            _set_rng_state(state)
+            self._rng_to_restore = None
 
     # ------------------------------------------------------------------ planning
     def make_planner(self, **overrides):
@@ -300,6 +317,36 @@ class AdaptformerModule(pl.LightningModule):
             lambda1=self.plugin("entropy") or 0.0,
             tokenizer=self.tokenizer,
         )
+
+
+def _rng_state() -> dict[str, Any]:
+    import random
+
+    import numpy as np
+
+    np_state = np.random.get_state()
+    return {
+        "torch": torch.get_rng_state(),
+        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        "numpy": [np_state[0], torch.from_numpy(np_state[1].astype("int64")), *[int(v) if i < 2 else float(v) for i, v in enumerate(np_state[2:])]],
+        "python": repr(random.getstate()),
+    }
+
+
+def _set_rng_state(state: dict[str, Any]) -> None:
+    import ast
+    import random
+
+    import numpy as np
+
+    torch.set_rng_state(state["torch"])
+    if state.get("cuda") and torch.cuda.is_available() and len(state["cuda"]) == torch.cuda.device_count():
+        torch.cuda.set_rng_state_all(state["cuda"])
+    if state.get("numpy"):
+        kind, keys, pos, has_gauss, cached = state["numpy"]
+        np.random.set_state((kind, keys.numpy().astype(np.uint32), int(pos), int(has_gauss), float(cached)))
+    if state.get("python"):
+        random.setstate(ast.literal_eval(state["python"]))
 
 
 def check_schema_version(checkpoint: dict[str, Any]) -> None:
