@@ -1,0 +1,97 @@
+"""Shared tiny-config fixtures: one small demonstration dataset per test session, tiny models and configs."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ENV = "GoToLocalS8N7"
+EPISODES = 12
+PYTHON = sys.executable
+
+TINY_MODEL = {"d_model": 32, "n_layers": 1, "n_heads": 2, "masked_copies": 2, "max_goals": 2,
+              "planner": {"iterations": 1, "n_samples": 1}}
+TINY_PLUGINS = {"goal_augmentation": {}, "discriminator": {"lambda2": 0.1, "hidden": 32}, "entropy": {"beta": 1.0}}
+
+
+@pytest.fixture(scope="session")
+def data_root(tmp_path_factory) -> Path:
+    """A session-wide dataset root holding 12 bot demonstrations of GoToLocalS8N7; ADAPTFORMER_DATA points there."""
+    from adaptformer.data.demos import ensure_dataset
+
+    root = tmp_path_factory.mktemp("datasets")
+    old = os.environ.get("ADAPTFORMER_DATA")
+    os.environ["ADAPTFORMER_DATA"] = str(root)
+    ensure_dataset(ENV, EPISODES, "bot", 0, root, workers=1, progress=False)
+    yield root
+    if old is None:
+        os.environ.pop("ADAPTFORMER_DATA", None)
+    else:
+        os.environ["ADAPTFORMER_DATA"] = old
+
+
+def tiny_config(run_dir: Path, data_root: Path, *, plugins=None, model=None, data=None, trainer=None,
+                callbacks=None, logger=True) -> dict:
+    """A fit config for the real CLI: d_model 32, 1 layer, 2 heads, 4 batches of 8 windows, 1 epoch."""
+    cfg = {
+        "seed_everything": 0,
+        "trainer": {
+            "max_epochs": 1, "accelerator": "cpu", "devices": 1, "limit_train_batches": 4, "limit_val_batches": 1,
+            "num_sanity_val_steps": 0, "enable_progress_bar": False, "enable_model_summary": False,
+            "log_every_n_steps": 1, "default_root_dir": str(run_dir),
+            "logger": ({"class_path": "lightning.pytorch.loggers.CSVLogger",
+                        "init_args": {"save_dir": str(run_dir), "name": "tiny"}} if logger else False),
+            "callbacks": list(callbacks or []),
+        },
+        "model": {**TINY_MODEL, "plugins": dict(TINY_PLUGINS if plugins is None else plugins), **(model or {})},
+        "data": {"env": ENV, "episodes": EPISODES, "horizon": 4, "batch_size": 8, "data_root": str(data_root),
+                 **(data or {})},
+    }
+    cfg["trainer"].update(trainer or {})
+    return cfg
+
+
+def write_config(path: Path, cfg: dict) -> Path:
+    path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return path
+
+
+def checkpoint_callback(dirpath: Path, **kw) -> dict:
+    return {"class_path": "lightning.pytorch.callbacks.ModelCheckpoint",
+            "init_args": {"dirpath": str(dirpath), "save_last": True, **kw}}
+
+
+def make_module(plugins=None, **kw):
+    from adaptformer.training.module import AdaptformerModule
+
+    args = {"grid_size": 8, "horizon": 4, **TINY_MODEL, "plugins": dict(TINY_PLUGINS if plugins is None else plugins)}
+    args.update(kw)
+    return AdaptformerModule(**args)
+
+
+def make_datamodule(data_root: Path, **kw):
+    from adaptformer.data.datamodule import AdaptformerDataModule
+
+    args = {"env": ENV, "episodes": EPISODES, "horizon": 4, "batch_size": 8, "data_root": str(data_root)}
+    args.update(kw)
+    dm = AdaptformerDataModule(**args)
+    dm.setup("fit")
+    return dm
+
+
+def make_trainer(**kw):
+    import lightning.pytorch as pl
+
+    args = dict(max_epochs=1, accelerator="cpu", devices=1, limit_train_batches=3, limit_val_batches=1,
+                num_sanity_val_steps=0, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                enable_model_summary=False)
+    args.update(kw)
+    return pl.Trainer(**args)
+
+
+def fixed_batch(dm, n: int = 8) -> dict:
+    return dm.train_set.batch(list(range(n)))

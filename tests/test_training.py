@@ -1,0 +1,213 @@
+"""Training: plug-in toggles, the λ1 dual step through the module, the CLI fit, checkpoint round trips."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import subprocess
+
+import pytest
+import torch
+
+from conftest import (ENV, PYTHON, TINY_PLUGINS, checkpoint_callback, fixed_batch, make_datamodule, make_module,
+                      make_trainer, tiny_config, write_config)
+
+PLUGIN_NAMES = ("goal_augmentation", "discriminator", "entropy")
+
+
+class _Record:
+    """Collects the logged training metrics of every step."""
+
+    def __init__(self):
+        import lightning.pytorch as pl
+
+        rec = self
+
+        class CB(pl.Callback):
+            def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx):
+                rec.steps.append({k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("train/")})
+
+        self.steps: list[dict] = []
+        self.callback = CB()
+
+
+def _fit(data_root, plugins, trainer_kw=None, **module_kw):
+    dm = make_datamodule(data_root)
+    if plugins.get("goal_augmentation") is False and "goal_source" not in module_kw:
+        module_kw["goal_source"] = "oracle"
+    m = make_module(plugins=plugins, vocab_size=dm.vocab_size, **module_kw)
+    m.initial_state = {k: v.clone() for k, v in m.state_dict().items()}
+    rec = _Record()
+    trainer = make_trainer(callbacks=[rec.callback], **(trainer_kw or {}))
+    trainer.fit(m, datamodule=dm)
+    return m, trainer, rec.steps
+
+
+# all on, each one off and all off run always; the other three combinations are marked slow
+_FAST = {(True, True, True), (False, True, True), (True, False, True), (True, True, False), (False, False, False)}
+
+
+@pytest.mark.parametrize("toggles", [t if t in _FAST else pytest.param(t, marks=pytest.mark.slow)
+                                     for t in itertools.product([True, False], repeat=3)],
+                         ids=lambda t: "-".join(n[:4] if on else "no" + n[:4] for n, on in zip(PLUGIN_NAMES, t)))
+def test_plugin_toggles_train(data_root, toggles):
+    plugins = {n: (TINY_PLUGINS[n] if on else False) for n, on in zip(PLUGIN_NAMES, toggles)}
+    ga, disc, ent = toggles
+    m, trainer, steps = _fit(data_root, plugins)
+    assert len(steps) == 3 and all(math.isfinite(s["train/loss_step"]) for s in steps)
+    assert len(trainer.optimizers) == (2 if disc else 1)
+    assert trainer.global_step == 3 * (2 if disc else 1)  # every optimizer step counts
+    assert int(m.batches_seen) == 3
+    assert ("train/lambda1_step" in steps[0]) == ent
+    assert ("train/d_loss_step" in steps[0]) == disc
+    assert ("train/ga_loss_step" in steps[0]) == ga
+    assert set(m.plugins.keys()) == {n for n, on in zip(PLUGIN_NAMES, toggles) if on}
+    # the policy weights moved; so did the discriminator's when it is on (its own optimizer stepped)
+    after, before = m.state_dict(), m.initial_state
+    moved = {k.split(".")[0] + "." + k.split(".")[1] for k in before if before[k].is_floating_point()
+             and not torch.equal(before[k], after[k])}
+    assert "model." + next(k.split(".")[1] for k in before if k.startswith("model.")) in moved or any(
+        k.startswith("model.") for k in moved)
+    assert ("plugins.discriminator" in moved) == disc
+    assert ("plugins.goal_augmentation" in moved) == ga
+    assert all(torch.isfinite(v).all() for v in after.values() if v.is_floating_point())
+
+
+@pytest.mark.parametrize("beta,direction", [(50.0, "up"), (0.0, "down")])
+def test_lambda1_dual_step_through_module(data_root, beta, direction):
+    """H(π) of six actions is at most ln 6 < 50 (λ1 must rise) and always > 0 (λ1 must fall to 0)."""
+    plugins = {**TINY_PLUGINS, "entropy": {"beta": beta, "lr": 0.5, "init_lambda": 1.0}}
+    m, _, steps = _fit(data_root, plugins, trainer_kw={"limit_train_batches": 4, "max_epochs": 2})
+    lam = [s["train/lambda1_step"] for s in steps]
+    ent = [s["train/entropy_step"] for s in steps]
+    if direction == "up":
+        assert all(h < beta for h in ent)
+        assert all(b > a for a, b in zip([1.0] + lam, lam))  # strictly rising each step
+        assert lam[0] == pytest.approx(1.0 + 0.5 * (beta - ent[0]), rel=1e-5)
+    else:
+        assert all(h > 0 for h in ent)
+        assert lam[-1] == 0.0 and m.lambda1 == 0.0
+        assert all(b <= a for a, b in zip([1.0] + lam, lam))
+    assert m.lambda1 == pytest.approx(lam[-1])
+
+
+# ------------------------------------------------------------------ the real CLI
+
+
+def _cli(argv, capsys, monkeypatch=None):
+    import sys
+
+    from adaptformer.cli import main
+
+    old_argv = sys.argv
+    sys.argv = ["adaptformer"]  # as from the console script (LightningCLI warns about pytest's own argv)
+
+    code = 0
+    try:
+        main(argv)
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 1
+    finally:
+        sys.argv = old_argv
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def cli_run(data_root, tmp_path_factory):
+    """One tiny `adaptformer fit` through the real entry point (in a subprocess: a clean Lightning state)."""
+    run = tmp_path_factory.mktemp("cli_run")
+    cfg = tiny_config(run, data_root, callbacks=[checkpoint_callback(run / "ckpt")])
+    path = write_config(run / "tiny.yaml", cfg)
+    proc = subprocess.run([PYTHON, "-c", "from adaptformer.cli import main; main()", "fit", "--config", str(path)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return run, path
+
+
+def _plain(x) -> bool:
+    if isinstance(x, dict):
+        return all(isinstance(k, str) and _plain(v) for k, v in x.items())
+    if isinstance(x, (list, tuple)):
+        return all(_plain(v) for v in x)
+    return x is None or type(x) in (int, float, str, bool)
+
+
+def test_cli_fit_writes_a_safe_checkpoint(cli_run):
+    run, _ = cli_run
+    last = run / "ckpt" / "last.ckpt"
+    assert last.is_file()
+    raw = torch.load(last, map_location="cpu", weights_only=True)
+    assert raw["adaptformer_schema_version"] == 1
+    assert _plain(raw["hyper_parameters"]) and _plain(raw["datamodule_hyper_parameters"])
+    assert raw["hyper_parameters"]["grid_size"] == 8 and raw["hyper_parameters"]["d_model"] == 32
+    assert raw["adaptformer_train_env"] == ENV
+    assert (run / "tiny" / "version_0" / "metrics.csv").is_file()
+
+
+def test_print_config(cli_run, capsys):
+    _, path = cli_run
+    code, out, err = _cli(["fit", "--config", str(path), "--print_config"], capsys)
+    assert code == 0
+    cfg = __import__("yaml").safe_load(out)
+    assert cfg["model"]["d_model"] == 32 and cfg["data"]["env"] == ENV and cfg["model"]["plugins"]["entropy"]
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (["--model.not_a_key", "1"], "not_a_key"),
+    (["--model.plugins", "{nope: {}}"], "nope"),
+    (["--model.d_model", "wide"], "d_model"),
+    (["--data.batch_size", "[1, 2]"], "batch_size"),
+])
+def test_cli_bad_config_one_line_exit_2(cli_run, capsys, extra, needle):
+    _, path = cli_run
+    code, _, err = _cli(["fit", "--config", str(path), *extra], capsys)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1, err
+    assert lines[0].startswith("adaptformer: error:") and needle in lines[0]
+
+
+def test_unknown_key_in_config_file_one_line(cli_run, capsys, tmp_path):
+    _, path = cli_run
+    cfg = __import__("yaml").safe_load(path.read_text())
+    cfg["model"]["widht"] = 3
+    bad = write_config(tmp_path / "bad.yaml", cfg)
+    code, _, err = _cli(["fit", "--config", str(bad)], capsys)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "widht" in lines[0], err
+
+
+def test_checkpoint_round_trip_identical(cli_run, data_root):
+    from adaptformer.training.checkpoint import load_module
+
+    run, _ = cli_run
+    last = run / "ckpt" / "last.ckpt"
+    raw = torch.load(last, map_location="cpu", weights_only=True)
+    m = load_module(last)
+    for k, v in raw["state_dict"].items():  # every weight and buffer (λ1, discriminator) exactly
+        assert torch.equal(m.state_dict()[k], v), k
+    assert m.lambda1 == float(raw["state_dict"]["plugins.entropy.lambda1"])
+    assert any(k.startswith("plugins.discriminator.") for k in raw["state_dict"])
+    m2 = load_module(last)
+    batch = fixed_batch(make_datamodule(data_root))
+    with torch.no_grad():
+        mask = torch.zeros(batch["actions"].shape, dtype=torch.bool)
+        mask[:, 1] = True
+        o1, o2 = m.model(batch, mask), m2.model(batch, mask)
+        assert torch.equal(o1.action_mean, o2.action_mean) and torch.equal(o1.x_logits, o2.x_logits)
+        e1, e2 = m.model.energy(batch), m2.model.energy(batch)
+        assert torch.equal(e1, e2) and torch.isfinite(e1).all()
+    assert m.tokenizer.to_dict() == raw["adaptformer_tokenizer"] and m.train_env == ENV
+
+
+def test_checkpoint_of_another_grid_size_one_line(cli_run):
+    """Trained on GoToLocalS8N7 (8x8), tested on GoToObjMazeS4G2 (10x10): a clear line and exit 2."""
+    run, _ = cli_run
+    proc = subprocess.run([PYTHON, "-c", "from adaptformer.cli import main; main()", "test", "--ckpt",
+                           str(run / "ckpt" / "last.ckpt"), "--env", "GoToObjMazeS4G2", "--episodes", "1",
+                           "--starts", "1", "--no-progress", "--out", str(run / "test_out")],
+                          capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert "8x8" in lines[0] and "10x10" in lines[0] and "GoToObjMazeS4G2" in lines[0]
+    assert not (run / "test_out").exists()
