@@ -6,6 +6,7 @@ import argparse
 import logging
 import os
 import sys
+import warnings
 from typing import Sequence
 
 USAGE = """usage: adaptformer <command> [options]
@@ -100,6 +101,8 @@ COMMANDS = {"demos": _demos, "envs": _envs, "plugins": _plugins, "test": _test}
 def main(argv: Sequence[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     os.environ.setdefault("PYTHONWARNINGS", "ignore::DeprecationWarning")
+    # Lightning's own use of a deprecated torch API; nothing a user can act on
+    warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
     if not argv or argv[0] in ("-h", "--help"):
         print(USAGE)
         return

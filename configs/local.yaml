@@ -15,9 +15,9 @@ trainer:
     - class_path: adaptformer.training.planner_callback.PlannerCallback
       init_args:
         env_ids: [GoToLocalS8N7G2]
-        n_maps: 20             # held-out validation maps (seeds disjoint from train and test)
+        n_maps: 10             # held-out validation maps (seeds disjoint from train and test)
         every_n_epochs: 2      # rollouts are the slow part of validation
-        planner: {iterations: 4}
+        planner: {iterations: 2, n_samples: 1}
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
         monitor: val/success   # select by planning success: val NLL rises while success still improves
@@ -37,7 +37,7 @@ model:
     discriminator: {lambda2: 0.1}
     entropy: {beta: 1.0, lr: 0.01, init_lambda: 1.0}
   goal_source: augmentation
-  planner: {iterations: 10, n_samples: 4, execute: first}
+  planner: {iterations: 4, n_samples: 2, execute: first}   # K, S: CPU-sized; energy passes dominate planning time
 data:
   env: GoToLocalS8N7
   episodes: 500
