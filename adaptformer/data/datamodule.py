@@ -10,7 +10,7 @@ from pathlib import Path
 import lightning.pytorch as pl
 import numpy as np
 import torch
-from torch.utils.data import BatchSampler, DataLoader, Dataset, RandomSampler, SequentialSampler
+from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from .storage import check_metadata, dataset_path, load_dataset
 from .tokenizer import MissionTokenizer
@@ -28,6 +28,68 @@ class _Batched(Dataset):
 
     def __getitem__(self, index):
         return self.windows.batch(index)
+
+
+class ResumableBatchSampler(DistributedSampler):
+    """Batches of window indices: shuffled by a generator seeded with (seed, epoch), sharded over ranks,
+    and able to skip the batches an interrupted run already trained on.
+
+    Global batch j of an epoch is ``perm[j*B*W : (j+1)*B*W]`` (B = per-process batch size, W = world size);
+    rank r takes its elements ``r::W``. So W processes with batch B see the same global batches as one process
+    with batch B*W. A last global batch with fewer than W windows is dropped (every rank needs one).
+    It subclasses DistributedSampler only so that Lightning does not replace it under DDP.
+    """
+
+    def __init__(self, n: int, batch_size: int, shuffle: bool, seed: int = 0, num_replicas: int = 1, rank: int = 0):
+        self.n, self.batch_size, self.shuffle, self.seed = int(n), int(batch_size), bool(shuffle), int(seed)
+        self.num_replicas, self.rank = int(num_replicas), int(rank)
+        self.epoch = 0
+        self.skip: tuple[int, int] | None = None  # (epoch, batches already trained in that epoch)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def _global_batches(self) -> list[list[int]]:
+        if self.shuffle:
+            g = torch.Generator()
+            g.manual_seed(self.seed * 1_000_003 + self.epoch)
+            order = torch.randperm(self.n, generator=g).tolist()
+        else:
+            order = list(range(self.n))
+        step = self.batch_size * self.num_replicas
+        batches = [order[i:i + step] for i in range(0, self.n, step)]
+        return [b for b in batches if len(b) >= self.num_replicas]
+
+    def __iter__(self):
+        batches = self._global_batches()
+        if self.skip is not None and self.skip[0] == self.epoch:
+            batches = batches[self.skip[1]:]
+            self.skip = None
+        for b in batches:
+            yield b[self.rank::self.num_replicas]
+
+    def __len__(self) -> int:
+        return len(self._global_batches())
+
+
+class _ResumableLoader(DataLoader):
+    """A DataLoader whose position in the epoch is saved in checkpoints (Lightning's stateful-loader interface).
+
+    The position is the number of batches the trainer has trained on in the current epoch (read from its
+    progress counters, so batches prefetched but not trained on are not counted); a resumed run skips them.
+    """
+
+    def __init__(self, *args, progress=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._progress = progress
+
+    def state_dict(self) -> dict:
+        state = self._progress() if self._progress is not None else None
+        return {} if state is None else {"epoch": state[0], "batches_done": state[1]}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        if "epoch" in state_dict:
+            self.sampler.skip = (int(state_dict["epoch"]), int(state_dict["batches_done"]))
 
 
 class AdaptformerDataModule(pl.LightningDataModule):
@@ -173,11 +235,14 @@ class AdaptformerDataModule(pl.LightningDataModule):
         self.val_set = WindowDataset([episodes[i] for i in va], **kw)
 
     def _loader(self, ds: WindowDataset, shuffle: bool) -> DataLoader:
-        sampler = RandomSampler(ds) if shuffle else SequentialSampler(ds)
-        return DataLoader(
+        trainer = getattr(self, "trainer", None)
+        world, rank = (trainer.world_size, trainer.global_rank) if trainer is not None else (1, 0)
+        sampler = ResumableBatchSampler(len(ds), self.batch_size, shuffle, seed=self.seed, num_replicas=world, rank=rank)
+        return _ResumableLoader(
             _Batched(ds),
             batch_size=None,
-            sampler=BatchSampler(sampler, self.batch_size, drop_last=False),
+            sampler=sampler,
+            progress=self._train_progress if shuffle else None,
             num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,
         )
@@ -193,6 +258,14 @@ class AdaptformerDataModule(pl.LightningDataModule):
         if len(self.val_set) == 0:
             return []
         return self._loader(self.val_set, shuffle=False)
+
+    def _train_progress(self) -> tuple[int, int] | None:
+        """(epoch, batches trained in it) while fitting: where a resumed run continues."""
+        trainer = getattr(self, "trainer", None)
+        if trainer is None or getattr(trainer.state, "fn", None) != "fit":
+            return None
+        return (int(trainer.fit_loop.epoch_progress.current.processed),
+                int(trainer.fit_loop.epoch_loop.batch_progress.current.processed))
 
     def state_dict(self) -> dict:
         return {"tokenizer": self._tokenizer.to_dict()}
