@@ -1,0 +1,343 @@
+"""Reliability: crash and resume, determinism, hostile inputs (one clear line, nothing saved lost)."""
+
+from __future__ import annotations
+
+import csv
+import errno
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+import torch
+
+from conftest import (ENV, EPISODES, PYTHON, checkpoint_callback, fixed_batch, make_datamodule, make_module,
+                      make_trainer, tiny_config, write_config)
+
+CLI = [PYTHON, "-c", "from adaptformer.cli import main; main()"]
+
+KILLER = textwrap.dedent('''
+    import os, signal
+    import lightning.pytorch as pl
+
+    class KillAt(pl.Callback):
+        """SIGKILL this process at the start of global batch `at` (mid-epoch: the work since the last checkpoint is lost)."""
+        def __init__(self, at: int, batches_per_epoch: int):
+            self.at, self.per = at, batches_per_epoch
+        def on_train_batch_start(self, trainer, module, batch, batch_idx):
+            if trainer.current_epoch * self.per + batch_idx == self.at:
+                os.kill(os.getpid(), signal.SIGKILL)
+''')
+
+
+def _run_cli(args, env_extra=None, timeout=300):
+    env = {**os.environ, **(env_extra or {})}
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def _resume_config(run: Path, data_root: Path, kill_at: int | None):
+    callbacks = [checkpoint_callback(run / "ckpt", every_n_train_steps=4)]  # every 2 batches (2 optimizer steps each)
+    if kill_at is not None:
+        callbacks.append({"class_path": "killer.KillAt", "init_args": {"at": kill_at, "batches_per_epoch": 5}})
+    cfg = tiny_config(run, data_root, callbacks=callbacks, logger=False,
+                      trainer={"max_epochs": 2, "limit_train_batches": 5, "limit_val_batches": 1})
+    return write_config(run / "cfg.yaml", cfg)
+
+
+def _final_state(run: Path) -> dict:
+    return torch.load(run / "ckpt" / "last.ckpt", map_location="cpu", weights_only=True)
+
+
+@pytest.mark.slow
+def test_sigkill_mid_epoch_then_resume_gives_identical_weights(data_root, tmp_path):
+    """Killed at the start of batch 8 (epoch 1, batch 3; last checkpoint after batch 7) and resumed with
+    `--ckpt_path last`: the final weights, optimizer states, λ1 and discriminator equal an uninterrupted run's."""
+    (tmp_path / "killer.py").write_text(KILLER)
+    pp = {"PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    ref, crash = tmp_path / "ref", tmp_path / "crash"
+    ref.mkdir(), crash.mkdir()
+    proc = _run_cli(["fit", "--config", str(_resume_config(ref, data_root, None))], pp)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+    cfg = _resume_config(crash, data_root, kill_at=8)
+    proc = _run_cli(["fit", "--config", str(cfg)], pp)
+    assert proc.returncode == -9, proc.stderr[-2000:]  # SIGKILL
+    killed = _final_state(crash)
+    assert killed["epoch"] == 1 and killed["global_step"] == 16  # 8 batches x 2 optimizers
+
+    resume_cfg = _resume_config(crash, data_root, kill_at=None)
+    proc = _run_cli(["fit", "--config", str(resume_cfg), "--ckpt_path", "last"], pp)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "not resumable" not in proc.stderr
+
+    a, b = _final_state(ref), _final_state(crash)
+    assert a["global_step"] == b["global_step"] == 20
+    assert a["state_dict"].keys() == b["state_dict"].keys()
+    for k in a["state_dict"]:
+        assert torch.equal(a["state_dict"][k], b["state_dict"][k]), k  # exact (atol 0)
+    assert torch.equal(a["state_dict"]["plugins.entropy.lambda1"], b["state_dict"]["plugins.entropy.lambda1"])
+    for oa, ob in zip(a["optimizer_states"], b["optimizer_states"]):
+        for (ka, sa), (kb, sb) in zip(oa["state"].items(), ob["state"].items()):
+            assert all(torch.equal(sa[n], sb[n]) for n in sa)
+
+
+def test_sampler_skips_trained_batches_and_shards():
+    from adaptformer.data.datamodule import ResumableBatchSampler
+
+    s = ResumableBatchSampler(20, 4, shuffle=True, seed=3)
+    s.set_epoch(1)
+    full = list(s)
+    s.skip = (1, 2)
+    assert list(s) == full[2:] and s.skip is None and list(s) == full  # the skip applies once
+    s.set_epoch(2)
+    assert list(s) != full  # a new order each epoch
+    # two ranks with batch 2 see the global batches of one process with batch 4
+    s.set_epoch(1)
+    r0, r1 = (ResumableBatchSampler(20, 2, True, seed=3, num_replicas=2, rank=r) for r in (0, 1))
+    for r in (r0, r1):
+        r.set_epoch(1)
+    for g, a, b in zip(full, r0, r1):
+        assert sorted(a + b) == sorted(g)
+
+
+# ------------------------------------------------------------------ determinism
+
+
+def _metrics(run: Path) -> list[dict]:
+    rows = list(csv.DictReader(open(next(run.rglob("metrics.csv")))))
+    assert rows
+    return rows
+
+
+@pytest.mark.slow
+def test_same_seed_same_losses_and_test_results(data_root, tmp_path):
+    """Two tiny fits with seed 0 log identical metrics; `adaptformer test` on the checkpoint is reproducible."""
+    runs = []
+    for name in ("a", "b"):
+        run = tmp_path / name
+        run.mkdir()
+        cfg = tiny_config(run, data_root, callbacks=[checkpoint_callback(run / "ckpt")])
+        proc = _run_cli(["fit", "--config", str(write_config(run / "cfg.yaml", cfg))])
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        runs.append(run)
+    ma, mb = (_metrics(r) for r in runs)
+    assert ma == mb and any(r.get("train/nll_step") for r in ma)
+    wa, wb = (_final_state(r)["state_dict"] for r in runs)
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"test{i}"
+        proc = _run_cli(["test", "--ckpt", str(runs[0] / "ckpt" / "last.ckpt"), "--env", "GoToLocalS8N7G2",
+                         "--episodes", "2", "--starts", "1", "--iterations", "1", "--samples", "1",
+                         "--no-progress", "--out", str(out)], timeout=200)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        data = json.loads((out / "results.json").read_text())
+        data["meta"].pop("command", None)
+        outs.append((data["summaries"], data["episodes"]))
+    assert outs[0] == outs[1]
+
+
+# ------------------------------------------------------------------ hostile inputs
+
+
+def _one_line(text: str) -> str:
+    """The single error line: no traceback, one `adaptformer: error:` line, and it is the last line
+    (Lightning's own start-up lines, e.g. "GPU available: ...", may come before it once the Trainer exists)."""
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if "error" in ln.lower()]
+    assert "Traceback" not in text and len(errors) == 1 and lines[-1] == errors[0], text
+    return errors[0]
+
+
+def _copy_dataset(data_root: Path, dst_root: Path) -> Path:
+    from adaptformer.data.storage import dataset_path
+
+    src = dataset_path(ENV, "bot", EPISODES, 0, data_root)
+    dst = dataset_path(ENV, "bot", EPISODES, 0, dst_root)
+    shutil.copytree(src, dst)
+    return dst
+
+
+def _fit_cli(tmp_path, data_root_used, **kw):
+    cfg = tiny_config(tmp_path / "run", data_root_used, logger=False, **kw)
+    return _run_cli(["fit", "--config", str(write_config(tmp_path / "cfg.yaml", cfg))], timeout=200)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "sidecar"])
+def test_corrupt_dataset_one_line(data_root, tmp_path, damage):
+    from adaptformer.data.storage import DatasetError, load_dataset
+
+    root = tmp_path / "data"
+    ds = _copy_dataset(data_root, root)
+    h5 = ds / "data" / "main_data.hdf5"
+    if damage == "truncate":
+        h5.write_bytes(h5.read_bytes()[: h5.stat().st_size // 2])
+    elif damage == "garbage":
+        h5.write_bytes(b"\x00not hdf5" * 100)
+    else:
+        (ds / "adaptformer.json").write_text('{"schema_version": 1, "env_id": ')
+    before = sorted(p.name for p in ds.rglob("*"))
+    with pytest.raises(DatasetError) as err:
+        load_dataset(ds, ENV)
+    assert "\n" not in str(err.value) and ("regenerate" in str(err.value) or "delete" in str(err.value))
+    if damage != "truncate":  # the CLI path is the same for every damage; run it once
+        return
+    proc = _fit_cli(tmp_path, root)
+    line = _one_line(proc.stderr.replace("Seed set to 0", ""))
+    assert proc.returncode == 2 and line.startswith("adaptformer: error:") and str(ds.name) in line
+    assert sorted(p.name for p in ds.rglob("*")) == before  # the damaged dataset is left for the user to inspect
+
+
+def test_dataset_of_another_env_one_line(data_root, tmp_path):
+    root = tmp_path / "data"
+    ds = _copy_dataset(data_root, root)
+    side = json.loads((ds / "adaptformer.json").read_text())
+    side["env_id"] = "GoToObjMazeS4"
+    (ds / "adaptformer.json").write_text(json.dumps(side))
+    proc = _fit_cli(tmp_path, root)
+    line = _one_line(proc.stderr.replace("Seed set to 0", ""))
+    assert proc.returncode == 2 and "GoToObjMazeS4" in line and ENV in line
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(data_root, tmp_path_factory) -> Path:
+    import lightning.pytorch as pl
+
+    dm = make_datamodule(data_root)
+    m = make_module(vocab_size=dm.vocab_size)
+    run = tmp_path_factory.mktemp("ckpt")
+    trainer = make_trainer(limit_train_batches=2, default_root_dir=str(run))
+    trainer.fit(m, datamodule=dm)
+    path = run / "tiny.ckpt"
+    trainer.save_checkpoint(path)
+    assert isinstance(trainer, pl.Trainer)
+    return path
+
+
+@pytest.mark.parametrize("version,word", [(0, "schema version 0"), (2, "schema version 2"), (None, "no schema version")])
+def test_checkpoint_of_another_schema_version(tiny_ckpt, tmp_path, version, word):
+    from adaptformer.training.checkpoint import CheckpointError, load_module
+
+    raw = torch.load(tiny_ckpt, map_location="cpu", weights_only=True)
+    if version is None:
+        raw.pop("adaptformer_schema_version")
+    else:
+        raw["adaptformer_schema_version"] = version
+    bad = tmp_path / "other.ckpt"
+    torch.save(raw, bad)
+    with pytest.raises(CheckpointError) as err:
+        load_module(bad)
+    msg = str(err.value)
+    assert "\n" not in msg and word in msg and "reads schema version 1" in msg
+    if version != 2:
+        return
+    proc = _run_cli(["test", "--ckpt", str(bad), "--env", "GoToLocalS8N7G2", "--out", str(tmp_path / "o")], timeout=120)
+    assert proc.returncode == 2 and word in _one_line(proc.stderr)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "not_a_dict"])
+def test_corrupt_checkpoint_one_line(tiny_ckpt, tmp_path, damage):
+    from adaptformer.training.checkpoint import CheckpointError, load_module
+
+    bad = tmp_path / "bad.ckpt"
+    data = tiny_ckpt.read_bytes()
+    if damage == "truncate":
+        bad.write_bytes(data[: len(data) // 2])
+    elif damage == "garbage":
+        bad.write_bytes(os.urandom(2048))
+    else:
+        torch.save([1, 2, 3], bad)
+    with pytest.raises(CheckpointError) as err:
+        load_module(bad)
+    assert "\n" not in str(err.value) and str(bad) in str(err.value)
+
+
+def test_nan_batch_stops_with_clear_error_and_keeps_last_good_checkpoint(data_root, tmp_path):
+    """A NaN in the data: NonFiniteLossError names the batch; no weight becomes NaN; the last good checkpoint stays."""
+    import lightning.pytorch as pl
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    from adaptformer.training.module import NonFiniteLossError
+
+    dm = make_datamodule(data_root)
+    m = make_module(vocab_size=dm.vocab_size)
+
+    class PoisonThirdBatch(pl.Callback):
+        def on_train_batch_start(self, trainer, module, batch, batch_idx):
+            if batch_idx == 2:
+                batch["rtg"][0, 0] = float("nan")
+
+    ckpt = ModelCheckpoint(dirpath=tmp_path / "ckpt", every_n_train_steps=2, save_last=True)
+    trainer = make_trainer(limit_train_batches=4, callbacks=[PoisonThirdBatch(), ckpt], enable_checkpointing=True)
+    with pytest.raises(NonFiniteLossError) as err:
+        trainer.fit(m, datamodule=dm)
+    msg = str(err.value)
+    assert "\n" not in msg and "batch 2" in msg and "nan" in msg.lower()
+    assert all(torch.isfinite(v).all() for v in m.state_dict().values() if v.is_floating_point())
+    assert int(m.batches_seen) == 2
+    good = torch.load(tmp_path / "ckpt" / "last.ckpt", map_location="cpu", weights_only=True)
+    assert good["global_step"] == 4 and all(torch.isfinite(v).all() for v in good["state_dict"].values()
+                                            if v.is_floating_point())
+    assert not list((tmp_path / "ckpt").glob("*.tmp*"))
+
+
+def test_full_disk_while_writing_results_keeps_previous(tmp_path, monkeypatch):
+    from adaptformer.evaluation import report
+
+    target = tmp_path / "results.json"
+    report.atomic_write_text(target, '{"old": true}\n')
+
+    def no_space(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(report.os, "fsync", no_space)
+    with pytest.raises(OSError) as err:
+        report.atomic_write_text(target, '{"new": true}\n' * 1000)
+    assert err.value.errno == errno.ENOSPC
+    assert target.read_text() == '{"old": true}\n'
+    assert [p.name for p in tmp_path.iterdir()] == ["results.json"]  # no temp file left
+
+
+def test_full_disk_while_writing_a_dataset_keeps_previous(data_root, tmp_path, monkeypatch):
+    from adaptformer.data import storage
+    from adaptformer.data.storage import dataset_path, load_dataset, write_dataset
+    from adaptformer.envs import make_env  # noqa: F401
+
+    root = tmp_path / "data"
+    ds = _copy_dataset(data_root, root)
+    episodes, meta = load_dataset(ds, ENV)
+    before = {p.relative_to(ds): p.read_bytes() for p in ds.rglob("*") if p.is_file()}
+
+    def no_space(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(storage.os, "fsync", no_space)
+    with pytest.raises(OSError) as err:
+        write_dataset(episodes, ds, env_id=ENV, expert="bot", overwrite=True)
+    assert getattr(err.value, "errno", None) == errno.ENOSPC or "space" in str(err.value).lower()
+    after = {p.relative_to(ds): p.read_bytes() for p in ds.rglob("*") if p.is_file()}
+    assert after == before
+    assert [p.name for p in ds.parent.iterdir()] == [ds.name]  # no temp folder left
+    assert ds == dataset_path(ENV, "bot", EPISODES, 0, root)
+
+
+@pytest.mark.parametrize("key,value,needle", [
+    ("model.d_model", "wide", "d_model"),
+    ("data.episodes", [3], "episodes"),
+    ("trainer.max_epochs", "many", "max_epochs"),
+    # the plug-in registry's message names the bad value but not the key (plugins/registry.py builds plug-ins)
+    ("model.plugins", {"entropy": {"beta": "high"}}, "high"),
+])
+def test_config_with_wrong_types_one_line(data_root, tmp_path, key, value, needle):
+    cfg = tiny_config(tmp_path / "run", data_root, logger=False)
+    section, name = key.split(".")
+    cfg[section][name] = value
+    proc = _run_cli(["fit", "--config", str(write_config(tmp_path / "cfg.yaml", cfg))], timeout=120)
+    line = _one_line(proc.stderr.replace("Seed set to 0", ""))
+    assert proc.returncode == 2 and line.startswith("adaptformer: error:") and needle in line, line
+    assert not (tmp_path / "run").exists() or not list((tmp_path / "run").rglob("*.ckpt"))
