@@ -15,6 +15,7 @@ commands:
   fit       train a planner:            adaptformer fit --config configs/maze.yaml
   validate  validation loss/rollouts:   adaptformer validate --config configs/maze.yaml --ckpt_path PATH
   test      plan in the env suite:      adaptformer test --ckpt PATH [--env ID] [--stochastic 0.2]
+  benchmark reproduce the paper:      adaptformer benchmark --table 1|2|demos|landscape [--rows ROW ...]
   demos     generate demonstrations:    adaptformer demos --env GoToObjMazeS4 --episodes 500 --expert bot
   envs      list the environment suite
   plugins   list the registered plug-ins [PATTERN]
@@ -87,6 +88,12 @@ def _test(argv: list[str]) -> None:
     test_main(argv)
 
 
+def _benchmark(argv: list[str]) -> None:
+    from adaptformer.evaluation.benchmark import benchmark_main
+
+    benchmark_main(argv)
+
+
 def _demos(argv: list[str]) -> None:
     from adaptformer.data.demos import demos_main
 
@@ -95,7 +102,7 @@ def _demos(argv: list[str]) -> None:
         raise SystemExit(code)
 
 
-COMMANDS = {"demos": _demos, "envs": _envs, "plugins": _plugins, "test": _test}
+COMMANDS = {"benchmark": _benchmark, "demos": _demos, "envs": _envs, "plugins": _plugins, "test": _test}
 
 
 def main(argv: Sequence[str] | None = None) -> None:

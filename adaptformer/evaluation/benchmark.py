@@ -1,0 +1,709 @@
+"""`adaptformer benchmark`: reproduce the paper's Table 1, Table 2, Figure 3 and Figure 4.
+
+For each selected (row, method) the planner is trained with the real CLI (`adaptformer fit` in a
+subprocess, row config + method/ablation overlay + a generated overlay that fixes the run folder)
+and its checkpoint evaluated on the row's test env with the protocol API (`evaluate`). One training
+per (training config, method, demonstrations, settings) is shared by every row of that config
+(maze.yaml serves GoToObjMazeS4G2, G2Close and G1, deterministic and stochastic).
+
+Work folder (``--work``, default runs/benchmark)::
+
+    train/<config>__<method>[__demos<N>][__<settings hash>]/   checkpoints/, logs/, fit.log, overlay.yaml,
+                                                              train.json (written when fit finished)
+    rows/<table>/<env>__<method>__<det|stoch0.2>[__demos<N>].json   one finished (row, method, setting)
+
+A row file is written atomically as soon as its evaluation ends; a rerun skips the rows whose file
+exists with the same settings, and skips training when train.json exists (an interrupted fit
+resumes from its last.ckpt). ``--force`` redoes both. Tables go to ``--out`` (default results/).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shlex
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from adaptformer.evaluation import paper
+from adaptformer.evaluation.report import atomic_write_text
+
+CONFIG_DIR = Path("configs")
+STOCHASTIC_P = 0.2
+
+# Table 1 row -> training config (configs/<name>.yaml); rows sharing a config share one training.
+ROW_CONFIG = {
+    "GoToLocalS8N7G2": "local",
+    "GoToObjMazeS4G2": "maze",
+    "GoToObjMazeS4G2Close": "maze",
+    "GoToObjMazeS4G1": "maze",
+    "GoToSeqS5R2": "seq",
+    "KeyCorridorS3R3": "keycorridor",
+    "MultiRoomN2S4": "multiroom",
+}
+TABLE1_ROWS = tuple(ROW_CONFIG)
+STOCHASTIC_ROWS = ("GoToLocalS8N7G2", "GoToObjMazeS4G2")  # also evaluated with --stochastic 0.2
+METHODS = ("adaptformer", "leap", "leap_no_gc")  # configs/methods/<name>.yaml
+ABLATIONS = ("no_gc", "no_action_rtg", "no_entropy", "no_discriminator")  # configs/ablations/<name>.yaml
+TABLE2_ROWS = ("GoToObjMazeS4G2", "GoToSeqS5R2")
+DEMOS_ROW = "GoToObjMazeS4G2"
+DEMOS_METHODS = ("adaptformer", "leap")
+DEFAULT_DEMOS = (50, 100, 250, 500, 1000)
+TABLES = ("1", "2", "demos", "landscape")
+
+DESCRIPTION = """Train (adaptformer fit, in a subprocess) and evaluate (the paper's protocol) every selected
+(row, method), caching each finished row under --work, then write the table with the paper's numbers
+beside ours to --out. --table 1: Table 1; 2: the ablations of Table 2 (plus the full model as reference);
+demos: Figure 3, success vs number of demonstrations on GoToObjMazeS4G2; landscape: Figure 4, the energy
+landscape of one map. The full protocol takes hours on a CPU: --episodes/--starts/--epochs size it down
+(what was used is recorded in every row)."""
+
+
+class BenchmarkError(ValueError):
+    """A user error (unknown row or method, failed training) reported in one line."""
+
+
+# ------------------------------------------------------------------ jobs
+@dataclass(frozen=True)
+class TrainSpec:
+    config: str  # configs/<config>.yaml
+    method: str  # method or ablation name
+    demos: int | None = None  # data.episodes override (Figure 3)
+
+    @property
+    def overlay(self) -> Path:
+        sub = "ablations" if self.method in ABLATIONS else "methods"
+        return CONFIG_DIR / sub / f"{self.method}.yaml"
+
+    @property
+    def row_config(self) -> Path:
+        return CONFIG_DIR / f"{self.config}.yaml"
+
+
+@dataclass(frozen=True)
+class Job:
+    table: str
+    env: str
+    method: str
+    stochastic: bool
+    train: TrainSpec
+
+    @property
+    def key(self) -> str:
+        demos = f"__demos{self.train.demos}" if self.train.demos else ""
+        return f"{self.env}__{self.method}__{f'stoch{STOCHASTIC_P:g}' if self.stochastic else 'det'}{demos}"
+
+
+def valid_methods(table: str) -> tuple[str, ...]:
+    if table == "2":
+        return ("adaptformer",) + ABLATIONS
+    if table == "demos":
+        return DEMOS_METHODS
+    if table == "landscape":
+        return ("adaptformer",)
+    return METHODS
+
+
+def valid_rows(table: str) -> tuple[str, ...]:
+    if table == "2":
+        return TABLE2_ROWS
+    if table == "demos":
+        return (DEMOS_ROW,)
+    return TABLE1_ROWS
+
+
+def _check_names(kind: str, given, valid) -> list[str]:
+    if given is None:
+        return list(valid)
+    bad = [g for g in given if g not in valid]
+    if bad:
+        raise BenchmarkError(f"unknown {kind} {', '.join(map(repr, bad))}; valid {kind}s: {', '.join(valid)}")
+    return list(dict.fromkeys(given))
+
+
+def plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS) -> list[Job]:
+    """The (row, method, stochastic) entries of a table, in table order."""
+    rows = _check_names("row", rows, valid_rows(table))
+    methods = _check_names("method", methods, valid_methods(table))
+    jobs = []
+    if table == "1":
+        for stochastic in (False, True):
+            for env in rows:
+                if stochastic and env not in STOCHASTIC_ROWS:
+                    continue
+                for m in methods:
+                    jobs.append(Job("1", env, m, stochastic, TrainSpec(ROW_CONFIG[env], m)))
+    elif table == "2":
+        for env in rows:
+            for m in methods:
+                jobs.append(Job("2", env, m, False, TrainSpec(ROW_CONFIG[env], m)))
+    elif table == "demos":
+        for n in demos:
+            if n < 1:
+                raise BenchmarkError(f"--demos must be >= 1, got {n}")
+            for m in methods:
+                jobs.append(Job("demos", DEMOS_ROW, m, False, TrainSpec(ROW_CONFIG[DEMOS_ROW], m, int(n))))
+    else:
+        raise BenchmarkError(f"unknown table {table!r}; valid tables: {', '.join(TABLES)}")
+    return jobs
+
+
+# ------------------------------------------------------------------ settings
+@dataclass
+class Settings:
+    episodes: int | None = None  # maps (trajectory) / initialisations per seed (instruction)
+    starts: int | None = None
+    seeds: int | None = None
+    epochs: int | None = None
+    overrides: tuple[str, ...] = ()  # "model.d_model=32" -> --model.d_model 32
+    batch_envs: int = 50
+    extra: dict = field(default_factory=dict)
+
+    def train_tag(self) -> str:
+        """Short hash of what changes the trained weights beyond the configs ('' for the defaults)."""
+        if self.epochs is None and not self.overrides:
+            return ""
+        blob = json.dumps({"epochs": self.epochs, "overrides": list(self.overrides)}, sort_keys=True)
+        return hashlib.sha1(blob.encode()).hexdigest()[:8]
+
+    def eval_settings(self) -> dict:
+        return {"episodes": self.episodes, "starts": self.starts, "seeds": self.seeds, "epochs": self.epochs,
+                "overrides": list(self.overrides)}
+
+
+def parse_overrides(items) -> list[str]:
+    out = []
+    for item in items or []:
+        if "=" not in item or item.startswith("="):
+            raise BenchmarkError(f"--override takes KEY=VALUE (e.g. model.d_model=32), got {item!r}")
+        out.append(item)
+    return out
+
+
+def _override_args(overrides) -> list[str]:
+    args = []
+    for item in overrides:
+        k, v = item.split("=", 1)
+        args += [f"--{k.lstrip('-')}", v]
+    return args
+
+
+# ------------------------------------------------------------------ training
+def run_dir(work: Path, spec: TrainSpec, settings: Settings) -> Path:
+    name = f"{spec.config}__{spec.method}"
+    if spec.demos:
+        name += f"__demos{spec.demos}"
+    tag = settings.train_tag()
+    return Path(work) / "train" / (name + (f"__{tag}" if tag else ""))
+
+
+def make_overlay(spec: TrainSpec, rdir: Path, epochs: int | None) -> dict:
+    """Trainer settings that put every output of the fit under rdir (callbacks copied from the row
+    config; validation and checkpoint every_n_epochs capped at the epoch budget so a short run still
+    validates and saves)."""
+    import yaml
+
+    cfg = yaml.safe_load(spec.row_config.read_text()) or {}
+    trainer = cfg.get("trainer", {}) or {}
+    max_epochs = epochs if epochs is not None else trainer.get("max_epochs")
+    callbacks = []
+    for cb in trainer.get("callbacks", []) or []:
+        cb = json.loads(json.dumps(cb))
+        args = cb.setdefault("init_args", {})
+        if max_epochs and args.get("every_n_epochs", 1) > max_epochs:
+            args["every_n_epochs"] = int(max_epochs)
+        if cb.get("class_path", "").endswith("ModelCheckpoint"):
+            args["dirpath"] = str(rdir / "checkpoints")
+        callbacks.append(cb)
+    return {"trainer": {
+        "default_root_dir": str(rdir),
+        "logger": {"class_path": "lightning.pytorch.loggers.CSVLogger",
+                   "init_args": {"save_dir": str(rdir), "name": "logs", "version": 0}},
+        "callbacks": callbacks,
+    }}
+
+
+def select_checkpoint(rdir: Path) -> tuple[Path, str]:
+    """The best-by-val/success checkpoint when one was saved, else last.ckpt."""
+    ck = Path(rdir) / "checkpoints"
+    best = sorted(ck.glob("best-*.ckpt"), key=lambda p: p.stat().st_mtime)
+    if best:
+        return best[-1], "best val/success"
+    if (ck / "last.ckpt").exists():
+        return ck / "last.ckpt", "last"
+    others = sorted(ck.glob("*.ckpt"), key=lambda p: p.stat().st_mtime)
+    if others:
+        return others[-1], "last"
+    raise BenchmarkError(f"training wrote no checkpoint under {ck}: see {Path(rdir) / 'fit.log'}")
+
+
+def _tee(stream, log, echo) -> None:
+    for chunk in iter(lambda: stream.read1(4096) if hasattr(stream, "read1") else stream.read(4096), b""):
+        log.write(chunk)
+        log.flush()
+        if echo is not None:
+            echo.write(chunk)
+            echo.flush()
+
+
+def train(spec: TrainSpec, rdir: Path, settings: Settings, progress: bool = True) -> dict:
+    """Run `adaptformer fit` for spec in a subprocess (log in rdir/fit.log); returns train.json's dict.
+
+    Resumes from rdir/checkpoints/last.ckpt when an earlier fit was interrupted."""
+    import yaml
+
+    rdir.mkdir(parents=True, exist_ok=True)
+    overlay = rdir / "overlay.yaml"
+    atomic_write_text(overlay, yaml.safe_dump(make_overlay(spec, rdir, settings.epochs), sort_keys=False))
+    args = ["fit", "--config", str(spec.row_config), "--config", str(spec.overlay), "--config", str(overlay)]
+    if settings.epochs is not None:
+        args += ["--trainer.max_epochs", str(settings.epochs)]
+    if spec.demos:
+        args += ["--data.episodes", str(spec.demos)]
+    args += _override_args(settings.overrides)
+    last = rdir / "checkpoints" / "last.ckpt"
+    resumed = last.exists()
+    if resumed:
+        args += ["--ckpt_path", str(last)]
+    cmd = [sys.executable, "-m", "adaptformer.cli", *args]
+    t0 = time.perf_counter()
+    with open(rdir / "fit.log", "ab") as log:
+        log.write(f"$ adaptformer {shlex.join(args)}\n".encode())
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        echo = getattr(sys.stderr, "buffer", None) if progress else None
+        t = threading.Thread(target=_tee, args=(proc.stdout, log, echo), daemon=True)
+        t.start()
+        try:
+            code = proc.wait()
+        except KeyboardInterrupt:
+            proc.terminate()
+            proc.wait()
+            raise
+        t.join()
+    seconds = time.perf_counter() - t0
+    if code:
+        raise BenchmarkError(f"training {spec.config}/{spec.method} failed (exit {code}): see {rdir / 'fit.log'}")
+    ckpt, kind = select_checkpoint(rdir)
+    info = {"checkpoint": str(ckpt), "checkpoint_kind": kind, "seconds": seconds, "resumed": resumed,
+            "fit_command": "adaptformer " + shlex.join(args)}
+    prev = _read_json(rdir / "train.json")
+    if resumed and prev is None:
+        info["note"] = "resumed an interrupted fit: seconds cover the resumed part only"
+    atomic_write_text(rdir / "train.json", json.dumps(info, indent=2) + "\n")
+    return info
+
+
+# ------------------------------------------------------------------ evaluation
+_MODULES: dict[str, object] = {}
+
+
+def evaluate_checkpoint(ckpt: str, env: str, stochastic: float, settings: Settings, out_dir: Path,
+                        progress: bool = True) -> dict:
+    """Summary dict (metrics.summarize) of one row: the checkpoint's planner on env under the protocol."""
+    from adaptformer.evaluation.protocol import evaluate
+    from adaptformer.evaluation.test_command import check_env_fits
+    from adaptformer.training.checkpoint import load_module
+
+    if ckpt not in _MODULES:
+        _MODULES.clear()
+        _MODULES[ckpt] = load_module(ckpt)
+    module = _MODULES[ckpt]
+    check_env_fits(module, env)
+    planner = module.make_planner(seed=0)
+    summaries = evaluate(planner, [env], stochastic=stochastic, out_dir=out_dir, n_maps=settings.episodes,
+                         n_starts=settings.starts, n_seeds=settings.seeds, batch_envs=settings.batch_envs,
+                         progress=progress, meta={"checkpoint": ckpt, "train_env": module.train_env})
+    summary = dict(next(iter(summaries.values())))
+    summary["goal_source"] = planner.goal_source
+    summary["planner"] = {k: v for k, v in planner.config.__dict__.items() if k != "timing"}
+    return summary
+
+
+# ------------------------------------------------------------------ the run
+def _read_json(path: Path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+EXTRA_KEYS = ("spl", "stall_rate", "mean_length_success", "mean_optimal_success", "length_over_optimal",
+              "mean_length", "success_episodes", "groups")
+
+
+def _elapsed(t0: float) -> str:
+    s = int(time.perf_counter() - t0)
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+def entry_command(job: Job, settings: Settings, work=None, out=None) -> str:
+    """The shell command that reproduces one entry (it reruns only that row and method)."""
+    args = ["--table", job.table, "--rows", job.env, "--methods", job.method]
+    if job.train.demos:
+        args += ["--demos", str(job.train.demos)]
+    for flag, v in (("--episodes", settings.episodes), ("--starts", settings.starts), ("--seeds", settings.seeds),
+                    ("--epochs", settings.epochs)):
+        if v is not None:
+            args += [flag, str(v)]
+    for o in settings.overrides:
+        args += ["--override", o]
+    if settings.batch_envs != 50:
+        args += ["--batch-envs", str(settings.batch_envs)]
+    if work is not None and str(work) != "runs/benchmark":
+        args += ["--work", str(work)]
+    if out is not None and str(out) != "results":
+        args += ["--out", str(out)]
+    return "adaptformer benchmark " + shlex.join(args)
+
+
+def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: bool = False,
+             progress: bool = True, log=None) -> list[dict]:
+    """Train and evaluate every job (skipping cached ones); returns one entry per job."""
+    log = log or _log
+    work = Path(work)
+    t0 = time.perf_counter()
+    trained: dict[TrainSpec, dict] = {}
+    # run the rows of one training together (one checkpoint load), report them in table order
+    first = {}
+    for k, job in enumerate(jobs):
+        first.setdefault(job.train, k)
+    order = sorted(range(len(jobs)), key=lambda k: (first[jobs[k].train], k))
+    results: dict[int, dict] = {}
+    for i, k in enumerate(order, 1):
+        job = jobs[k]
+        row_file = work / "rows" / job.table / f"{job.key}.json"
+        cached = None if force else _read_json(row_file)
+        if cached is not None and cached.get("settings") == settings.eval_settings():
+            log(f"[benchmark {i}/{len(jobs)}] cached {job.key} ({row_file}) [{_elapsed(t0)}]")
+            results[k] = cached
+            continue
+        rdir = run_dir(work, job.train, settings)
+        info = trained.get(job.train)
+        if info is None:
+            info = None if force else _read_json(rdir / "train.json")
+            if info is None or not Path(info.get("checkpoint", "")).exists():
+                if force and rdir.exists():
+                    _clear_run(rdir)
+                what = f"{job.train.config}.yaml + {job.train.overlay}" + (
+                    f" ({job.train.demos} demos)" if job.train.demos else "")
+                log(f"[benchmark {i}/{len(jobs)}] training {what} -> {rdir} [{_elapsed(t0)}]")
+                info = train(job.train, rdir, settings, progress=progress)
+                log(f"[benchmark {i}/{len(jobs)}] trained in {info['seconds']:.0f} s, using {info['checkpoint']} "
+                    f"({info['checkpoint_kind']}) [{_elapsed(t0)}]")
+                info["fresh"] = True
+            trained[job.train] = info
+        p = STOCHASTIC_P if job.stochastic else 0.0
+        log(f"[benchmark {i}/{len(jobs)}] evaluating {job.env} {job.method}"
+            f"{f' stochastic {p:g}' if p else ''} [{_elapsed(t0)}]")
+        te = time.perf_counter()
+        summary = evaluate_checkpoint(info["checkpoint"], job.env, p, settings,
+                                      out_dir=work / "eval" / job.table / job.key, progress=progress)
+        entry = make_entry(job, summary, info, time.perf_counter() - te, settings,
+                           entry_command(job, settings, work, out))
+        atomic_write_text(row_file, json.dumps(entry, indent=2, default=_json_default) + "\n")
+        log(f"[benchmark {i}/{len(jobs)}] {job.key}: success {100 * entry['success_mean']:.1f} ± "
+            f"{100 * entry['success_std']:.1f} % over {entry['episodes']} episodes"
+            f"{_paper_note(entry)} [{_elapsed(t0)}]")
+        results[k] = entry
+    return [results[k] for k in range(len(jobs))]
+
+
+def _clear_run(rdir: Path) -> None:
+    import shutil
+
+    for sub in ("checkpoints", "logs"):
+        shutil.rmtree(rdir / sub, ignore_errors=True)
+    for f in ("train.json", "fit.log"):
+        (rdir / f).unlink(missing_ok=True)
+
+
+def _log(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def _paper_note(entry) -> str:
+    return "" if entry.get("paper") is None else f" (paper {100 * entry['paper']:.0f} %)"
+
+
+def _json_default(o):
+    try:
+        import numpy as np
+
+        if isinstance(o, np.generic):
+            return o.item()
+    except ImportError:
+        pass
+    return str(o)
+
+
+def make_entry(job: Job, summary: dict, info: dict, eval_seconds: float, settings: Settings, command: str) -> dict:
+    ref = paper.paper_value(job.env, job.method, job.stochastic)
+    entry = {
+        "env": job.env,
+        "method": job.method,
+        "stochastic": bool(job.stochastic),
+        "success_mean": summary.get("success_mean"),
+        "success_std": summary.get("success_std"),
+        "episodes": summary.get("episodes"),
+        "paper": None if ref is None else ref["mean"],
+        "train_seconds": info.get("seconds"),  # of the shared training (reused across its rows)
+        "eval_seconds": eval_seconds,
+        "command": command,
+    }
+    entry.update({k: summary.get(k) for k in EXTRA_KEYS})
+    entry.update({
+        "paper_std": None if ref is None else ref["std"],
+        "stochastic_p": STOCHASTIC_P if job.stochastic else 0.0,
+        "train_config": str(job.train.row_config),
+        "overlay": str(job.train.overlay),
+        "demos": job.train.demos,
+        "checkpoint": info.get("checkpoint"),
+        "checkpoint_kind": info.get("checkpoint_kind"),
+        "goal_source": summary.get("goal_source"),
+        "protocol": protocol_used(job.env, settings),
+        "settings": settings.eval_settings(),
+    })
+    return entry
+
+
+def protocol_used(env: str, settings: Settings) -> dict:
+    from adaptformer.envs import ENV_INFO
+
+    proto = ENV_INFO[env].protocol
+    if proto == "trajectory":
+        return {"kind": proto, "maps": settings.episodes or 50, "starts": settings.starts or 5,
+                "paper": "50 maps x 5 starts, mean and std over maps"}
+    return {"kind": proto, "seeds": settings.seeds or 3, "episodes_per_seed": settings.episodes or 50,
+            "paper": "3 seeds x 50 initialisations, mean and std over seeds"}
+
+
+# ------------------------------------------------------------------ tables
+def _pct(x, std=None) -> str:
+    if x is None or x != x:
+        return "-"
+    return f"{100 * x:.0f}" + ("" if std is None or std != std else f" ± {100 * std:.0f}") + " %"
+
+
+def _cell(e: dict | None) -> str:
+    if e is None:
+        return "not run"
+    ref = paper.paper_value(e["env"], e["method"], e["stochastic"])
+    paper_s = "-" if ref is None else _pct(ref["mean"], ref["std"])
+    return f"{_pct(e['success_mean'], e['success_std'])} (paper {paper_s})"
+
+
+def _md_header(title: str, command: str, note: str) -> list[str]:
+    return [f"# {title}", "", f"Written by: `{command}`", "", note, ""]
+
+
+def table1_markdown(entries: list[dict], command: str) -> str:
+    methods = [m for m in METHODS if any(e["method"] == m for e in entries)]
+    by = {(e["env"], e["method"], e["stochastic"]): e for e in entries}
+    lines = _md_header(
+        "Table 1: success rate, ours beside the paper's",
+        command,
+        "Each cell: our success (mean ± std over maps for trajectory rows, over seeds for instruction rows) "
+        "and, in brackets, the paper's. Stochastic rows: 20% of the chosen left/right actions replaced by a "
+        "uniform pick of the six actions, same checkpoint. `episodes` is what this run used (the paper: "
+        "50 maps x 5 starts, or 3 seeds x 50 initialisations).")
+    head = "| env | setting | " + " | ".join(paper.METHOD_LABELS[m] for m in methods) + " | episodes | SPL (" + \
+        "/".join(paper.METHOD_LABELS[m] for m in methods) + ") | stall rate |"
+    lines += [head, "|" + "---|" * (len(methods) + 5)]
+    keys = list(dict.fromkeys((e["env"], e["stochastic"]) for e in entries))
+    for env, st in keys:
+        row = [by.get((env, m, st)) for m in methods]
+        eps = sorted({str(e["episodes"]) for e in row if e})
+        spl = "/".join(_num(e.get("spl")) if e else "-" for e in row)
+        stall = "/".join(_num(e.get("stall_rate")) if e else "-" for e in row)
+        lines.append(f"| {env} | {'stochastic 0.2' if st else 'deterministic'} | "
+                     + " | ".join(_cell(e) for e in row) + f" | {', '.join(eps)} | {spl} | {stall} |")
+    lines += ["", _settings_note(entries)]
+    return "\n".join(lines) + "\n"
+
+
+def _num(x) -> str:
+    return "-" if x is None or x != x else f"{x:.2f}"
+
+
+def _settings_note(entries) -> str:
+    if not entries:
+        return ""
+    s = entries[0].get("settings", {})
+    parts = [f"epochs: {s.get('epochs') or 'config default'}"]
+    if s.get("overrides"):
+        parts.append("overrides: " + " ".join(s["overrides"]))
+    lengths = [f"{e['env']}/{e['method']}{'/stoch' if e['stochastic'] else ''}: "
+               f"{_num(e.get('mean_length_success'))} vs {_num(e.get('mean_optimal_success'))}"
+               for e in entries if e.get("mean_length_success") == e.get("mean_length_success")
+               and e.get("mean_length_success") is not None]
+    out = "Settings: " + "; ".join(parts) + ". Checkpoints: best by val/success where saved, else last."
+    if lengths:
+        out += "\n\nMean successful episode length vs the BFS optimum on the same maps: " + "; ".join(lengths) + "."
+    return out
+
+
+def table2_markdown(entries: list[dict], command: str) -> str:
+    lines = _md_header(
+        "Table 2: ablations of Adaptformer, ours beside the paper's",
+        command,
+        "Each ablation is an overlay in configs/ablations/ on the row's config; `full` is Adaptformer "
+        "itself (Table 1). Drop: full minus ablation, ours and (in brackets) the paper's.")
+    lines += ["| env | ablation | success (paper) | drop vs full (paper) | episodes | SPL |", "|---|---|---|---|---|---|"]
+    for env in dict.fromkeys(e["env"] for e in entries):
+        full = next((e for e in entries if e["env"] == env and e["method"] == "adaptformer"), None)
+        for e in [x for x in entries if x["env"] == env]:
+            label = "full (Adaptformer)" if e["method"] == "adaptformer" else paper.ABLATION_LABELS[e["method"]]
+            drop = "-"
+            if e["method"] in paper.ABLATION_LABELS:
+                ref = paper.TABLE2.get(env, {}).get(e["method"])
+                ours = "-" if full is None else f"{100 * (full['success_mean'] - e['success_mean']):.0f} %"
+                drop = f"{ours} (paper {_pct(ref['drop'], ref['drop_std']) if ref else '-'})"
+            lines.append(f"| {env} | {label} | {_cell(e)} | {drop} | {e['episodes']} | {_num(e.get('spl'))} |")
+    lines += ["", _settings_note(entries)]
+    return "\n".join(lines) + "\n"
+
+
+def demos_markdown(entries: list[dict], command: str) -> str:
+    lines = _md_header(
+        f"Figure 3: success vs number of training demonstrations ({DEMOS_ROW})",
+        command,
+        "Mean ± std over maps. The paper gives no points for this figure, only that success grows steeply "
+        "up to 500 demonstrations and then saturates, with Adaptformer above LEAP and with a smaller spread.")
+    methods = list(dict.fromkeys(e["method"] for e in entries))
+    lines += ["| demos | " + " | ".join(paper.METHOD_LABELS[m] for m in methods) + " |",
+              "|---|" + "---|" * len(methods)]
+    by = {(e["demos"], e["method"]): e for e in entries}
+    for n in dict.fromkeys(e["demos"] for e in entries):
+        lines.append(f"| {n} | " + " | ".join(
+            _pct(by[(n, m)]["success_mean"], by[(n, m)]["success_std"]) if (n, m) in by else "not run"
+            for m in methods) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_demos(entries: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for m in dict.fromkeys(e["method"] for e in entries):
+        pts = sorted((e["demos"], e["success_mean"], e["success_std"]) for e in entries if e["method"] == m)
+        x, y, s = (np.array(v, dtype=float) for v in zip(*pts))
+        ax.plot(x, 100 * y, marker="o", label=paper.METHOD_LABELS[m])
+        ax.fill_between(x, 100 * np.clip(y - s, 0, 1), 100 * np.clip(y + s, 0, 1), alpha=0.2)
+    ax.set_xscale("log")
+    ax.set_xlabel("training demonstrations")
+    ax.set_ylabel(f"success on {DEMOS_ROW} (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    _save_fig(fig, path)
+    plt.close(fig)
+
+
+def _save_fig(fig, path: Path) -> None:
+    import os
+    import tempfile
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_outputs(table: str, entries: list[dict], out: Path, command: str) -> list[Path]:
+    out = Path(out)
+    payload = json.dumps({"rows": entries, "command": command}, indent=2, default=_json_default) + "\n"
+    if table == "1":
+        paths = [out / "table1.json", out / "table1.md"]
+        md = table1_markdown(entries, command)
+    elif table == "2":
+        paths = [out / "table2.json", out / "table2.md"]
+        md = table2_markdown(entries, command)
+    else:
+        paths = [out / "demos_vs_success.json", out / "demos_vs_success.md"]
+        md = demos_markdown(entries, command)
+    atomic_write_text(paths[0], payload)
+    atomic_write_text(paths[1], md)
+    if table == "demos":
+        paths.append(out / "demos_vs_success.png")
+        plot_demos(entries, paths[-1])
+    return paths
+
+
+# ------------------------------------------------------------------ CLI
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="adaptformer benchmark", description=DESCRIPTION)
+    p.add_argument("--table", choices=TABLES, default="1", help="what to reproduce (default 1)")
+    p.add_argument("--rows", nargs="+", default=None, metavar="ROW",
+                   help=f"rows to run (Table 1: {', '.join(TABLE1_ROWS)}; Table 2: {', '.join(TABLE2_ROWS)})")
+    p.add_argument("--methods", nargs="+", default=None, metavar="M",
+                   help=f"methods (Table 1: {', '.join(METHODS)}; Table 2: adaptformer {' '.join(ABLATIONS)}; "
+                        f"demos: {' '.join(DEMOS_METHODS)})")
+    p.add_argument("--demos", nargs="+", type=int, default=list(DEFAULT_DEMOS), metavar="N",
+                   help="--table demos: numbers of training demonstrations (default 50 100 250 500 1000)")
+    p.add_argument("--episodes", type=int, default=None, metavar="N",
+                   help="trajectory rows: maps (default 50); instruction rows: initialisations per seed (default 50)")
+    p.add_argument("--starts", type=int, default=None, metavar="K", help="start positions per map (default 5)")
+    p.add_argument("--seeds", type=int, default=None, metavar="S", help="seed blocks of instruction rows (default 3)")
+    p.add_argument("--epochs", type=int, default=None, metavar="E", help="trainer.max_epochs (default: the config's)")
+    p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                   help="extra fit option, e.g. model.d_model=32 (repeatable; changes the training cache key)")
+    p.add_argument("--batch-envs", type=int, default=50, help="episodes planned together in one batch")
+    p.add_argument("--out", default="results", help="folder of the tables and plots (default results)")
+    p.add_argument("--work", default="runs/benchmark", help="training runs and cached rows (default runs/benchmark)")
+    p.add_argument("--force", action="store_true", help="retrain and re-evaluate even when cached")
+    p.add_argument("--dry-run", action="store_true", help="print the planned trainings and evaluations, run nothing")
+    p.add_argument("--no-progress", action="store_true", help="no inner progress bars (phase lines only)")
+    g = p.add_argument_group("--table landscape")
+    g.add_argument("--ckpt", default=None, help="checkpoint to draw (default: train/reuse the row's Adaptformer)")
+    g.add_argument("--map-seed", type=int, default=None, help="map seed (default: the first evaluation map)")
+    return p
+
+
+def benchmark_main(argv: list[str]) -> list[dict]:
+    args = build_parser().parse_args(argv)
+    for flag in ("episodes", "starts", "seeds", "epochs", "batch_envs"):
+        v = getattr(args, flag)
+        if v is not None and v < 1:
+            raise BenchmarkError(f"--{flag.replace('_', '-')} must be >= 1, got {v}")
+    settings = Settings(episodes=args.episodes, starts=args.starts, seeds=args.seeds, epochs=args.epochs,
+                        overrides=tuple(parse_overrides(args.override)), batch_envs=args.batch_envs)
+    command = "adaptformer benchmark " + shlex.join(argv) if argv else "adaptformer benchmark"
+    command = command.strip()
+    if args.table == "landscape":
+        from adaptformer.evaluation.landscape import landscape_main
+
+        return landscape_main(args, settings, command)
+    jobs = plan_jobs(args.table, args.rows, args.methods, args.demos)
+    if args.dry_run:
+        seen = set()
+        for j in jobs:
+            rdir = run_dir(Path(args.work), j.train, settings)
+            if j.train not in seen:
+                seen.add(j.train)
+                print(f"train {j.train.row_config} + {j.train.overlay}"
+                      f"{f' (demos {j.train.demos})' if j.train.demos else ''} -> {rdir}")
+            print(f"  evaluate {j.key} -> {Path(args.work) / 'rows' / j.table / (j.key + '.json')}")
+        print(f"{len(seen)} trainings, {len(jobs)} evaluations; outputs under {args.out}")
+        return []
+    entries = run_jobs(jobs, Path(args.work), settings, out=args.out, force=args.force,
+                       progress=not args.no_progress)
+    paths = write_outputs(args.table, entries, Path(args.out), command)
+    print(Path(paths[1]).read_text(), end="")
+    print("wrote " + ", ".join(map(str, paths)))
+    return entries
