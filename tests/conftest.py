@@ -56,6 +56,7 @@ def tiny_config(run_dir: Path, data_root: Path, *, plugins=None, model=None, dat
 
 
 def write_config(path: Path, cfg: dict) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.safe_dump(cfg, sort_keys=False))
     return path
 
