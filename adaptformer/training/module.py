@@ -162,6 +162,11 @@ class AdaptformerModule(pl.LightningModule):
         copies, mask, out = self.model.masked_forward(batch, copies=self.hparams.masked_copies)
         sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
         n = sel.sum().clamp(min=1)
+        world = self.trainer.world_size if self._trainer is not None else 1
+        if training and world > 1:
+            # Normalise by the masked steps of the whole global batch (DDP averages the ranks' gradients),
+            # so W processes with batch B optimise the same loss as one process with batch W*B.
+            n = self.trainer.strategy.reduce(sel.sum().float(), reduce_op="sum").clamp(min=1) / world
         nll = (self.model.action_nll(out, copies["actions"], training=training) * sel).sum() / n
         entropy = (self.model.action_entropy(out) * sel).sum() / n
         state_nll = (
