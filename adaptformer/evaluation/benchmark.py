@@ -27,7 +27,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from adaptformer.evaluation import paper
@@ -162,18 +162,21 @@ class Settings:
     epochs: int | None = None
     overrides: tuple[str, ...] = ()  # "model.d_model=32" -> --model.d_model 32
     batch_envs: int = 50
-    extra: dict = field(default_factory=dict)
+    val_maps: int | None = None  # PlannerCallback n_maps (validation rollouts that pick the best checkpoint)
 
     def train_tag(self) -> str:
         """Short hash of what changes the trained weights beyond the configs ('' for the defaults)."""
-        if self.epochs is None and not self.overrides:
+        if self.epochs is None and not self.overrides and self.val_maps is None:
             return ""
-        blob = json.dumps({"epochs": self.epochs, "overrides": list(self.overrides)}, sort_keys=True)
+        blob = {"epochs": self.epochs, "overrides": list(self.overrides)}
+        if self.val_maps is not None:
+            blob["val_maps"] = self.val_maps
+        blob = json.dumps(blob, sort_keys=True)
         return hashlib.sha1(blob.encode()).hexdigest()[:8]
 
     def eval_settings(self) -> dict:
         return {"episodes": self.episodes, "starts": self.starts, "seeds": self.seeds, "epochs": self.epochs,
-                "overrides": list(self.overrides)}
+                "overrides": list(self.overrides), "val_maps": self.val_maps}
 
 
 def parse_overrides(items) -> list[str]:
@@ -202,7 +205,7 @@ def run_dir(work: Path, spec: TrainSpec, settings: Settings) -> Path:
     return Path(work) / "train" / (name + (f"__{tag}" if tag else ""))
 
 
-def make_overlay(spec: TrainSpec, rdir: Path, epochs: int | None) -> dict:
+def make_overlay(spec: TrainSpec, rdir: Path, epochs: int | None, val_maps: int | None = None) -> dict:
     """Trainer settings that put every output of the fit under rdir (callbacks copied from the row
     config; validation and checkpoint every_n_epochs capped at the epoch budget so a short run still
     validates and saves)."""
@@ -217,6 +220,8 @@ def make_overlay(spec: TrainSpec, rdir: Path, epochs: int | None) -> dict:
         args = cb.setdefault("init_args", {})
         if max_epochs and args.get("every_n_epochs", 1) > max_epochs:
             args["every_n_epochs"] = int(max_epochs)
+        if val_maps is not None and cb.get("class_path", "").endswith("PlannerCallback"):
+            args["n_maps"] = int(val_maps)
         if cb.get("class_path", "").endswith("ModelCheckpoint"):
             args["dirpath"] = str(rdir / "checkpoints")
         callbacks.append(cb)
@@ -259,7 +264,7 @@ def train(spec: TrainSpec, rdir: Path, settings: Settings, progress: bool = True
 
     rdir.mkdir(parents=True, exist_ok=True)
     overlay = rdir / "overlay.yaml"
-    atomic_write_text(overlay, yaml.safe_dump(make_overlay(spec, rdir, settings.epochs), sort_keys=False))
+    atomic_write_text(overlay, yaml.safe_dump(make_overlay(spec, rdir, settings.epochs, settings.val_maps), sort_keys=False))
     args = ["fit", "--config", str(spec.row_config), "--config", str(spec.overlay), "--config", str(overlay)]
     if settings.epochs is not None:
         args += ["--trainer.max_epochs", str(settings.epochs)]
@@ -347,7 +352,7 @@ def entry_command(job: Job, settings: Settings, work=None, out=None) -> str:
     if job.train.demos:
         args += ["--demos", str(job.train.demos)]
     for flag, v in (("--episodes", settings.episodes), ("--starts", settings.starts), ("--seeds", settings.seeds),
-                    ("--epochs", settings.epochs)):
+                    ("--epochs", settings.epochs), ("--val-maps", settings.val_maps)):
         if v is not None:
             args += [flag, str(v)]
     for o in settings.overrides:
@@ -661,6 +666,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--starts", type=int, default=None, metavar="K", help="start positions per map (default 5)")
     p.add_argument("--seeds", type=int, default=None, metavar="S", help="seed blocks of instruction rows (default 3)")
     p.add_argument("--epochs", type=int, default=None, metavar="E", help="trainer.max_epochs (default: the config's)")
+    p.add_argument("--val-maps", type=int, default=None, metavar="N",
+                   help="validation maps of the checkpoint-selecting rollouts (default: the config's, 10)")
     p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="extra fit option, e.g. model.d_model=32 (repeatable; changes the training cache key)")
     p.add_argument("--batch-envs", type=int, default=50, help="episodes planned together in one batch")
@@ -677,12 +684,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def benchmark_main(argv: list[str]) -> list[dict]:
     args = build_parser().parse_args(argv)
-    for flag in ("episodes", "starts", "seeds", "epochs", "batch_envs"):
+    for flag in ("episodes", "starts", "seeds", "epochs", "batch_envs", "val_maps"):
         v = getattr(args, flag)
         if v is not None and v < 1:
             raise BenchmarkError(f"--{flag.replace('_', '-')} must be >= 1, got {v}")
     settings = Settings(episodes=args.episodes, starts=args.starts, seeds=args.seeds, epochs=args.epochs,
-                        overrides=tuple(parse_overrides(args.override)), batch_envs=args.batch_envs)
+                        overrides=tuple(parse_overrides(args.override)), batch_envs=args.batch_envs,
+                        val_maps=args.val_maps)
     command = "adaptformer benchmark " + shlex.join(argv) if argv else "adaptformer benchmark"
     command = command.strip()
     if args.table == "landscape":

@@ -1,0 +1,207 @@
+"""`adaptformer benchmark`: row -> config mapping, filters, output shape, caching/resume, paper values."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from adaptformer.evaluation import benchmark as bm
+from adaptformer.evaluation import paper
+
+REPO = Path(__file__).resolve().parents[1]
+
+ENTRY_KEYS = {"env", "method", "stochastic", "success_mean", "success_std", "episodes", "paper",
+              "train_seconds", "eval_seconds", "command"}
+
+
+@pytest.fixture
+def fake(monkeypatch, tmp_path):
+    """train/evaluate replaced by fakes with fixed numbers that count their calls."""
+    monkeypatch.chdir(REPO)
+    calls = {"train": [], "eval": []}
+
+    def train(spec, rdir, settings, progress=True):
+        calls["train"].append((spec.config, spec.method, spec.demos))
+        (rdir / "checkpoints").mkdir(parents=True, exist_ok=True)
+        ckpt = rdir / "checkpoints" / "last.ckpt"
+        ckpt.write_text("fake")
+        info = {"checkpoint": str(ckpt), "checkpoint_kind": "last", "seconds": 12.5, "resumed": False,
+                "fit_command": "adaptformer fit"}
+        (rdir / "train.json").write_text(json.dumps(info))
+        return info
+
+    def evaluate(ckpt, env, stochastic, settings, out_dir, progress=True):
+        calls["eval"].append((env, Path(ckpt).parent.parent.name, stochastic))
+        return {"episodes": 250, "groups": 50, "success_mean": 0.5 if not stochastic else 0.25, "success_std": 0.1,
+                "spl": 0.4, "stall_rate": 0.05, "mean_length_success": 20.0, "mean_optimal_success": 15.0,
+                "length_over_optimal": 1.3, "mean_length": 30.0, "success_episodes": 0.5, "goal_source": "oracle"}
+
+    monkeypatch.setattr(bm, "train", train)
+    monkeypatch.setattr(bm, "evaluate_checkpoint", evaluate)
+    return calls, tmp_path
+
+
+def _run(tmp, *args):
+    return bm.benchmark_main([*args, "--work", str(tmp / "work"), "--out", str(tmp / "out"), "--no-progress"])
+
+
+def test_row_config_mapping_and_trainings_shared():
+    assert bm.ROW_CONFIG["GoToLocalS8N7G2"] == "local"
+    assert {bm.ROW_CONFIG[r] for r in ("GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1")} == {"maze"}
+    assert (bm.ROW_CONFIG["GoToSeqS5R2"], bm.ROW_CONFIG["KeyCorridorS3R3"], bm.ROW_CONFIG["MultiRoomN2S4"]) == (
+        "seq", "keycorridor", "multiroom")
+    for name in set(bm.ROW_CONFIG.values()):
+        assert (REPO / "configs" / f"{name}.yaml").exists(), name
+    jobs = bm.plan_jobs("1")
+    assert len(jobs) == (7 + 2) * 3  # every row x method, plus the two stochastic rows
+    assert len({j.train for j in jobs}) == 5 * 3  # one training per (config, method)
+    assert {j.env for j in jobs if j.stochastic} == set(bm.STOCHASTIC_ROWS)
+    for j in jobs:
+        assert (REPO / j.train.overlay).exists()
+    t2 = bm.plan_jobs("2")
+    assert {j.train.overlay.parent.name for j in t2 if j.method != "adaptformer"} == {"ablations"}
+    assert {j.env for j in t2} == set(bm.TABLE2_ROWS)
+
+
+def test_filters_and_unknown_names():
+    jobs = bm.plan_jobs("1", rows=["GoToObjMazeS4G2"], methods=["leap"])
+    assert [(j.env, j.method, j.stochastic) for j in jobs] == [("GoToObjMazeS4G2", "leap", False),
+                                                               ("GoToObjMazeS4G2", "leap", True)]
+    with pytest.raises(bm.BenchmarkError) as err:
+        bm.plan_jobs("1", rows=["GoToMaze"])
+    msg = str(err.value)
+    assert "\n" not in msg and "GoToMaze" in msg and all(r in msg for r in bm.TABLE1_ROWS)
+    with pytest.raises(bm.BenchmarkError) as err:
+        bm.plan_jobs("2", methods=["leap"])
+    assert "no_entropy" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_cli_unknown_method_is_one_line(monkeypatch, capsys):
+    from adaptformer.cli import main
+
+    monkeypatch.chdir(REPO)
+    with pytest.raises(SystemExit) as exc:
+        main(["benchmark", "--methods", "bc", "--dry-run"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "leap_no_gc" in err and "'bc'" in err
+
+
+def test_table1_json_shape_paper_values_and_resume(fake):
+    calls, tmp = fake
+    args = ("--table", "1", "--rows", "GoToObjMazeS4G2", "GoToObjMazeS4G1", "--methods", "adaptformer", "leap",
+            "--episodes", "3", "--starts", "2")
+    _run(tmp, *args)
+    assert sorted(calls["train"]) == [("maze", "adaptformer", None), ("maze", "leap", None)]  # shared by 2 rows
+    assert len(calls["eval"]) == 6  # 2 rows x 2 methods + the stochastic G2 row x 2 methods
+    payload = json.loads((tmp / "out" / "table1.json").read_text())
+    rows = payload["rows"]
+    assert len(rows) == 6
+    for r in rows:
+        assert ENTRY_KEYS <= set(r)
+        assert isinstance(r["stochastic"], bool) and r["episodes"] == 250 and r["train_seconds"] == 12.5
+        assert r["command"].startswith("adaptformer benchmark --table 1 --rows " + r["env"])
+        assert "--episodes 3 --starts 2" in r["command"]
+        assert r["protocol"]["maps"] == 3 and r["protocol"]["starts"] == 2
+    by = {(r["env"], r["method"], r["stochastic"]): r for r in rows}
+    assert by[("GoToObjMazeS4G2", "adaptformer", False)]["paper"] == 0.53
+    assert by[("GoToObjMazeS4G2", "leap", True)]["paper"] == 0.26
+    assert by[("GoToObjMazeS4G2", "leap", True)]["success_mean"] == 0.25
+    assert by[("GoToObjMazeS4G1", "leap", False)]["paper"] == 0.58
+    md = (tmp / "out" / "table1.md").read_text()
+    assert "| Ours | LEAP |" in md.replace("env | setting ", "")
+    assert "50 ± 10 % (paper 53 ± 16 %)" in md and "25 ± 10 % (paper 26 ± 20 %)" in md
+    assert "adaptformer benchmark --table 1 --rows GoToObjMazeS4G2 GoToObjMazeS4G1" in md
+
+    # a rerun skips every finished row and every finished training
+    calls["train"].clear(), calls["eval"].clear()
+    _run(tmp, *args)
+    assert calls == {"train": [], "eval": []}
+    # an interrupted run resumes: only the missing row is evaluated, its checkpoint reused
+    (tmp / "work" / "rows" / "1" / "GoToObjMazeS4G1__leap__det.json").unlink()
+    _run(tmp, *args)
+    assert calls["train"] == [] and calls["eval"] == [("GoToObjMazeS4G1", "maze__leap", 0.0)]
+    # other settings are not served from the cache; --force redoes everything
+    calls["eval"].clear()
+    _run(tmp, *args[:-1], "1")
+    assert len(calls["eval"]) == 6 and calls["train"] == []
+    calls["eval"].clear()
+    _run(tmp, *args, "--force")
+    assert len(calls["train"]) == 2 and len(calls["eval"]) == 6
+
+
+def test_table2_and_demos_outputs(fake):
+    calls, tmp = fake
+    _run(tmp, "--table", "2", "--rows", "GoToSeqS5R2", "--episodes", "2", "--seeds", "1")
+    rows = json.loads((tmp / "out" / "table2.json").read_text())["rows"]
+    assert [r["method"] for r in rows] == ["adaptformer", *bm.ABLATIONS]
+    assert {r["method"]: r["paper"] for r in rows} == {"adaptformer": 0.45, "no_gc": 0.29, "no_action_rtg": 0.35,
+                                                      "no_entropy": 0.38, "no_discriminator": 0.38}
+    md = (tmp / "out" / "table2.md").read_text()
+    assert "w/o action token + RTG" in md and "(paper 35 ± 3 %)" in md and "(paper 10 ± 2 %)" in md
+
+    _run(tmp, "--table", "demos", "--demos", "10", "20", "--episodes", "2", "--starts", "1")
+    assert sorted(calls["train"][-4:]) == [("maze", "adaptformer", 10), ("maze", "adaptformer", 20),
+                                           ("maze", "leap", 10), ("maze", "leap", 20)]
+    data = json.loads((tmp / "out" / "demos_vs_success.json").read_text())["rows"]
+    assert sorted((r["demos"], r["method"]) for r in data) == [(10, "adaptformer"), (10, "leap"),
+                                                               (20, "adaptformer"), (20, "leap")]
+    png = tmp / "out" / "demos_vs_success.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_overlay_caps_validation_and_fixes_dirs(tmp_path, monkeypatch):
+    monkeypatch.chdir(REPO)
+    spec = bm.TrainSpec("maze", "leap")
+    ov = bm.make_overlay(spec, tmp_path / "run", epochs=2, val_maps=3)
+    cbs = {c["class_path"].rsplit(".", 1)[-1]: c["init_args"] for c in ov["trainer"]["callbacks"]}
+    assert cbs["PlannerCallback"]["n_maps"] == 3
+    assert cbs["PlannerCallback"]["every_n_epochs"] == 2 and cbs["ModelCheckpoint"]["every_n_epochs"] == 2
+    assert cbs["ModelCheckpoint"]["dirpath"] == str(tmp_path / "run" / "checkpoints")
+    assert ov["trainer"]["logger"]["init_args"]["save_dir"] == str(tmp_path / "run")
+    assert bm.make_overlay(spec, tmp_path, epochs=None)["trainer"]["callbacks"][0]["init_args"]["every_n_epochs"] == 5
+    # training settings change the run folder, so differently trained checkpoints never mix
+    assert bm.run_dir(tmp_path, spec, bm.Settings()) != bm.run_dir(tmp_path, spec, bm.Settings(epochs=1))
+
+
+def test_select_checkpoint_prefers_best(tmp_path):
+    ck = tmp_path / "checkpoints"
+    ck.mkdir()
+    with pytest.raises(bm.BenchmarkError):
+        bm.select_checkpoint(tmp_path)
+    (ck / "last.ckpt").write_text("x")
+    assert bm.select_checkpoint(tmp_path) == (ck / "last.ckpt", "last")
+    (ck / "best-epoch=4.ckpt").write_text("x")
+    assert bm.select_checkpoint(tmp_path) == (ck / "best-epoch=4.ckpt", "best val/success")
+
+
+def test_paper_numbers():
+    assert paper.TABLE1["MultiRoomN2S4"]["deterministic"]["adaptformer"]["mean"] == 0.71
+    assert paper.paper_value("GoToLocalS8N7G2", "leap_no_gc", stochastic=True) == {"mean": 0.97, "std": 0.01}
+    assert paper.paper_value("GoToObjMazeS4G2", "no_gc") == {"mean": 0.32, "std": 0.19}
+    assert paper.paper_value("KeyCorridorS3R3", "leap") == {"mean": 0.21, "std": 0.03}
+    assert paper.paper_value("GoToSeqS5R2", "leap", stochastic=True) is None
+
+
+@pytest.mark.slow
+def test_end_to_end_tiny_benchmark(tmp_path):
+    """The real CLI: fit (subprocess) + evaluation of one row, files written, a rerun served from cache."""
+    env = {**os.environ, "ADAPTFORMER_DATA": str(tmp_path / "data")}
+    cmd = [sys.executable, "-m", "adaptformer.cli", "benchmark", "--table", "1", "--rows", "GoToObjMazeS4G1",
+           "--methods", "leap", "--epochs", "1", "--episodes", "2", "--starts", "1", "--val-maps", "1", "--no-progress",
+           "--override", "model.d_model=32", "--override", "model.n_layers=1", "--override", "model.n_heads=2",
+           "--override", "data.episodes=12", "--override", "trainer.limit_train_batches=2",
+           "--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
+    proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    rows = json.loads((tmp_path / "out" / "table1.json").read_text())["rows"]
+    assert [(r["env"], r["method"], r["episodes"]) for r in rows] == [("GoToObjMazeS4G1", "leap", 2)]
+    assert 0.0 <= rows[0]["success_mean"] <= 1.0 and rows[0]["train_seconds"] > 0
+    assert Path(rows[0]["checkpoint"]).exists()
+    again = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0 and "cached GoToObjMazeS4G1__leap__det" in again.stdout
