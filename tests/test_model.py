@@ -225,3 +225,20 @@ def test_training_lowers_the_energy_of_demonstrated_actions():
     with torch.no_grad():
         model.eval()
         assert (model.energy(batch) + 3.0 < model.energy(shuffled)).all()
+
+
+def test_state_visible_shows_the_state_and_hides_the_action():
+    model = tiny()
+    b = make_batch(T=6)
+    mask = torch.ones(3, 6, dtype=torch.bool)
+    current = torch.zeros_like(mask)
+    current[:, 0] = True
+    with torch.no_grad():
+        base = model(b, mask, state_visible=current).action_mean
+        moved = dict(b, pos=b["pos"].clone())
+        moved["pos"][:, 0] = (moved["pos"][:, 0] + 1) % 8
+        other_action = dict(b, actions=(b["actions"] + 1) % 6)
+        hidden = model(moved, mask).action_mean  # without state_visible step 0 is fully masked
+        assert not torch.allclose(model(moved, mask, state_visible=current).action_mean, base)
+        assert torch.allclose(model(other_action, mask, state_visible=current).action_mean, base)
+        assert torch.allclose(hidden, model(b, mask).action_mean)

@@ -97,8 +97,11 @@ def test_argmax_mode_is_greedy(model):
     actions = p.plan(STATES, [EpisodeMemory(i) for i in range(5)]).actions
     batch = p._base_batch(STATES, torch.device("cpu"))
     batch["goals"], batch["subgoal"] = torch.full((5, 4, 2), -1), torch.full((5, 2), -1)
+    mask = torch.ones(5, 4, dtype=torch.bool)
+    current = torch.zeros_like(mask)
+    current[:, 0] = True  # the first proposal sees the current state, with every action masked
     with torch.no_grad():
-        out = model(batch, torch.ones(5, 4, dtype=torch.bool))
+        out = model(batch, mask, state_visible=current)
     assert torch.equal(actions, out.action_mean.argmax(-1))
 
 

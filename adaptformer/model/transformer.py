@@ -150,8 +150,10 @@ class EnergyTransformer(nn.Module):
         self.rel_sub_right = nn.Embedding(n_rel, d)
         self.action_embed = nn.Embedding(N_ACTIONS + 1, d)  # + PAD_ACTION
         self.rtg_embed = nn.Linear(1, d)
-        # the learned [M] embedding replaces a masked step's (s_t, a_t, R_t) token
+        # the learned [M] embedding replaces a masked step's (s_t, a_t, R_t) token; mask_action
+        # stands in for a_t and R_t alone at a step whose state is known (the current state when planning)
         self.mask_step = nn.Parameter(torch.randn(d) * 0.02)
+        self.mask_action = nn.Parameter(torch.randn(d) * 0.02)
         self.time_embed = nn.Embedding(cfg.horizon, d)
         # token types: 0 map, 1 mission, 2 goal, 3 sub-goal, 4 step (fused s_t + a_t + R_t)
         self.type_embed = nn.Embedding(5, d)
@@ -213,7 +215,7 @@ class EnergyTransformer(nn.Module):
             pad.append(subgoal[:, 0] < 0)
         return torch.stack(toks, 1), torch.stack(pad, 1)  # (B, Nc, d), (B, Nc)
 
-    def _step_tokens(self, batch, mask):
+    def _step_tokens(self, batch, mask, state_visible=None):
         """One token per step (B, T, d): the sum of the s_t, a_t and R_t embeddings.
 
         A masked step hides s_t, a_t and R_t together, so one fused token carries exactly the
@@ -231,11 +233,16 @@ class EnergyTransformer(nn.Module):
             s = s + self.rel_forward(f) + self.rel_right(r)
             f, r = self._relative(subgoal, pos, direction)
             s = s + self.rel_sub_forward(f) + self.rel_sub_right(r)
+        tok = s
         if cfg.use_action_rtg_tokens:
             a = self.action_embed(batch["actions"])  # (B, T, d)
             rtg = self.rtg_embed(batch["rtg"].float()[..., None] / cfg.rtg_scale)  # (B, T, d)
-            s = s + a + rtg
-        tok = torch.where(mask[..., None], self.mask_step, s)  # (B, T, d)
+            tok = s + a + rtg
+        if state_visible is not None:  # masked steps that keep s_t: only a_t and R_t are hidden
+            keep = (mask & state_visible)[..., None]  # (B, T, 1)
+            tok = torch.where(keep, s + self.mask_action, tok)
+            mask = mask & ~state_visible
+        tok = torch.where(mask[..., None], self.mask_step, tok)  # (B, T, d)
         time = self.time_embed(torch.arange(T, device=pos.device))  # (T, d)
         return tok + time + self.type_embed.weight[4]  # (B, T, d)
 
@@ -251,10 +258,12 @@ class EnergyTransformer(nn.Module):
             cond, cond_pad = cond.repeat_interleave(repeats, 0), cond_pad.repeat_interleave(repeats, 0)
         return cond, cond_pad
 
-    def forward(self, batch: dict, mask: torch.Tensor, condition=None) -> ModelOutput:
+    def forward(self, batch: dict, mask: torch.Tensor, condition=None, state_visible=None) -> ModelOutput:
         """mask (B, T) bool: steps whose s_t, a_t, R_t are replaced by [M].
 
         condition: precomputed `self.condition(...)` tokens for these rows (see `masked_forward`).
+        state_visible (B, T) bool: masked steps whose state s_t stays visible (only a_t, R_t hidden),
+        as for the current state at planning time.
         """
         check_compatible(self.config, batch["grid"].shape[1:3])
         B, T = batch["direction"].shape
@@ -262,7 +271,7 @@ class EnergyTransformer(nn.Module):
             raise ValueError(f"window of {T} steps is longer than the model's horizon={self.config.horizon}; "
                              f"retrain with model.horizon={T} or use shorter windows")
         cond, cond_pad = condition if condition is not None else self._condition_tokens(batch)  # (B, Nc, d)
-        steps = self._step_tokens(batch, mask)  # (B, T, d)
+        steps = self._step_tokens(batch, mask, state_visible)  # (B, T, d)
         x = torch.cat([cond, steps], 1)  # (B, Nc + T, d)
         pad = torch.cat([cond_pad, ~batch["valid"]], 1)  # (B, Nc + T)
         h = self.ln_f(self.encoder(x, src_key_padding_mask=pad))  # (B, Nc + T, d)

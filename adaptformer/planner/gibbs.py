@@ -190,6 +190,13 @@ class Plan:
     subgoal: torch.Tensor  # (N, 2)
 
 
+def _current_state(mask: torch.Tensor) -> torch.Tensor:
+    """(B, T) bool, True at step 0: the observed current state stays visible when its action is masked."""
+    keep = torch.zeros_like(mask)
+    keep[:, 0] = True
+    return keep
+
+
 class GibbsPlanner:
     """Algorithm 2 batched over environments and chains; see the module docstring.
 
@@ -287,8 +294,7 @@ class GibbsPlanner:
             m.replans += 1
 
         lam = self.lambda1
-        # initial proposal: every step masked (tau^0 = (s_1, [M], ..., [M]); the current pose stays
-        # visible through the agent cell of the map token and is restored at step 0 after sampling)
+        # initial proposal tau^0 = (s_0, [M], ..., [M]): every action masked, the current state visible
         all_mask = torch.ones(B, T, dtype=torch.bool, device=dev)  # (B, T)
         self._propose(batch, all_mask, keys, chain, 0)
         energy = self._energy(batch, lam)  # (B,)
@@ -414,7 +420,7 @@ class GibbsPlanner:
     def _propose(self, batch, mask, keys, chain, it) -> None:
         """One forward pass with `mask` steps masked; writes sampled actions/states at masked steps in place."""
         t0 = self._now()
-        out = self._chunked(lambda b, m: self.model(b, m), batch, mask, 1)
+        out = self._chunked(lambda b, m: self.model(b, m, state_visible=_current_state(m)), batch, mask, 1)
         self.stats["forward_s"] += self._now() - t0
         self.stats["n_forward_rows"] += mask.shape[0]
         z = out.action_mean  # (B, T, 6)

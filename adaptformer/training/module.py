@@ -59,6 +59,7 @@ class AdaptformerModule(pl.LightningModule):
         goal_source: str = "augmentation",
         masked_copies: int | None = None,
         state_loss_weight: float = 1.0,
+        plan_loss_weight: float = 1.0,
         lr: float = 6e-4,
         weight_decay: float = 0.1,
         grad_clip: float = 1.0,
@@ -84,6 +85,8 @@ class AdaptformerModule(pl.LightningModule):
             goal_source: where plans get goals: "augmentation" (Adaptformer), "oracle" (LEAP), "none".
             masked_copies: masked copies per window (None = all H, as Algorithm 1; fewer is faster).
             state_loss_weight: weight of the state-head NLL at masked steps (the planner samples states).
+            plan_loss_weight: weight of the NLL of windows with s_0 known and the rest masked, the planner's
+                first input (0 trains on Algorithm 1's one-step masks alone).
             lr: AdamW learning rate of the policy (and goal augmentation).
             weight_decay: AdamW weight decay of the policy.
             grad_clip: gradient-norm clip for both optimizers (0 disables).
@@ -161,20 +164,51 @@ class AdaptformerModule(pl.LightningModule):
             batch = {**batch, "subgoal": torch.full_like(batch["subgoal"], -1)}
         copies, mask, out = self.model.masked_forward(batch, copies=self.hparams.masked_copies)
         sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
+        n = self._count(sel, training)
+        nll = (self.model.action_nll(out, copies["actions"], training=training) * sel).sum() / n
+        entropy = (self.model.action_entropy(out) * sel).sum() / n
+        state_nll = self._state_nll(out, copies, sel) / n
+        losses = {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
+        if self.hparams.plan_loss_weight > 0:
+            losses.update(self._plan_losses(batch, training))
+        return losses
+
+    def _count(self, sel: torch.Tensor, training: bool) -> torch.Tensor:
+        """Number of selected steps that normalises a summed loss."""
         n = sel.sum().clamp(min=1)
         world = self.trainer.world_size if self._trainer is not None else 1
         if training and world > 1:
             # Normalise by the masked steps of the whole global batch (DDP averages the ranks' gradients),
             # so W processes with batch B optimise the same loss as one process with batch W*B.
             n = self.trainer.strategy.reduce(sel.sum().float(), reduce_op="sum").clamp(min=1) / world
-        nll = (self.model.action_nll(out, copies["actions"], training=training) * sel).sum() / n
-        entropy = (self.model.action_entropy(out) * sel).sum() / n
-        state_nll = (
-            F.cross_entropy(out.x_logits[sel], copies["pos"][..., 0][sel], reduction="sum")
-            + F.cross_entropy(out.y_logits[sel], copies["pos"][..., 1][sel], reduction="sum")
-            + F.cross_entropy(out.dir_logits[sel], copies["direction"][sel], reduction="sum")
-        ) / n
-        return {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
+        return n
+
+    @staticmethod
+    def _state_nll(out, batch: dict[str, torch.Tensor], sel: torch.Tensor) -> torch.Tensor:
+        """Summed NLL of the state heads (x, y, dir) at the selected steps."""
+        return (
+            F.cross_entropy(out.x_logits[sel], batch["pos"][..., 0][sel], reduction="sum")
+            + F.cross_entropy(out.y_logits[sel], batch["pos"][..., 1][sel], reduction="sum")
+            + F.cross_entropy(out.dir_logits[sel], batch["direction"][sel], reduction="sum")
+        )
+
+    def _plan_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
+        """NLL of the window as the planner first sees it: s_0 known, everything after it masked.
+
+        Planning starts from tau^0 = (s_0, [M], ..., [M]); the one-step-masked copies of Algorithm 1
+        never show the model that input, so without this term its first proposals are poor.
+        """
+        valid = batch["valid"]  # (B, T)
+        first = torch.zeros_like(valid)
+        first[:, 0] = True
+        out = self.model(batch, valid, state_visible=first)
+        n_a = self._count(valid, training)
+        plan_nll = (self.model.action_nll(out, batch["actions"], training=training) * valid).sum() / n_a
+        future = valid & ~first  # (B, T) states the model has to predict
+        plan_state_nll = self._state_nll(out, batch, future) / self._count(future, training)
+        with torch.no_grad():
+            acc0 = (out.action_mean[:, 0].argmax(-1) == batch["actions"][:, 0]).float().mean()
+        return {"plan_nll": plan_nll, "plan_state_nll": plan_state_nll, "plan_acc0": acc0}
 
     @staticmethod
     def _prefixed(logs: dict[str, Any]) -> dict[str, Any]:
@@ -206,6 +240,9 @@ class AdaptformerModule(pl.LightningModule):
         with self.toggled_optimizer(policy_opt):
             losses = self._masked_losses(batch, training=True)
             loss = losses["nll"] + self.hparams.state_loss_weight * losses["state_nll"]
+            if "plan_nll" in losses:
+                w = self.hparams.plan_loss_weight
+                loss = loss + w * (losses["plan_nll"] + self.hparams.state_loss_weight * losses["plan_state_nll"])
             if entropy_plugin is not None:
                 loss = loss + entropy_plugin.policy_term(losses["entropy"])
             fake = real = None
@@ -260,6 +297,9 @@ class AdaptformerModule(pl.LightningModule):
                 "train/batches": self.batches_seen.float(),
             }
         )
+        for key in ("plan_nll", "plan_state_nll", "plan_acc0"):
+            if key in losses:
+                logs[f"train/{key}"] = losses[key].detach()
         self.log_dict(logs, prog_bar=False, on_step=True, on_epoch=True, batch_size=batch["actions"].shape[0])
         self.log("nll", losses["nll"].detach(), prog_bar=True, on_step=True, on_epoch=False, logger=False)
         return loss.detach()
@@ -270,6 +310,9 @@ class AdaptformerModule(pl.LightningModule):
         self.log("val/nll", losses["nll"], on_epoch=True, prog_bar=True, batch_size=b, sync_dist=True)
         self.log("val/state_nll", losses["state_nll"], on_epoch=True, batch_size=b, sync_dist=True)
         self.log("val/entropy", losses["entropy"], on_epoch=True, batch_size=b, sync_dist=True)
+        for key in ("plan_nll", "plan_acc0"):
+            if key in losses:
+                self.log(f"val/{key}", losses[key], on_epoch=True, batch_size=b, sync_dist=True)
         ga = self.plugin("goal_augmentation")
         if ga is not None:
             context = self.model.encode_context(batch)
