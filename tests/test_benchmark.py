@@ -151,6 +151,7 @@ def test_table2_and_demos_outputs(fake):
     data = json.loads((tmp / "out" / "demos_vs_success.json").read_text())["rows"]
     assert sorted((r["demos"], r["method"]) for r in data) == [(10, "adaptformer"), (10, "leap"),
                                                                (20, "adaptformer"), (20, "leap")]
+    assert all(r["paper"] is None for r in data)  # the figure has no published points
     png = tmp / "out" / "demos_vs_success.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -447,7 +447,8 @@ def _json_default(o):
 
 
 def make_entry(job: Job, summary: dict, info: dict, eval_seconds: float, settings: Settings, command: str) -> dict:
-    ref = paper.paper_value(job.env, job.method, job.stochastic)
+    # Figure 3 gives no points: the Table 1 value (500 demonstrations) would be mislabelled as one
+    ref = None if job.table == "demos" else paper.paper_value(job.env, job.method, job.stochastic)
     entry = {
         "env": job.env,
         "method": job.method,
