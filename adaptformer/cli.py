@@ -7,6 +7,7 @@ import logging
 import os
 import sys
 import warnings
+from pathlib import Path
 from typing import Sequence
 
 USAGE = """usage: adaptformer <command> [options]
@@ -50,6 +51,24 @@ def _lightning_cli(argv: list[str]) -> None:
             for name in ("grid_size", "vocab_size", "max_mission_len", "max_clauses"):
                 parser.link_arguments(f"data.{name}", f"model.{name}", apply_on="instantiate")
             parser.link_arguments("data.horizon", "model.horizon")
+
+        def before_fit(self):
+            self._resolve_last(self.subcommand)
+
+        def before_validate(self):
+            self._resolve_last(self.subcommand)
+
+        def _resolve_last(self, subcommand: str) -> None:
+            """`--ckpt_path last`: the newest last.ckpt of this run folder (each fit logs to a new version)."""
+            cfg = self.config_init[subcommand]
+            if cfg.get("ckpt_path") != "last":
+                return
+            root = Path(self.trainer.default_root_dir)
+            found = sorted(root.rglob("last.ckpt"), key=lambda p: p.stat().st_mtime)
+            if not found:
+                raise CLIError(f"--ckpt_path last: no last.ckpt under {root}; train first or pass a checkpoint path")
+            cfg["ckpt_path"] = str(found[-1])
+            print(f"resuming from {found[-1]}", file=sys.stderr)
 
     AdaptformerCLI(
         AdaptformerModule,
@@ -120,7 +139,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         elif command in ("fit", "validate"):
             _lightning_cli([command, *rest])
         else:
-            raise CLIError(f"unknown command {command!r}; choose one of fit, validate, test, demos, envs, plugins")
+            raise CLIError(f"unknown command {command!r}; choose one of fit, validate, test, demos, envs, plugins, benchmark")
     except argparse.ArgumentError as err:
         message = " ".join(str(err).split())
         print(f"adaptformer: error: {message}; run `adaptformer {command} --help` for the accepted options",
