@@ -78,7 +78,9 @@ class ModelOutput:
     x_logits: torch.Tensor  # (B, T, grid_size)
     y_logits: torch.Tensor  # (B, T, grid_size)
     dir_logits: torch.Tensor  # (B, T, 4)
+
     hidden: torch.Tensor  # (B, T, d) the final hidden state the action is read from
+    togo_logits: torch.Tensor | None = None  # (B, T, horizon + 1) steps to go k = 1 - R_t, clipped to [0, horizon]
 
 
 def _mlp(d_in: int, d_hidden: int, d_out: int) -> nn.Sequential:
@@ -167,6 +169,9 @@ class EnergyTransformer(nn.Module):
         self.x_head = nn.Linear(d, g)
         self.y_head = nn.Linear(d, g)
         self.dir_head = nn.Linear(d, N_DIRECTIONS)
+        # return-to-go at masked steps, as steps to go: R_t = 1 - k when the mission ends k steps
+        # after t; k = horizon stands for "beyond this window". The planner reads it to size a plan.
+        self.togo_head = nn.Linear(d, cfg.horizon + 1)
 
     # ---------------------------------------------------------------- tokens
     def _cell_embed(self, xy: torch.Tensor) -> torch.Tensor:
@@ -285,6 +290,7 @@ class EnergyTransformer(nn.Module):
             x_logits=self.x_head(h_state),
             y_logits=self.y_head(h_state),
             dir_logits=self.dir_head(h_state),
+            togo_logits=self.togo_head(h_state),
             hidden=h_action,
         )
 
@@ -331,6 +337,10 @@ class EnergyTransformer(nn.Module):
         x = _sample(out.x_logits / temperature, generator)
         y = _sample(out.y_logits / temperature, generator)
         return {"pos": torch.stack([x, y], -1), "direction": _sample(out.dir_logits / temperature, generator)}
+
+    def steps_to_go(self, rtg: torch.Tensor) -> torch.Tensor:
+        """Return-to-go (...) -> steps-to-go class (...) long: k = 1 - R, clipped to [0, horizon]."""
+        return (1.0 - rtg).round().long().clamp(0, self.config.horizon)
 
     # ---------------------------------------------------------------- energy
     def masked_copies(self, batch: dict, copies: int | None = None,

@@ -59,7 +59,11 @@ class PlannerConfig:
     goal_source: str = "augmentation"
     # K of goal_augmentation.propose: more than training shows so multi-goal missions fit.
     n_goals: int = 4
-    # Return-to-go written at step 0 of unmasked steps (rtg_t = R0 + t, capped at 1); None means
+    # "model": the model's steps-to-go at the current state sizes each plan (length L <= horizon,
+    # return-to-go R_t = 1 - (L - 1 - t)), as demonstration windows end where the mission ends;
+    # "horizon": every plan spans the horizon with the fixed target_return below.
+    plan_length: str = "model"
+    # Return-to-go at step 0 for plan_length "horizon" (rtg_t = R0 + t, capped at 1); None means
     # 2 - horizon, the return of reaching the goal at the window's last step.
     target_return: float | None = None
     # Seed of the counter-based random streams; with the episode key it fixes every draw.
@@ -74,6 +78,8 @@ class PlannerConfig:
     def __post_init__(self):
         if self.goal_source not in GOAL_SOURCES:
             raise ValueError(f"goal_source must be one of {GOAL_SOURCES}, got {self.goal_source!r}")
+        if self.plan_length not in ("model", "horizon"):
+            raise ValueError(f"plan_length must be 'model' or 'horizon', got {self.plan_length!r}")
         if self.execute not in EXECUTE_MODES:
             raise ValueError(f"execute must be one of {EXECUTE_MODES}, got {self.execute!r}")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
@@ -188,6 +194,7 @@ class Plan:
     energy_trace: torch.Tensor  # (N, S, K + 1) kept energy of every chain after init and each iteration
     goals: torch.Tensor  # (N, G, 2) goal tokens used
     subgoal: torch.Tensor  # (N, 2)
+    length: torch.Tensor  # (N,) planned steps (the valid prefix of actions)
 
 
 def _current_state(mask: torch.Tensor) -> torch.Tensor:
@@ -262,8 +269,9 @@ class GibbsPlanner:
             plan = self.plan([states[i] for i in need], [memories[i] for i in need],
                              None if oracle_goals is None else [oracle_goals[i] for i in need])
             acts = plan.actions.cpu().numpy()  # (n, T)
-            n_exec = 1 if self.config.execute == "first" else acts.shape[1]
+            lengths = plan.length.cpu().numpy()  # (n,)
             for j, i in enumerate(need):
+                n_exec = 1 if self.config.execute == "first" else max(1, int(lengths[j]))
                 memories[i].queue = [int(a) for a in acts[j, :n_exec]]
         out = np.empty(len(memories), dtype=np.int64)
         for i, m in enumerate(memories):
@@ -281,6 +289,8 @@ class GibbsPlanner:
         base = self._base_batch(states, dev)  # N rows
         goals, subgoal = self._goal_tokens(base, states, memories, oracle_goals, dev)  # (N, G, 2), (N, 2)
         base["goals"], base["subgoal"] = goals, subgoal
+        if cfg.plan_length == "model":
+            self._size_plans(base)
         for i, m in enumerate(memories):
             m.goals, m.subgoal = goals[i].cpu().numpy(), subgoal[i].cpu().numpy()
 
@@ -300,7 +310,7 @@ class GibbsPlanner:
         energy = self._energy(batch, lam)  # (B,)
         trace = [energy]
         for it in range(1, cfg.iterations + 1):
-            mask = self._random_mask(keys, chain, it, B, T, dev)  # (B, T)
+            mask = self._random_mask(keys, chain, it, B, T, dev, batch["valid"]) & batch["valid"]  # (B, T)
             prop = dict(batch)
             prop["actions"], prop["pos"], prop["direction"] = (
                 batch["actions"].clone(), batch["pos"].clone(), batch["direction"].clone())
@@ -319,7 +329,7 @@ class GibbsPlanner:
         plan = Plan(
             actions=batch["actions"][rows], pos=batch["pos"][rows], direction=batch["direction"][rows],
             energy=energy[rows], energy_trace=torch.stack(trace, 1).view(N, S, -1),
-            goals=goals, subgoal=subgoal,
+            goals=goals, subgoal=subgoal, length=base["valid"].sum(1),
         )
         for i, m in enumerate(memories):
             m.last_energy = float(plan.energy[i])
@@ -372,6 +382,23 @@ class GibbsPlanner:
             "mission_clauses": torch.as_tensor(np.stack([t[1] for t in toks]), device=dev),  # (N, C, L)
         }
 
+    def _size_plans(self, base: dict) -> None:
+        """Set each env's plan length and return-to-go from the model's steps-to-go at step 0.
+
+        Demonstration windows stop where the mission is completed (padding after it) and their
+        return-to-go counts down to +1 there; a plan of the predicted length is in that distribution.
+        """
+        T = self.config.horizon
+        mask = torch.ones_like(base["valid"])  # (N, T) every action masked, s_0 visible
+        t0 = self._now()
+        out = self._chunked(lambda b, m: self.model(b, m, state_visible=_current_state(m)), base, mask, 1)
+        self.stats["forward_s"] += self._now() - t0
+        self.stats["n_forward_rows"] += mask.shape[0]
+        k = out.togo_logits[:, 0].argmax(-1)  # (N,) steps after this one until the mission ends
+        steps = torch.arange(T, device=k.device)
+        base["valid"] = steps[None] <= k[:, None]  # (N, T): L = k + 1 steps, at most T
+        base["rtg"] = (1 - k[:, None] + steps[None]).clamp(max=1).float()  # (N, T) R_t = 1 - (k - t)
+
     def _goal_tokens(self, base, states, memories, oracle_goals, dev):
         G, N = self.max_goals, len(states)
         goals = np.full((N, G, 2), -1, dtype=np.int64)
@@ -397,11 +424,13 @@ class GibbsPlanner:
                 goals[i] = nearest_goal(oracle_goals[i], st["pos"], G)
         return torch.as_tensor(goals, device=dev), torch.as_tensor(subgoal, device=dev)
 
-    def _random_mask(self, keys, chain, it, B, T, dev) -> torch.Tensor:
+    def _random_mask(self, keys, chain, it, B, T, dev, valid=None) -> torch.Tensor:
         """n_mask distinct random steps per chain -> (B, T) bool."""
         k = min(self.config.n_mask, T)
         lane = torch.arange(T, device=dev)
         u = hash_uniform(keys[:, :1], keys[:, 1:2], keys[:, 2:3], chain[:, None], it, _P_MASK, lane[None])  # (B, T)
+        if valid is not None:
+            u = u + valid.to(u.dtype)  # planned steps first: a short plan is not refined at its padding
         idx = u.topk(k, dim=1).indices  # (B, k)
         return F.one_hot(idx, T).sum(1).bool()  # (B, T)
 

@@ -183,13 +183,14 @@ class AdaptformerModule(pl.LightningModule):
             n = self.trainer.strategy.reduce(sel.sum().float(), reduce_op="sum").clamp(min=1) / world
         return n
 
-    @staticmethod
-    def _state_nll(out, batch: dict[str, torch.Tensor], sel: torch.Tensor) -> torch.Tensor:
-        """Summed NLL of the state heads (x, y, dir) at the selected steps."""
+    def _state_nll(self, out, batch: dict[str, torch.Tensor], sel: torch.Tensor) -> torch.Tensor:
+        """Summed NLL of the state heads (x, y, dir) and the steps-to-go head at the selected steps."""
+        togo = self.model.steps_to_go(batch["rtg"])  # (B, T)
         return (
             F.cross_entropy(out.x_logits[sel], batch["pos"][..., 0][sel], reduction="sum")
             + F.cross_entropy(out.y_logits[sel], batch["pos"][..., 1][sel], reduction="sum")
             + F.cross_entropy(out.dir_logits[sel], batch["direction"][sel], reduction="sum")
+            + F.cross_entropy(out.togo_logits[sel], togo[sel], reduction="sum")
         )
 
     def _plan_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
@@ -206,6 +207,8 @@ class AdaptformerModule(pl.LightningModule):
         plan_nll = (self.model.action_nll(out, batch["actions"], training=training) * valid).sum() / n_a
         future = valid & ~first  # (B, T) states the model has to predict
         plan_state_nll = self._state_nll(out, batch, future) / self._count(future, training)
+        togo0 = self.model.steps_to_go(batch["rtg"][:, 0])  # (B,) R_0 is hidden at step 0 too
+        plan_state_nll = plan_state_nll + F.cross_entropy(out.togo_logits[:, 0], togo0)
         with torch.no_grad():
             acc0 = (out.action_mean[:, 0].argmax(-1) == batch["actions"][:, 0]).float().mean()
         return {"plan_nll": plan_nll, "plan_state_nll": plan_state_nll, "plan_acc0": acc0}
