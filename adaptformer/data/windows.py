@@ -37,6 +37,34 @@ def episode_rtg(n_actions: int, success: bool) -> np.ndarray:
     return np.cumsum(step_rewards(n_actions, success)[::-1])[::-1].astype(np.float32)
 
 
+DIR_VEC = np.array([(1, 0), (0, 1), (-1, 0), (0, -1)])  # MiniGrid directions: +x, +y, -x, -y
+
+
+def reached_first(goals: np.ndarray, pos: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Goals (T+1, G, 2) reordered so that, at each step, the goal the demonstration reaches next comes first.
+
+    A mission like "go to a red ball" matches every red ball, in no particular order; the agent
+    goes to one of them. That one is the goal the agent faces (or stands on) at the last step before
+    the remaining-goal set next changes, or at the episode's end. Goal conditioning and the
+    relative-goal feature read the first goal, so it has to be the one the actions lead to.
+    """
+    goals = goals.copy()
+    n = len(goals)
+    change = n - 1  # the next state (from t on) in which a goal was reached, or the episode's end
+    for t in range(n - 1, -1, -1):
+        if t < n - 1 and not np.array_equal(goals[t], goals[t + 1]):
+            change = t + 1
+        front = pos[change] + DIR_VEC[int(direction[change]) % 4]
+        g = goals[t]
+        ok = g[:, 0] >= 0
+        if ok.sum() < 2:
+            continue
+        d = np.minimum(np.abs(g - front).sum(1), np.abs(g - pos[change]).sum(1))
+        order = np.argsort(np.where(ok, d, np.iinfo(np.int64).max), kind="stable")
+        goals[t] = g[order]
+    return goals
+
+
 def split_episodes(n_episodes: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Deterministic split of episode indices into ``(train, val)``, sorted.
 
@@ -116,7 +144,7 @@ class WindowDataset(Dataset):
             e_rtg = np.concatenate([ertg, np.zeros(H, np.float32)])
             gw, gh = e.grid.shape[1], e.grid.shape[2]
             self._grid[row : row + T, :gw, :gh] = torch.from_numpy(np.ascontiguousarray(e.grid[:T]))
-            ge = np.asarray(e.goals)[:T]
+            ge = reached_first(np.asarray(e.goals), np.asarray(e.pos), np.asarray(e.direction))[:T]
             goals[row : row + T, : ge.shape[1]] = ge
             win = np.arange(T)[:, None] + np.arange(H)[None, :]  # (T, H) episode step per slot
             sl = slice(row, row + T)

@@ -289,8 +289,6 @@ class GibbsPlanner:
         base = self._base_batch(states, dev)  # N rows
         goals, subgoal = self._goal_tokens(base, states, memories, oracle_goals, dev)  # (N, G, 2), (N, 2)
         base["goals"], base["subgoal"] = goals, subgoal
-        if cfg.plan_length == "model":
-            self._size_plans(base)
         for i, m in enumerate(memories):
             m.goals, m.subgoal = goals[i].cpu().numpy(), subgoal[i].cpu().numpy()
 
@@ -306,7 +304,9 @@ class GibbsPlanner:
         lam = self.lambda1
         # initial proposal tau^0 = (s_0, [M], ..., [M]): every action masked, the current state visible
         all_mask = torch.ones(B, T, dtype=torch.bool, device=dev)  # (B, T)
-        self._propose(batch, all_mask, keys, chain, 0)
+        out = self._propose(batch, all_mask, keys, chain, 0)
+        if cfg.plan_length == "model":
+            self._size_plans(batch, out)
         energy = self._energy(batch, lam)  # (B,)
         trace = [energy]
         for it in range(1, cfg.iterations + 1):
@@ -329,7 +329,7 @@ class GibbsPlanner:
         plan = Plan(
             actions=batch["actions"][rows], pos=batch["pos"][rows], direction=batch["direction"][rows],
             energy=energy[rows], energy_trace=torch.stack(trace, 1).view(N, S, -1),
-            goals=goals, subgoal=subgoal, length=base["valid"].sum(1),
+            goals=goals, subgoal=subgoal, length=batch["valid"][rows].sum(1),
         )
         for i, m in enumerate(memories):
             m.last_energy = float(plan.energy[i])
@@ -382,22 +382,17 @@ class GibbsPlanner:
             "mission_clauses": torch.as_tensor(np.stack([t[1] for t in toks]), device=dev),  # (N, C, L)
         }
 
-    def _size_plans(self, base: dict) -> None:
-        """Set each env's plan length and return-to-go from the model's steps-to-go at step 0.
+    def _size_plans(self, batch: dict, out) -> None:
+        """Set each chain's plan length and return-to-go from the steps-to-go predicted at s_0.
 
         Demonstration windows stop where the mission is completed (padding after it) and their
         return-to-go counts down to +1 there; a plan of the predicted length is in that distribution.
         """
         T = self.config.horizon
-        mask = torch.ones_like(base["valid"])  # (N, T) every action masked, s_0 visible
-        t0 = self._now()
-        out = self._chunked(lambda b, m: self.model(b, m, state_visible=_current_state(m)), base, mask, 1)
-        self.stats["forward_s"] += self._now() - t0
-        self.stats["n_forward_rows"] += mask.shape[0]
-        k = out.togo_logits[:, 0].argmax(-1)  # (N,) steps after this one until the mission ends
+        k = out.togo_logits[:, 0].argmax(-1)  # (B,) steps after this one until the mission ends
         steps = torch.arange(T, device=k.device)
-        base["valid"] = steps[None] <= k[:, None]  # (N, T): L = k + 1 steps, at most T
-        base["rtg"] = (1 - k[:, None] + steps[None]).clamp(max=1).float()  # (N, T) R_t = 1 - (k - t)
+        batch["valid"] = steps[None] <= k[:, None]  # (B, T): L = k + 1 steps, at most T
+        batch["rtg"] = (1 - k[:, None] + steps[None]).clamp(max=1).float()  # (B, T) R_t = 1 - (k - t)
 
     def _goal_tokens(self, base, states, memories, oracle_goals, dev):
         G, N = self.max_goals, len(states)
@@ -472,6 +467,7 @@ class GibbsPlanner:
         batch["actions"] = torch.where(mask, a, batch["actions"])
         batch["pos"] = torch.where(state_mask[..., None], torch.stack([x, y], -1), batch["pos"])
         batch["direction"] = torch.where(state_mask, d, batch["direction"])
+        return out
 
     def _chunked(self, fn, batch, mask, rows_per_item):
         """fn over row chunks of at most max_rows sequences; outputs concatenated along dim 0."""

@@ -202,7 +202,10 @@ class AdaptformerModule(pl.LightningModule):
         valid = batch["valid"]  # (B, T)
         first = torch.zeros_like(valid)
         first[:, 0] = True
-        out = self.model(batch, valid, state_visible=first)
+        # every step is a masked token, padding included: the planner does not know where the mission
+        # ends, so the number of unpadded steps must not tell the model the return-to-go
+        everything = torch.ones_like(valid)
+        out = self.model({**batch, "valid": everything}, everything, state_visible=first)
         n_a = self._count(valid, training)
         plan_nll = (self.model.action_nll(out, batch["actions"], training=training) * valid).sum() / n_a
         future = valid & ~first  # (B, T) states the model has to predict
