@@ -105,8 +105,17 @@ def test_argmax_mode_is_greedy(model):
     assert torch.equal(actions, out.action_mean.argmax(-1))
 
 
+def test_model_sized_plans_queue_their_own_length(model):
+    p = make_planner(model, goal_source="none", execute="horizon", plan_length="model")
+    mems = [EpisodeMemory(i) for i in range(5)]
+    plan = p.plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    assert ((plan.length >= 1) & (plan.length <= p.config.horizon)).all()
+    p.act(STATES, mems)
+    assert [len(m.queue) + 1 for m in mems] == plan.length.tolist()
+
+
 def test_horizon_execution_queues_the_plan(model):
-    p = make_planner(model, goal_source="none", execute="horizon")
+    p = make_planner(model, goal_source="none", execute="horizon", plan_length="horizon")
     mems = [EpisodeMemory(0)]
     p.act([STATES[0]], mems)
     assert len(mems[0].queue) == 3 and mems[0].replans == 1

@@ -145,6 +145,8 @@ class EnergyTransformer(nn.Module):
         self.y_embed = nn.Embedding(g, d)
         self.dir_embed = nn.Embedding(N_DIRECTIONS, d)
         self.carry_embed = nn.Embedding(cfg.n_carry_types, d)
+        self.here_proj = nn.Linear(d, d)  # map features of the agent's own cell ...
+        self.ahead_proj = nn.Linear(d, d)  # ... and of the cell in front of it
         n_rel = 2 * cfg.rel_goal_clip + 2  # offsets -clip..clip, plus one "no goal" index
         self.rel_forward = nn.Embedding(n_rel, d)
         self.rel_right = nn.Embedding(n_rel, d)
@@ -205,10 +207,25 @@ class EnergyTransformer(nn.Module):
             subgoal = torch.full((B, 2), -1, dtype=torch.long, device=dev)
         return goals, subgoal
 
+    def _local_features(self, cells: torch.Tensor, batch) -> torch.Tensor:
+        """Map features of the agent's cell and of the cell it faces, per step -> (B, T, d).
+
+        The pooled map token cannot say what lies directly ahead (a wall, a door, a blocking object);
+        reading the CNN's cell features at the pose makes "forward" depend on it.
+        """
+        W, H = batch["grid"].shape[1:3]
+        pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
+        front = pos + torch.tensor(DIR_VEC, device=pos.device)[direction]  # (B, T, 2)
+        here = pos[..., 0].clamp(0, W - 1) * H + pos[..., 1].clamp(0, H - 1)  # (B, T) cell index x*H + y
+        ahead = front[..., 0].clamp(0, W - 1) * H + front[..., 1].clamp(0, H - 1)  # (B, T)
+        pick = lambda idx: cells.gather(1, idx[..., None].expand(-1, -1, cells.shape[-1]))  # noqa: E731
+        return self.here_proj(pick(here)) + self.ahead_proj(pick(ahead))  # (B, T, d)
+
     def _condition_tokens(self, batch):
-        """Map, mission, goal and sub-goal tokens (B, Nc, d) with their key-padding mask (B, Nc)."""
+        """Map, mission, goal and sub-goal tokens (B, Nc, d), their key-padding mask (B, Nc), local features."""
         cfg = self.config
-        _, map_tok = self.grid_encoder(batch["grid"])  # (B, d)
+        cells, map_tok = self.grid_encoder(batch["grid"])  # (B, W*H, d), (B, d)
+        local = self._local_features(cells, batch)  # (B, T, d)
         mission, has_mission = self.text_encoder(batch["mission"])  # (B, d), (B,)
         toks = [map_tok + self.type_embed.weight[0], mission + self.type_embed.weight[1]]
         pad = [torch.zeros_like(has_mission), ~has_mission]
@@ -218,9 +235,9 @@ class EnergyTransformer(nn.Module):
             pad += list((goals[..., 0] < 0).unbind(1))
             toks.append(self._cell_embed(subgoal) + self.type_embed.weight[3])
             pad.append(subgoal[:, 0] < 0)
-        return torch.stack(toks, 1), torch.stack(pad, 1)  # (B, Nc, d), (B, Nc)
+        return torch.stack(toks, 1), torch.stack(pad, 1), local  # (B, Nc, d), (B, Nc), (B, T, d)
 
-    def _step_tokens(self, batch, mask, state_visible=None):
+    def _step_tokens(self, batch, mask, local, state_visible=None):
         """One token per step (B, T, d): the sum of the s_t, a_t and R_t embeddings.
 
         A masked step hides s_t, a_t and R_t together, so one fused token carries exactly the
@@ -230,7 +247,7 @@ class EnergyTransformer(nn.Module):
         cfg = self.config
         pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
         B, T = direction.shape
-        s = self._pose_embed(pos, direction, batch["carrying"])  # (B, T, d)
+        s = self._pose_embed(pos, direction, batch["carrying"]) + local  # (B, T, d)
         if cfg.use_goal_conditioning:
             goals, subgoal = self._goals(batch)
             first = goals[:, 0] if goals.shape[1] else torch.full_like(subgoal, -1)  # (B, 2)
@@ -258,10 +275,10 @@ class EnergyTransformer(nn.Module):
         Masked copies of a window share its map, mission and goals: encoding them once and repeating
         the tokens avoids running the CNN and the GRU k times over identical inputs.
         """
-        cond, cond_pad = self._condition_tokens(batch)
+        tokens = self._condition_tokens(batch)
         if repeats > 1:
-            cond, cond_pad = cond.repeat_interleave(repeats, 0), cond_pad.repeat_interleave(repeats, 0)
-        return cond, cond_pad
+            tokens = tuple(t.repeat_interleave(repeats, 0) for t in tokens)
+        return tokens
 
     def forward(self, batch: dict, mask: torch.Tensor, condition=None, state_visible=None) -> ModelOutput:
         """mask (B, T) bool: steps whose s_t, a_t, R_t are replaced by [M].
@@ -275,8 +292,8 @@ class EnergyTransformer(nn.Module):
         if T > self.config.horizon:
             raise ValueError(f"window of {T} steps is longer than the model's horizon={self.config.horizon}; "
                              f"retrain with model.horizon={T} or use shorter windows")
-        cond, cond_pad = condition if condition is not None else self._condition_tokens(batch)  # (B, Nc, d)
-        steps = self._step_tokens(batch, mask, state_visible)  # (B, T, d)
+        cond, cond_pad, local = condition if condition is not None else self._condition_tokens(batch)  # (B, Nc, d)
+        steps = self._step_tokens(batch, mask, local, state_visible)  # (B, T, d)
         x = torch.cat([cond, steps], 1)  # (B, Nc + T, d)
         pad = torch.cat([cond_pad, ~batch["valid"]], 1)  # (B, Nc + T)
         h = self.ln_f(self.encoder(x, src_key_padding_mask=pad))  # (B, Nc + T, d)
