@@ -3,7 +3,7 @@
 # The dataset is generated on first use. Run: adaptformer fit --config configs/maze.yaml
 seed_everything: 0
 trainer:
-  max_epochs: 20               # the budget is in epochs: global_step counts both optimizers' steps
+  max_epochs: 30               # the budget is in epochs: global_step counts both optimizers' steps
   accelerator: auto
   devices: 1
   log_every_n_steps: 10
@@ -16,14 +16,14 @@ trainer:
       init_args:
         env_ids: [GoToObjMazeS4G2]
         n_maps: 10             # held-out validation maps (seeds disjoint from train and test)
-        every_n_epochs: 5      # rollouts are the slow part of validation
+        every_n_epochs: 10     # rollouts are the slow part of validation
         planner: {iterations: 2, n_samples: 1}
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
         monitor: val/success   # select by planning success: val NLL rises while success still improves
         mode: max
         save_last: true
-        every_n_epochs: 5     # the epochs the PlannerCallback logs val/success
+        every_n_epochs: 10    # the epochs the PlannerCallback logs val/success
         filename: "best-{epoch}"
 model:
   d_model: 128
