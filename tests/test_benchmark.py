@@ -165,7 +165,12 @@ def test_overlay_caps_validation_and_fixes_dirs(tmp_path, monkeypatch):
     assert cbs["PlannerCallback"]["every_n_epochs"] == 2 and cbs["ModelCheckpoint"]["every_n_epochs"] == 2
     assert cbs["ModelCheckpoint"]["dirpath"] == str(tmp_path / "run" / "checkpoints")
     assert ov["trainer"]["logger"]["init_args"]["save_dir"] == str(tmp_path / "run")
-    assert bm.make_overlay(spec, tmp_path, epochs=None)["trainer"]["callbacks"][0]["init_args"]["every_n_epochs"] == 5
+    import yaml
+
+    row = yaml.safe_load((REPO / "configs" / "maze.yaml").read_text())
+    row_every = row["trainer"]["callbacks"][0]["init_args"]["every_n_epochs"]
+    # without an epoch cap the row config's own validation interval stands
+    assert bm.make_overlay(spec, tmp_path, epochs=None)["trainer"]["callbacks"][0]["init_args"]["every_n_epochs"] == row_every
     # training settings change the run folder, so differently trained checkpoints never mix
     assert bm.run_dir(tmp_path, spec, bm.Settings()) != bm.run_dir(tmp_path, spec, bm.Settings(epochs=1))
 
