@@ -177,23 +177,10 @@ class WindowDataset(Dataset):
         return int(self.actions.shape[0])
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        e = self.episode_index[i]
-        return {
-            "grid": self._grid[i].long(),
-            "pos": self.pos[i],
-            "direction": self.direction[i],
-            "carrying": self.carrying[i],
-            "actions": self.actions[i],
-            "rtg": self.rtg[i],
-            "valid": self.valid[i],
-            "mission": self._mission[e],
-            "mission_clauses": self._clauses[e],
-            "goals": self.goals[i],
-            "subgoal": self.subgoal[i],
-        }
+        return self.batch(i)
 
     def batch(self, index) -> dict[str, torch.Tensor]:
-        """A whole batch by index tensor in one gather (faster than collating items)."""
+        """One window (an int) or a whole batch (an index tensor) in one gather, faster than collating items."""
         index = torch.as_tensor(index, dtype=torch.long)
         e = self.episode_index[index]
         return {
