@@ -108,3 +108,52 @@ def test_sharded_rollouts_equal_single_process_episode_for_episode():
     assert [(r.seed, r.success, r.length) for r in a] == [(r.seed, r.success, r.length) for r in b]
     assert sum(r.success for r in a) / len(a) == sum(r.success for r in b) / len(b)
     print("successes", [r.success for r in a], "lengths", [r.length for r in a])
+
+
+def test_test_shards_cover_maps_once_and_keep_starts_together():
+    from adaptformer.evaluation.protocol import protocol_specs, shard_specs
+
+    specs = protocol_specs("GoToLocalS8N7G2", n_maps=5, n_starts=3)
+    parts = [shard_specs(specs, r, 2) for r in (0, 1)]
+    assert sorted(parts[0] + parts[1]) == list(range(15))
+    assert {specs[i].seed for i in parts[0]}.isdisjoint({specs[i].seed for i in parts[1]})
+    assert len(parts[0]) == 9 and len(parts[1]) == 6  # maps 0, 2, 4 and 1, 3, each with its 3 starts
+    assert shard_specs(specs, 0, 1) == list(range(15))
+    assert shard_specs(specs[:1], 3, 4) == []  # more ranks than maps: an empty shard
+    with pytest.raises(ValueError, match="outside a world"):
+        shard_specs(specs, 2, 2)
+
+
+@pytest.mark.slow
+def test_test_command_on_two_processes_equals_one(data_root, tmp_path):
+    """`adaptformer test --devices 2` (Fabric, gloo) reports exactly the single-process figures, episode for
+    episode, on a checkpoint whose success is neither 0 nor 1 (so the equality says something)."""
+    import json
+
+    from conftest import make_datamodule, make_module, make_trainer
+
+    dm = make_datamodule(data_root)
+    torch.manual_seed(0)
+    m = make_module(vocab_size=dm.vocab_size, goal_source="oracle")
+    trainer = make_trainer(limit_train_batches=8, max_epochs=2, default_root_dir=str(tmp_path))
+    trainer.fit(m, datamodule=dm)
+    ckpt = tmp_path / "tiny.ckpt"
+    trainer.save_checkpoint(ckpt)
+
+    outs = []
+    for devices in (1, 2):
+        out = tmp_path / f"devices{devices}"
+        proc = subprocess.run([*CLI, "test", "--ckpt", str(ckpt), "--env", "GoToLocalS8N7", "--episodes", "8",
+                               "--starts", "2", "--devices", str(devices), "--threads", "1", "--no-progress",
+                               "--out", str(out)],
+                              capture_output=True, text=True, timeout=400, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        data = json.loads((out / "results.json").read_text())
+        assert data["meta"]["world_size"] == devices
+        outs.append(data)
+    one, two = outs
+    assert one["episodes"] == two["episodes"]  # seeds, actions, lengths, successes
+    assert one["summaries"] == two["summaries"]
+    success = one["summaries"]["GoToLocalS8N7"]["success_mean"]
+    print("success (1 and 2 processes):", success, two["summaries"]["GoToLocalS8N7"]["success_mean"])
+    assert 0.0 < success < 1.0

@@ -43,23 +43,58 @@ def protocol_specs(env_id: str, n_maps: int | None = None, n_starts: int | None 
     return [EpisodeSpec(seed_base + s * SEED_BLOCK + i, 0, s) for s in range(n_seeds) for i in range(episodes)]
 
 
+def shard_specs(specs: list[EpisodeSpec], rank: int, world: int) -> list[int]:
+    """Indices of the specs rank ``rank`` of ``world`` runs: maps (seeds) r, r + world, ... in order of
+    first appearance, so every start position of a map stays on one rank."""
+    if world < 1 or not 0 <= rank < world:
+        raise ValueError(f"rank {rank} is outside a world of {world} processes")
+    maps: dict[int, int] = {}
+    for spec in specs:
+        maps.setdefault(spec.seed, len(maps))
+    return [i for i, spec in enumerate(specs) if maps[spec.seed] % world == rank]
+
+
+def _gather_objects(obj, world: int) -> list:
+    """Every rank's ``obj`` on every rank (torch.distributed must be initialised when world > 1)."""
+    if world == 1:
+        return [obj]
+    import torch.distributed as dist
+
+    out = [None] * world
+    dist.all_gather_object(out, obj)
+    return out
+
+
 def evaluate(planner, env_ids, stochastic: float = 0.0, out_dir=None, n_maps: int | None = None,
              n_starts: int | None = None, n_seeds: int | None = None, episodes: int | None = None,
              batch_envs: int = 50, record: int = 0, progress: bool = True, seed_base: int = EVAL_SEED_BASE,
-             meta: dict | None = None) -> dict:
-    """Run the protocol on each env id; returns row name -> summary, writes a report if out_dir."""
+             meta: dict | None = None, rank: int = 0, world: int = 1) -> dict:
+    """Run the protocol on each env id; returns row name -> summary, writes a report if out_dir.
+
+    With ``world > 1`` (an initialised torch.distributed group, e.g. from Lightning Fabric) each rank
+    plans the maps of its shard (``shard_specs``), the episode records are gathered, and every rank
+    returns the same summaries; only rank 0 writes the report. Because the planner's random streams
+    are keyed by episode, the figures equal a single-process run exactly.
+    """
     rows = {}
     for env_id in env_ids:
         specs = protocol_specs(env_id, n_maps, n_starts, n_seeds, episodes, seed_base)
         name = short_name(env_id) + (f" (stochastic {stochastic:g})" if stochastic else "")
-        res = run_episodes(planner, env_id, specs, stochastic=stochastic, batch_envs=batch_envs,
-                           record=record, progress=progress)
-        rows[name] = res
+        mine = shard_specs(specs, rank, world)
+        res = run_episodes(planner, env_id, [specs[i] for i in mine], stochastic=stochastic,
+                           batch_envs=batch_envs, record=[i < record for i in mine], progress=progress)
         if out_dir is not None:
-            for i, r in enumerate(res[:record]):
+            for r in res:
                 if r.frames:
                     save_gif(r.frames, Path(out_dir) / "gifs" / f"{short_name(env_id)}_{r.seed}_{r.start_index}.gif")
-    if out_dir is not None:
-        write_report(rows, out_dir, meta={**(meta or {}), "stochastic": stochastic,
+        for r in res:
+            r.frames = None  # saved above; never sent between ranks
+        ordered: list = [None] * len(specs)
+        for idx, part in _gather_objects((mine, res), world):
+            for i, r in zip(idx, part):
+                ordered[i] = r
+        rows[name] = ordered
+    if out_dir is not None and rank == 0:
+        write_report(rows, out_dir, meta={**(meta or {}), "stochastic": stochastic, "world_size": world,
                                           "planner": dict(planner.config.__dict__)})
     return {k: summarize(v) for k, v in rows.items()}

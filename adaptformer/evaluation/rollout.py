@@ -96,15 +96,16 @@ class _Slot:
 
 
 def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0, batch_envs: int = 50,
-                 record: int = 0, progress: bool = True, optimal: bool = True,
+                 record: int | list[bool] = 0, progress: bool = True, optimal: bool = True,
                  env_kwargs: dict | None = None) -> list[EpisodeResult]:
     """Run one episode per (seed, start_index[, group]) with the planner, batch_envs in lock-step.
 
-    record: the first `record` episodes keep their frames (for GIFs). optimal: compute the BFS
+    record: the first `record` episodes keep their frames (for GIFs); or one flag per episode. optimal: compute the BFS
     optimum per episode (cached). env_kwargs go to ``make_env`` (e.g. ``max_steps``). The oracle (``remaining_goals``) is read only when the planner's
     goal_source is "oracle". Results come back in the order of seeds_and_starts.
     """
     specs = [_spec(s) for s in seeds_and_starts]
+    keep = [i < record for i in range(len(specs))] if isinstance(record, int) else [bool(f) for f in record]
     queue = deque(enumerate(specs))
     n_slots = max(1, min(batch_envs, len(specs)))
     slots = [_Slot(envs_mod.make_env(env_id, stochastic=stochastic, **(env_kwargs or {}))) for _ in range(n_slots)]
@@ -125,7 +126,7 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
             while queue and free:
                 sid = free.pop()
                 idx, spec = queue.popleft()
-                slots[sid].start(env_id, spec, planner, idx < record)
+                slots[sid].start(env_id, spec, planner, keep[idx])
                 active[sid] = (idx, slots[sid])
             order = sorted(active)
             live = [active[s][1] for s in order]

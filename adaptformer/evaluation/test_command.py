@@ -9,7 +9,10 @@ from pathlib import Path
 DESCRIPTION = """Plan with a trained checkpoint and report success under the paper's protocol:
 trajectory rows 50 maps x 5 start positions (mean and std over maps), instruction rows
 3 seeds x 50 initialisations (mean and std over seeds). Maps come from evaluation seeds,
-disjoint from training seeds. Writes results.json and results.md to --out."""
+disjoint from training seeds. Writes results.json and results.md to --out.
+
+--devices N (and --num-nodes M) shard the maps across N x M processes through Lightning
+Fabric's DDP strategy; the figures equal a single-process run exactly."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,7 +35,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=None, help="parallel chains per env (planner override)")
     p.add_argument("--execute", choices=("first", "horizon"), default=None,
                    help="execute the first planned action or the whole horizon before replanning")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's own)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads per process (default: torch's own; with --devices > 1 on CPU, cores / devices)")
+    p.add_argument("--devices", type=int, default=1,
+                   help="processes per node; maps are sharded across them (Lightning Fabric, strategy ddp)")
+    p.add_argument("--num-nodes", type=int, default=1, help="nodes (each runs --devices processes)")
+    p.add_argument("--accelerator", default="cpu", choices=("cpu", "cuda", "gpu", "mps", "auto"),
+                   help="where the model runs (default cpu: planning batches are small)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -69,7 +78,8 @@ def test_main(argv: list[str]) -> dict:
     args = build_parser().parse_args(argv)
     if not 0.0 <= args.stochastic <= 1.0:
         raise ValueError(f"--stochastic must be a probability in [0, 1], got {args.stochastic}")
-    for flag in ("episodes", "starts", "seeds", "batch_envs", "iterations", "samples", "threads"):
+    for flag in ("episodes", "starts", "seeds", "batch_envs", "iterations", "samples", "threads", "devices",
+                 "num_nodes"):
         value = getattr(args, flag)
         if value is not None and value < (0 if flag in ("iterations",) else 1):
             raise ValueError(f"--{flag.replace('_', '-')} must be >= 1, got {value}")
@@ -91,6 +101,13 @@ def test_main(argv: list[str]) -> dict:
     for env_id in env_ids:
         check_env_fits(module, env_id)
 
+    fabric = None
+    rank, world = 0, 1
+    if args.devices * args.num_nodes > 1:  # every check above ran before any process is started
+        fabric = launch_fabric(args)
+        rank, world = fabric.global_rank, fabric.world_size
+        module = module.to(fabric.device)
+
     overrides = {"seed": args.seed}
     for key, value in (("iterations", args.iterations), ("n_samples", args.samples), ("execute", args.execute)):
         if value is not None:
@@ -100,12 +117,33 @@ def test_main(argv: list[str]) -> dict:
     t0 = time.perf_counter()
     summaries = evaluate(
         planner, env_ids, stochastic=args.stochastic, out_dir=out, n_maps=args.episodes, n_starts=args.starts,
-        n_seeds=args.seeds, batch_envs=args.batch_envs, record=args.record, progress=not args.no_progress,
+        n_seeds=args.seeds, batch_envs=args.batch_envs, record=args.record,
+        progress=not args.no_progress and rank == 0, rank=rank, world=world,
         meta={"checkpoint": str(ckpt), "train_env": module.train_env, "goal_source": planner.goal_source,
               "command": "adaptformer test " + " ".join(argv)},
     )
     seconds = time.perf_counter() - t0
+    if rank != 0:
+        return summaries
     print(markdown_table(summaries), end="")
     print(f"wrote {out / 'results.json'} and {out / 'results.md'} ({seconds:.0f} s)")
     return summaries
 
+
+
+def launch_fabric(args):
+    """Start the evaluation processes through Lightning Fabric (strategy ddp: this process is rank 0,
+    the others rerun the same command; under torchrun or SLURM the processes already exist)."""
+    import os
+
+    import torch
+    from lightning.fabric import Fabric
+
+    if args.accelerator == "cpu" and not args.threads:
+        # one share of the cores per local process, set before the children start so they inherit it
+        per_rank = max(1, (os.cpu_count() or 1) // args.devices)
+        os.environ.setdefault("OMP_NUM_THREADS", str(per_rank))
+        torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
+    fabric = Fabric(accelerator=args.accelerator, devices=args.devices, num_nodes=args.num_nodes, strategy="ddp")
+    fabric.launch()
+    return fabric
