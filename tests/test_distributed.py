@@ -124,22 +124,30 @@ def test_test_shards_cover_maps_once_and_keep_starts_together():
         shard_specs(specs, 2, 2)
 
 
+@pytest.fixture(scope="module")
+def trained_tiny(data_root, tmp_path_factory):
+    """A tiny oracle-goal model fitted through the CLI for 2 epochs: its success on GoToLocalS8N7 is neither
+    0 nor 1, so equalities of success between 1 and 2 processes say something."""
+    run = tmp_path_factory.mktemp("trained")
+    rollouts = {"class_path": "adaptformer.training.planner_callback.PlannerCallback",
+                "init_args": {"env_ids": ["GoToLocalS8N7"], "n_maps": 8, "n_starts": 2, "batch_envs": 8,
+                              "planner": {"iterations": 1, "n_samples": 1}}}
+    cfg = tiny_config(run, data_root, callbacks=[rollouts, checkpoint_callback(run / "ckpt")],
+                      model={"goal_source": "oracle"}, trainer={"max_epochs": 2, "limit_train_batches": 8})
+    cfg_path = write_config(run / "cfg.yaml", cfg)
+    proc = subprocess.run([*CLI, "fit", "--config", str(cfg_path)], capture_output=True, text=True, timeout=400,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return run, cfg_path, run / "ckpt" / "last.ckpt"
+
+
 @pytest.mark.slow
-def test_test_command_on_two_processes_equals_one(data_root, tmp_path):
+def test_test_command_on_two_processes_equals_one(trained_tiny, tmp_path):
     """`adaptformer test --devices 2` (Fabric, gloo) reports exactly the single-process figures, episode for
-    episode, on a checkpoint whose success is neither 0 nor 1 (so the equality says something)."""
+    episode."""
     import json
 
-    from conftest import make_datamodule, make_module, make_trainer
-
-    dm = make_datamodule(data_root)
-    torch.manual_seed(0)
-    m = make_module(vocab_size=dm.vocab_size, goal_source="oracle")
-    trainer = make_trainer(limit_train_batches=8, max_epochs=2, default_root_dir=str(tmp_path))
-    trainer.fit(m, datamodule=dm)
-    ckpt = tmp_path / "tiny.ckpt"
-    trainer.save_checkpoint(ckpt)
-
+    _, _, ckpt = trained_tiny
     outs = []
     for devices in (1, 2):
         out = tmp_path / f"devices{devices}"
@@ -155,5 +163,26 @@ def test_test_command_on_two_processes_equals_one(data_root, tmp_path):
     assert one["episodes"] == two["episodes"]  # seeds, actions, lengths, successes
     assert one["summaries"] == two["summaries"]
     success = one["summaries"]["GoToLocalS8N7"]["success_mean"]
-    print("success (1 and 2 processes):", success, two["summaries"]["GoToLocalS8N7"]["success_mean"])
+    print("test success (1 and 2 processes):", success, two["summaries"]["GoToLocalS8N7"]["success_mean"])
     assert 0.0 < success < 1.0
+
+
+@pytest.mark.slow
+def test_planner_callback_under_ddp_equals_one_process(trained_tiny, tmp_path):
+    """`adaptformer validate` of the trained checkpoint on 1 process and on 2 DDP processes: the
+    PlannerCallback's sharded, synced val/success equals the single-process figure exactly."""
+    _, cfg_path, ckpt = trained_tiny
+    figures = []
+    for devices in (1, 2):
+        run = tmp_path / f"validate{devices}"
+        proc = subprocess.run([*CLI, "validate", "--config", str(cfg_path), "--ckpt_path", str(ckpt),
+                               "--trainer.devices", str(devices), "--trainer.default_root_dir", str(run),
+                               "--trainer.logger.init_args.save_dir", str(run),
+                               *(["--trainer.strategy", "ddp"] if devices > 1 else [])],
+                              capture_output=True, text=True, timeout=400, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        rows = list(csv.DictReader(open(next(run.rglob("metrics.csv")))))
+        figures.append((_last(rows, "val/success"), _last(rows, "val/episode_len")))
+    print("val/success, val/episode_len (1 and 2 processes):", figures)
+    assert figures[0] == figures[1]
+    assert 0.0 < figures[0][0] < 1.0
