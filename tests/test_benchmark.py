@@ -211,3 +211,18 @@ def test_end_to_end_tiny_benchmark(tmp_path):
     assert Path(rows[0]["checkpoint"]).exists()
     again = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
     assert again.returncode == 0 and "cached GoToObjMazeS4G1__leap__det" in again.stdout
+
+
+def test_tables_hold_rows_of_earlier_invocations(fake):
+    """Rows run by separate invocations (other --rows, other settings) all land in table1.json, in table order,
+    each with its own command; the markdown lists every command."""
+    calls, tmp = fake
+    _run(tmp, "--rows", "MultiRoomN2S4", "--methods", "adaptformer")
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "adaptformer", "--episodes", "3")
+    payload = json.loads((tmp / "out" / "table1.json").read_text())
+    got = [(r["env"], r["method"]) for r in payload["rows"]]
+    assert got == [("GoToObjMazeS4G1", "adaptformer"), ("GoToObjMazeS4G1", "leap"), ("MultiRoomN2S4", "adaptformer")]
+    md = (tmp / "out" / "table1.md").read_text()
+    assert "--rows MultiRoomN2S4 --methods adaptformer --work" in md
+    assert "--rows GoToObjMazeS4G1 --methods leap --episodes 3 --work" in md
+    assert "train 12 s" in md

@@ -418,6 +418,36 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
     return [results[k] for k in range(len(jobs))]
 
 
+def _entry_id(e: dict) -> tuple:
+    return e["env"], e["method"], bool(e["stochastic"]), e.get("demos")
+
+
+def _table_order(table: str, e: dict) -> tuple:
+    methods = valid_methods(table)
+    m = methods.index(e["method"]) if e["method"] in methods else len(methods)
+    if table == "demos":
+        return e.get("demos") or 0, m
+    rows = valid_rows(table)
+    r = rows.index(e["env"]) if e["env"] in rows else len(rows)
+    return bool(e["stochastic"]), r, m
+
+
+def with_cached_rows(table: str, entries: list[dict], work: Path) -> list[dict]:
+    """This run's entries plus every other finished row of the table cached under work (rows run by
+    earlier invocations, e.g. with other --rows or settings), in table order: the written table is the
+    union of what was run, each entry carrying its own command and settings."""
+    have = {_entry_id(e) for e in entries}
+    merged = list(entries)
+    for f in sorted((Path(work) / "rows" / table).glob("*.json")):
+        e = _read_json(f)
+        if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e):
+            continue
+        if _entry_id(e) not in have:
+            have.add(_entry_id(e))
+            merged.append(e)
+    return sorted(merged, key=lambda e: _table_order(table, e))
+
+
 def _clear_run(rdir: Path) -> None:
     import shutil
 
@@ -507,6 +537,24 @@ def _md_header(title: str, command: str, note: str) -> list[str]:
     return [f"# {title}", "", f"Written by: `{command}`", "", note, ""]
 
 
+def _commands_section(entries: list[dict]) -> list[str]:
+    """Each entry's own command (rerunning it reproduces that row alone), with its wall times."""
+    lines = ["", "Commands (training time is of the shared training of the row's config and method):", ""]
+    for e in entries:
+        setting = " stochastic" if e.get("stochastic") else ""
+        demos = f" {e['demos']} demos" if e.get("demos") else ""
+        lines.append(f"- {e['env']} {e['method']}{setting}{demos}: `{e['command']}` "
+                     f"(train {_dur(e.get('train_seconds'))}, eval {_dur(e.get('eval_seconds'))})")
+    return lines
+
+
+def _dur(seconds) -> str:
+    if seconds is None:
+        return "-"
+    seconds = int(round(seconds))
+    return f"{seconds // 60} min {seconds % 60:02d} s" if seconds >= 60 else f"{seconds} s"
+
+
 def table1_markdown(entries: list[dict], command: str) -> str:
     methods = [m for m in METHODS if any(e["method"] == m for e in entries)]
     by = {(e["env"], e["method"], e["stochastic"]): e for e in entries}
@@ -528,7 +576,7 @@ def table1_markdown(entries: list[dict], command: str) -> str:
         stall = "/".join(_num(e.get("stall_rate")) if e else "-" for e in row)
         lines.append(f"| {env} | {'stochastic 0.2' if st else 'deterministic'} | "
                      + " | ".join(_cell(e) for e in row) + f" | {', '.join(eps)} | {spl} | {stall} |")
-    lines += ["", _settings_note(entries)]
+    lines += ["", _settings_note(entries), *_commands_section(entries)]
     return "\n".join(lines) + "\n"
 
 
@@ -539,10 +587,14 @@ def _num(x) -> str:
 def _settings_note(entries) -> str:
     if not entries:
         return ""
-    s = entries[0].get("settings", {})
-    parts = [f"epochs: {s.get('epochs') or 'config default'}"]
-    if s.get("overrides"):
-        parts.append("overrides: " + " ".join(s["overrides"]))
+    parts = []
+    for s in {json.dumps(e.get("settings", {}), sort_keys=True): e.get("settings", {}) for e in entries}.values():
+        part = f"epochs {s.get('epochs') or 'of the config'}"
+        if s.get("overrides"):
+            part += ", overrides " + " ".join(s["overrides"])
+        if s.get("val_maps"):
+            part += f", {s['val_maps']} validation maps"
+        parts.append(part)
     lengths = [f"{e['env']}/{e['method']}{'/stoch' if e['stochastic'] else ''}: "
                f"{_num(e.get('mean_length_success'))} vs {_num(e.get('mean_optimal_success'))}"
                for e in entries if e.get("mean_length_success") == e.get("mean_length_success")
@@ -570,7 +622,7 @@ def table2_markdown(entries: list[dict], command: str) -> str:
                 ours = "-" if full is None else f"{100 * (full['success_mean'] - e['success_mean']):.0f} %"
                 drop = f"{ours} (paper {_pct(ref['drop'], ref['drop_std']) if ref else '-'})"
             lines.append(f"| {env} | {label} | {_cell(e)} | {drop} | {e['episodes']} | {_num(e.get('spl'))} |")
-    lines += ["", _settings_note(entries)]
+    lines += ["", _settings_note(entries), *_commands_section(entries)]
     return "\n".join(lines) + "\n"
 
 
@@ -588,6 +640,7 @@ def demos_markdown(entries: list[dict], command: str) -> str:
         lines.append(f"| {n} | " + " | ".join(
             _pct(by[(n, m)]["success_mean"], by[(n, m)]["success_std"]) if (n, m) in by else "not run"
             for m in methods) + " |")
+    lines += _commands_section(entries)
     return "\n".join(lines) + "\n"
 
 
@@ -712,6 +765,7 @@ def benchmark_main(argv: list[str]) -> list[dict]:
         return []
     entries = run_jobs(jobs, Path(args.work), settings, out=args.out, force=args.force,
                        progress=not args.no_progress)
+    entries = with_cached_rows(args.table, entries, Path(args.work))
     paths = write_outputs(args.table, entries, Path(args.out), command)
     print(Path(paths[1]).read_text(), end="")
     print("wrote " + ", ".join(map(str, paths)))
