@@ -30,11 +30,12 @@ import shutil
 import threading
 import uuid
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+
+from adaptformer.envs.experts import EpisodeRecord
 
 from .tokenizer import MissionTokenizer
 
@@ -57,24 +58,8 @@ class DatasetExistsError(DatasetError):
     """The target folder already holds a dataset (and ``overwrite`` was not asked)."""
 
 
-@dataclass
-class StoredEpisode:
-    """An episode read back from disk; same fields as ``adaptformer.envs.EpisodeRecord``."""
-
-    grid: np.ndarray  # (T+1, W, H, 3) uint8
-    pos: np.ndarray  # (T+1, 2) int64
-    direction: np.ndarray  # (T+1,) int64
-    carrying: np.ndarray  # (T+1,) int64
-    goals: np.ndarray  # (T+1, G, 2) int64
-    actions: np.ndarray  # (T,) int64
-    rewards: np.ndarray  # (T,) float32
-    mission: str
-    env_id: str
-    seed: int
-    success: bool
-
-    def __len__(self) -> int:
-        return int(self.actions.shape[0])
+# An episode read back from disk is the recorder's own type: one definition of the fields.
+StoredEpisode = EpisodeRecord
 
 
 # ----------------------------------------------------------------------------- locations
