@@ -93,6 +93,23 @@ def bfs_optimal_length(env_id: str, seed: int, start_index: int = 0) -> int | No
         env.close()
 
 
+def _bot_actions(env, limit: int):
+    """BabyAI's bot, replanned before every step; yields None when it fails or says done."""
+    from minigrid.utils.baby_ai_bot import BabyAIBot
+
+    bot = BabyAIBot(env)
+    done = int(env.unwrapped.actions.done)
+    for _ in range(limit):
+        try:
+            a = int(bot.replan())
+        except Exception:
+            yield None
+            return
+        yield None if a == done else a
+        if a == done:
+            return
+
+
 def expert_episode(
     env_id: str,
     seed: int,
@@ -118,50 +135,34 @@ def expert_episode(
         u = env.unwrapped
         limit = u.max_steps if max_steps is None else min(int(max_steps), u.max_steps)
         rec = _Recorder(env)
-        success = False
         if expert == "bot":
             if not hasattr(u, "instrs"):
                 raise ExpertError(
                     f"the 'bot' expert needs a BabyAI level; {name} has no BabyAI instruction "
                     f"(use expert='bfs')"
                 )
-            from minigrid.utils.baby_ai_bot import BabyAIBot
-
-            bot = BabyAIBot(env)
-            for _ in range(limit):
-                try:
-                    a = int(bot.replan())
-                except Exception:
-                    return None
-                if a == int(u.actions.done):
-                    return None
-                r, term, trunc = rec.step(a)
-                if term or trunc:
-                    success = term and r > 0
-                    break
-            if not success:
-                return None
+            actions = _bot_actions(env, limit)
         elif expert == "bfs":
-            actions = bfs_plan(env)
-            if actions is None or len(actions) > limit:
+            plan = bfs_plan(env)
+            if plan is None or len(plan) > limit:
                 return None
-            for a in actions:
-                r, term, trunc = rec.step(a)
-                if term or trunc:
-                    success = term and r > 0
-                    break
-            if not success:
-                return None
+            actions = iter(plan)
         else:
             rng = np.random.default_rng([int(seed), int(start_index), 0xA11])
             n = RANDOM_WALK_STEPS if max_steps is None else min(RANDOM_WALK_STEPS, int(max_steps))
             # the walk has a fixed length: lift a shorter level limit (MultiRoom-N2 has 40 steps)
             u.max_steps = max(int(u.max_steps), n)
-            for _ in range(n):
-                r, term, trunc = rec.step(RANDOM_WALK_ACTIONS[int(rng.integers(3))])
-                if term:
-                    success = r > 0
-                    break
+            actions = (RANDOM_WALK_ACTIONS[int(rng.integers(3))] for _ in range(n))
+        success = False
+        for a in actions:
+            if a is None:  # the bot gave up
+                return None
+            r, term, trunc = rec.step(a)
+            if term or trunc:
+                success = bool(term and r > 0)
+                break
+        if not success and expert != "random":  # a random walk is kept whether or not it succeeds
+            return None
         return rec.record(name, seed, success)
     finally:
         env.close()
