@@ -148,6 +148,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     except KeyboardInterrupt:
         print("adaptformer: interrupted", file=sys.stderr)
         raise SystemExit(130)
+    except SystemExit as exc:
+        if type(exc).__name__ == "SIGTERMException":  # Lightning stops after the batch it was running
+            hint = "; resume with --ckpt_path last" if command == "fit" else ""
+            print(f"adaptformer: stopped by SIGTERM{hint}", file=sys.stderr)
+            raise SystemExit(143) from None
+        raise
     except (CLIError, ValueError, KeyError, FileNotFoundError, PermissionError, RuntimeError) as err:
         message = str(err).strip().strip("'\"").splitlines()
         print(f"adaptformer: error: {message[0] if message else type(err).__name__}", file=sys.stderr)

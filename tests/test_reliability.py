@@ -85,6 +85,36 @@ def test_sigkill_mid_epoch_then_resume_gives_identical_weights(data_root, tmp_pa
             assert all(torch.equal(sa[n], sb[n]) for n in sa)
 
 
+@pytest.mark.slow
+def test_sigterm_stops_fit_with_one_line_and_resumable_checkpoint(data_root, tmp_path):
+    """SIGTERM (what a scheduler or `kill` sends) stops a fit after its current batch: exit 143, one line saying
+    how to resume, and the last checkpoint loads and resumes."""
+    import signal
+    import time
+
+    run = tmp_path / "run"
+    cfg = tiny_config(run, data_root, callbacks=[checkpoint_callback(run / "ckpt", every_n_train_steps=2)],
+                      logger=False, trainer={"max_epochs": 10_000, "limit_train_batches": 4})
+    path = write_config(run / "cfg.yaml", cfg)
+    proc = subprocess.Popen([*CLI, "fit", "--config", str(path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    deadline = time.time() + 240
+    while not (run / "ckpt" / "last.ckpt").exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.5)
+    time.sleep(2)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err[-2000:]
+    assert err.strip().splitlines()[-1] == "adaptformer: stopped by SIGTERM; resume with --ckpt_path last"
+    assert "Traceback" not in err
+    state = _final_state(run)
+    assert state["global_step"] > 0
+    resumed = _run_cli(["fit", "--config", str(path), "--ckpt_path", "last",
+                        "--trainer.max_epochs", str(state["epoch"] + 2)])
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert _final_state(run)["global_step"] > state["global_step"]
+
+
 def test_sampler_skips_trained_batches_and_shards():
     from adaptformer.data.datamodule import ResumableBatchSampler
 
