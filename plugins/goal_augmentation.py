@@ -89,14 +89,26 @@ class GoalAugmentation(Plugin):
         m = min(k, N)
         prob = F.softmax(goal_logits, -1)  # (B, C, N)
         top_p, top_i = prob.topk(m, -1)  # (B, C, m)
-        keep = (top_p >= self.rel_threshold * top_p[..., :1]) & context["clause_mask"][..., None]
-        # round robin: every clause's best cell first, then every clause's second best, ...
+        clause_ok = context["clause_mask"]  # (B, C)
+        keep = (top_p >= self.rel_threshold * top_p[..., :1]) & clause_ok[..., None]
+        # 1) each clause names its own goal: clause c takes its best cell that no earlier clause took
+        #    (the clause heat maps of a mission never seen in training can share their peak);
+        # 2) then round robin over the kept cells: every clause's best, every clause's second best, ...
+        ranked = top_i.tolist()  # (B, C, m)
+        ok_clause = clause_ok.tolist()  # (B, C)
         order_i = top_i.transpose(1, 2).reshape(B, -1).tolist()  # (B, m*C)
         order_k = keep.transpose(1, 2).reshape(B, -1).tolist()
         goals = torch.full((B, k, 2), -1, dtype=torch.long, device=goal_logits.device)
         for b in range(B):
             chosen: list[int] = []
+            for c in range(C):
+                if ok_clause[b][c] and len(chosen) < k:
+                    pick = next((i for i in ranked[b][c] if i not in chosen), None)
+                    if pick is not None:
+                        chosen.append(pick)
             for i, ok in zip(order_i[b], order_k[b]):
+                if len(chosen) >= k:
+                    break
                 if ok and i not in chosen:
                     chosen.append(i)
                     if len(chosen) == k:

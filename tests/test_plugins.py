@@ -217,3 +217,26 @@ def test_recall_counts_covered_goals():
     proposals = torch.tensor([[[1, 2], [3, 4], [-1, -1]]])
     true = torch.tensor([[[3, 4], [5, 5], [-1, -1]]])
     assert GoalAugmentation.recall(proposals, true) == 0.5
+
+
+def test_clauses_sharing_a_peak_still_propose_one_goal_each():
+    """A 2-clause mission never seen in training can give both clause heat maps the same peak (measured on
+    GoToObjMazeS4G2: clause 1 put 0.97 on clause 0's object and 0.03 on its own); each clause then takes its
+    best cell not already taken, so both objects are proposed and nothing below the threshold is added."""
+    import torch
+
+    from plugins.goal_augmentation import GoalAugmentation
+
+    ga = GoalAugmentation(d_model=8, max_goals=4)
+    W = H = 5
+    logits = torch.full((1, 3, W * H), -20.0)
+    a, b, c = 1 * H + 1, 3 * H + 2, 4 * H + 4  # cells (1, 1), (3, 2), (4, 4)
+    logits[0, 0, a], logits[0, 0, b] = 5.0, 0.0  # clause 0: a >> b
+    logits[0, 1, a], logits[0, 1, b] = 4.0, 0.5  # clause 1: also a first, b second
+    logits[0, 2, c] = 9.0  # clause 2 is padding: never proposed
+    ctx = {"grid_shape": (W, H), "clause_mask": torch.tensor([[True, True, False]])}
+    goals, _ = ga._propose(logits, torch.zeros(1, W * H), ctx, 4)
+    assert goals[0].tolist() == [[1, 1], [3, 2], [-1, -1], [-1, -1]]
+    ctx1 = {"grid_shape": (W, H), "clause_mask": torch.tensor([[True, False, False]])}
+    goals1, _ = ga._propose(logits, torch.zeros(1, W * H), ctx1, 4)
+    assert goals1[0].tolist() == [[1, 1], [-1, -1], [-1, -1], [-1, -1]]  # one clause: b is below the threshold
