@@ -155,7 +155,10 @@ def main(argv: Sequence[str] | None = None) -> None:
             raise SystemExit(143) from None
         raise
     except (CLIError, ValueError, KeyError, FileNotFoundError, PermissionError, RuntimeError) as err:
-        message = str(err).strip().strip("'\"").splitlines()
+        text = str(err).strip()
+        if isinstance(err, KeyError) and len(text) > 1 and text[0] == text[-1] and text[0] in "'\"":
+            text = text[1:-1]  # KeyError's repr quotes
+        message = text.splitlines()
         print(f"adaptformer: error: {message[0] if message else type(err).__name__}", file=sys.stderr)
         raise SystemExit(2)
 

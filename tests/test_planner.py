@@ -217,3 +217,36 @@ def test_chunked_model_calls_match_one_call(model, ga):
     chunked = make_planner(model, ga, max_rows=8).plan(STATES, [EpisodeMemory(i) for i in range(5)])
     assert torch.equal(one.actions, chunked.actions)
     assert torch.allclose(one.energy, chunked.energy, atol=1e-4)
+
+
+def test_commit_nearest_keeps_its_goal_until_reached():
+    import numpy as np
+
+    from adaptformer.planner.gibbs import PlannerConfig, commit_nearest
+
+    goals = np.array([[7, 1], [2, 2], [-1, -1]])
+    out, c = commit_nearest(goals, (1, 1), None)
+    assert c == (2, 2) and out.tolist() == [[2, 2], [7, 1], [-1, -1]]
+    out, c = commit_nearest(goals, (7, 2), c)  # now nearer to (7, 1): the commitment holds
+    assert c == (2, 2) and out[0].tolist() == [2, 2]
+    out, c = commit_nearest(np.array([[7, 1], [-1, -1], [-1, -1]]), (1, 1), c)  # (2, 2) reached / dropped
+    assert c == (7, 1) and out.tolist() == [[7, 1], [-1, -1], [-1, -1]]
+    out, c = commit_nearest(np.full((3, 2), -1), (1, 1), c)
+    assert c is None and (out == -1).all()
+    import pytest
+
+    with pytest.raises(ValueError, match="goal_order"):
+        PlannerConfig(goal_order="far")
+
+
+def test_test_command_planner_overrides():
+    import pytest
+
+    from adaptformer.evaluation.test_command import parse_planner_overrides
+
+    assert parse_planner_overrides(["goal_order=nearest", "iterations=2", "temperature=0.5"]) == {
+        "goal_order": "nearest", "iterations": 2, "temperature": 0.5}
+    with pytest.raises(ValueError, match="unknown planner key 'bogus'"):
+        parse_planner_overrides(["bogus=1"])
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        parse_planner_overrides(["iterations"])

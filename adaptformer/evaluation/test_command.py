@@ -28,6 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=None, metavar="S",
                    help="seed blocks of instruction rows (default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the planner's sampling")
+    p.add_argument("--split", choices=("test", "val"), default="test",
+                   help="maps: test (the paper's evaluation seeds) or val (the held-out validation seeds the "
+                        "PlannerCallback uses: tune planner settings there, not on the test maps)")
     p.add_argument("--record", type=int, default=0, metavar="N", help="save GIFs of the first N rollouts per env")
     p.add_argument("--out", default=None, help="output folder (default runs/test/<checkpoint name>)")
     p.add_argument("--batch-envs", type=int, default=50, help="episodes planned together in one batch")
@@ -35,6 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=None, help="parallel chains per env (planner override)")
     p.add_argument("--execute", choices=("first", "horizon"), default=None,
                    help="execute the first planned action or the whole horizon before replanning")
+    p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
+                   help="any PlannerConfig field, e.g. --planner goal_order=nearest (repeatable)")
     p.add_argument("--threads", type=int, default=None,
                    help="torch CPU threads per process (default: torch's own; with --devices > 1 on CPU, cores / devices)")
     p.add_argument("--devices", type=int, default=1,
@@ -89,7 +94,8 @@ def test_main(argv: list[str]) -> dict:
     import torch
 
     from adaptformer.envs import short_name
-    from adaptformer.evaluation.protocol import evaluate
+    from adaptformer.envs import EVAL_SEED_BASE
+    from adaptformer.evaluation.protocol import VAL_SEED_BASE, evaluate
     from adaptformer.evaluation.report import markdown_table
     from adaptformer.training.checkpoint import load_module, resolve_checkpoint
 
@@ -101,26 +107,28 @@ def test_main(argv: list[str]) -> dict:
     for env_id in env_ids:
         check_env_fits(module, env_id)
 
+    overrides = {"seed": args.seed, **parse_planner_overrides(args.planner)}
+    for key, value in (("iterations", args.iterations), ("n_samples", args.samples), ("execute", args.execute)):
+        if value is not None:
+            overrides[key] = value
+    planner = module.make_planner(**overrides)
+
     fabric = None
     rank, world = 0, 1
     if args.devices * args.num_nodes > 1:  # every check above ran before any process is started
         fabric = launch_fabric(args)
         rank, world = fabric.global_rank, fabric.world_size
-        module = module.to(fabric.device)
+        module.to(fabric.device)  # the planner reads the device from the model's weights
 
-    overrides = {"seed": args.seed}
-    for key, value in (("iterations", args.iterations), ("n_samples", args.samples), ("execute", args.execute)):
-        if value is not None:
-            overrides[key] = value
-    planner = module.make_planner(**overrides)
     out = Path(args.out) if args.out else Path("runs") / "test" / ckpt.stem
     t0 = time.perf_counter()
     summaries = evaluate(
         planner, env_ids, stochastic=args.stochastic, out_dir=out, n_maps=args.episodes, n_starts=args.starts,
         n_seeds=args.seeds, batch_envs=args.batch_envs, record=args.record,
         progress=not args.no_progress and rank == 0, rank=rank, world=world,
+        seed_base=VAL_SEED_BASE if args.split == "val" else EVAL_SEED_BASE,
         meta={"checkpoint": str(ckpt), "train_env": module.train_env, "goal_source": planner.goal_source,
-              "command": "adaptformer test " + " ".join(argv)},
+              "command": "adaptformer test " + " ".join(argv), "split": args.split},
     )
     seconds = time.perf_counter() - t0
     if rank != 0:
@@ -147,3 +155,21 @@ def launch_fabric(args):
     fabric = Fabric(accelerator=args.accelerator, devices=args.devices, num_nodes=args.num_nodes, strategy="ddp")
     fabric.launch()
     return fabric
+
+
+def parse_planner_overrides(items: list[str]) -> dict:
+    """["goal_order=nearest", "iterations=2"] -> {"goal_order": "nearest", "iterations": 2} (YAML values)."""
+    import yaml
+
+    from adaptformer.planner import PlannerConfig
+
+    known = set(PlannerConfig.__dataclass_fields__)
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--planner takes KEY=VALUE (e.g. goal_order=nearest), got {item!r}")
+        if key not in known:
+            raise ValueError(f"--planner: unknown planner key {key!r}; known keys: {', '.join(sorted(known))}")
+        out[key] = yaml.safe_load(value)
+    return out

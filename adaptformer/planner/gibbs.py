@@ -59,6 +59,10 @@ class PlannerConfig:
     goal_source: str = "augmentation"
     # K of goal_augmentation.propose: more than training shows so multi-goal missions fit.
     n_goals: int = 4
+    # Which proposed goal fills slot 0 (the goal the state tokens measure their offset to):
+    # "proposal": the goal augmentation's order (the first clause's goal first); "nearest": the
+    # proposal nearest to the agent (Manhattan), kept until it is reached or no longer proposed.
+    goal_order: str = "proposal"
     # "model": the model's steps-to-go at the current state sizes each plan (length L <= horizon,
     # return-to-go R_t = 1 - (L - 1 - t)), as demonstration windows end where the mission ends;
     # "horizon": every plan spans the horizon with the fixed target_return below.
@@ -80,6 +84,8 @@ class PlannerConfig:
             raise ValueError(f"goal_source must be one of {GOAL_SOURCES}, got {self.goal_source!r}")
         if self.plan_length not in ("model", "horizon"):
             raise ValueError(f"plan_length must be 'model' or 'horizon', got {self.plan_length!r}")
+        if self.goal_order not in ("proposal", "nearest"):
+            raise ValueError(f"goal_order must be 'proposal' or 'nearest', got {self.goal_order!r}")
         if self.execute not in EXECUTE_MODES:
             raise ValueError(f"execute must be one of {EXECUTE_MODES}, got {self.execute!r}")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
@@ -136,6 +142,7 @@ class EpisodeMemory:
     goals: np.ndarray | None = None  # (G, 2) goals conditioned on at the last replan, -1 padded
     subgoal: np.ndarray | None = None  # (2,) sub-goal of the last replan, -1 when none
     last_energy: float = float("nan")  # energy of the executed plan of the last replan
+    committed: tuple | None = None  # goal_order "nearest": the goal kept in slot 0 until reached
 
     def observe(self, state: dict) -> None:
         """Mark last proposals as reached when the agent stands on them or faces them."""
@@ -170,6 +177,21 @@ def drop_reached(goals: np.ndarray, subgoal: np.ndarray, reached: set, max_goals
     if sg[0] >= 0 and (int(sg[0]), int(sg[1])) in reached:
         sg[:] = -1
     return out, sg
+
+
+def commit_nearest(goals: np.ndarray, pos, committed: tuple | None):
+    """Goals (G, 2), -1 padded, reordered so slot 0 holds the committed goal while it is still proposed,
+    else the one nearest to pos (Manhattan), which becomes the committed goal. -> (goals, committed)."""
+    valid = [(int(g[0]), int(g[1])) for g in np.asarray(goals).reshape(-1, 2) if g[0] >= 0]
+    out = np.full_like(np.asarray(goals, dtype=np.int64).reshape(-1, 2), -1)
+    if not valid:
+        return out, None
+    if committed not in valid:
+        px, py = int(pos[0]), int(pos[1])
+        committed = min(valid, key=lambda g: abs(g[0] - px) + abs(g[1] - py))  # ties: proposal order
+    ordered = [committed] + [g for g in valid if g != committed]
+    out[: len(ordered)] = np.array(ordered, dtype=np.int64)
+    return out, committed
 
 
 def nearest_goal(goals: np.ndarray, pos, max_goals: int) -> np.ndarray:
@@ -411,6 +433,8 @@ class GibbsPlanner:
                 m.goals, m.subgoal = prop_goals[i], prop_sub[i]
                 m.observe(states[i])
                 goals[i], subgoal[i] = drop_reached(prop_goals[i], prop_sub[i], m.reached, G)
+                if self.config.goal_order == "nearest":
+                    goals[i], m.committed = commit_nearest(goals[i], states[i]["pos"], m.committed)
             self.stats["context_s"] += self._now() - t0
         elif src == "oracle":
             if oracle_goals is None:
