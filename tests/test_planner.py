@@ -250,3 +250,26 @@ def test_test_command_planner_overrides():
         parse_planner_overrides(["bogus=1"])
     with pytest.raises(ValueError, match="KEY=VALUE"):
         parse_planner_overrides(["iterations"])
+
+
+def test_warm_start_shifts_the_previous_plan_into_chain_0_only():
+    import numpy as np
+    import torch
+
+    from adaptformer.planner.gibbs import EpisodeMemory, GibbsPlanner, PlannerConfig
+
+    T, S = 4, 2
+    pl = GibbsPlanner.__new__(GibbsPlanner)
+    pl.config = PlannerConfig(horizon=T, n_samples=S, warm_start=True)
+    batch = {"actions": torch.full((S, T), 9), "pos": torch.full((S, T, 2), 9), "direction": torch.full((S, T), 9)}
+    m = EpisodeMemory(key=0)
+    m.prev_plan = (np.array([2, 0, 2, 1]), np.array([[1, 1], [2, 1], [2, 1], [2, 0]]), np.array([0, 0, 3, 3]), 4)
+    pl._warm_start(batch, [{"pos": np.array([2, 1]), "direction": 0}], [m], S)
+    assert batch["actions"][0].tolist() == [0, 2, 1, 9]  # shifted, the last step keeps the fresh proposal
+    assert batch["pos"][0, 1:3].tolist() == [[2, 1], [2, 0]] and batch["pos"][0, 0].tolist() == [9, 9]
+    assert batch["direction"][0].tolist() == [9, 3, 3, 9]
+    assert (batch["actions"][1] == 9).all()  # chain 1 stays fresh
+    # the agent is not where the plan said (noisy action): no warm start
+    batch2 = {k: torch.full_like(v, 9) for k, v in batch.items()}
+    pl._warm_start(batch2, [{"pos": np.array([1, 1]), "direction": 1}], [m], S)
+    assert (batch2["actions"] == 9).all()

@@ -63,6 +63,10 @@ class PlannerConfig:
     # "proposal": the goal augmentation's order (the first clause's goal first); "nearest": the
     # proposal nearest to the agent (Manhattan), kept until it is reached or no longer proposed.
     goal_order: str = "proposal"
+    # execute "first": start chain 0 of a replan from the previous plan shifted by the executed step
+    # (when the agent is where that plan predicted), the other chains fresh; the energy picks. Keeps
+    # successive replans consistent instead of re-deciding each turn (left, right, left, ...).
+    warm_start: bool = False
     # "model": the model's steps-to-go at the current state sizes each plan (length L <= horizon,
     # return-to-go R_t = 1 - (L - 1 - t)), as demonstration windows end where the mission ends;
     # "horizon": every plan spans the horizon with the fixed target_return below.
@@ -143,6 +147,7 @@ class EpisodeMemory:
     subgoal: np.ndarray | None = None  # (2,) sub-goal of the last replan, -1 when none
     last_energy: float = float("nan")  # energy of the executed plan of the last replan
     committed: tuple | None = None  # goal_order "nearest": the goal kept in slot 0 until reached
+    prev_plan: tuple | None = None  # warm_start: (actions (T,), pos (T, 2), dir (T,), length) of the last plan
 
     def observe(self, state: dict) -> None:
         """Mark last proposals as reached when the agent stands on them or faces them."""
@@ -329,6 +334,8 @@ class GibbsPlanner:
         out = self._propose(batch, all_mask, keys, chain, 0)
         if cfg.plan_length == "model":
             self._size_plans(batch, out)
+        if cfg.warm_start and cfg.execute == "first":
+            self._warm_start(batch, states, memories, S)
         energy = self._energy(batch, lam)  # (B,)
         trace = [energy]
         for it in range(1, cfg.iterations + 1):
@@ -355,6 +362,11 @@ class GibbsPlanner:
         )
         for i, m in enumerate(memories):
             m.last_energy = float(plan.energy[i])
+        if cfg.warm_start:
+            acts, pos, dirs, lens = (plan.actions.cpu().numpy(), plan.pos.cpu().numpy(),
+                                     plan.direction.cpu().numpy(), plan.length.cpu().numpy())
+            for i, m in enumerate(memories):
+                m.prev_plan = (acts[i], pos[i], dirs[i], int(lens[i]))
         self.stats["plan_s"] += self._now() - t_start
         self.stats["n_plans"] += N
         return plan
@@ -403,6 +415,22 @@ class GibbsPlanner:
             "mission": torch.as_tensor(np.stack([t[0] for t in toks]), device=dev),  # (N, L)
             "mission_clauses": torch.as_tensor(np.stack([t[1] for t in toks]), device=dev),  # (N, C, L)
         }
+
+    def _warm_start(self, batch: dict, states, memories, S: int) -> None:
+        """Chain 0 of env n <- its previous plan shifted by one step, where the agent stands where that
+        plan's step 1 predicted; the last step keeps the fresh proposal. Other chains stay fresh."""
+        T = self.config.horizon
+        for n, (st, m) in enumerate(zip(states, memories)):
+            if m.prev_plan is None:
+                continue
+            acts, pos, dirs, length = m.prev_plan
+            if length < 2 or tuple(int(v) for v in pos[1]) != tuple(int(v) for v in st["pos"]) \
+                    or int(dirs[1]) != int(st["direction"]):
+                continue
+            b = n * S
+            batch["actions"][b, : T - 1] = torch.as_tensor(acts[1:], device=batch["actions"].device)
+            batch["pos"][b, 1 : T - 1] = torch.as_tensor(pos[2:], device=batch["pos"].device)
+            batch["direction"][b, 1 : T - 1] = torch.as_tensor(dirs[2:], device=batch["direction"].device)
 
     def _size_plans(self, batch: dict, out) -> None:
         """Set each chain's plan length and return-to-go from the steps-to-go predicted at s_0.
