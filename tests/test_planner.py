@@ -273,3 +273,11 @@ def test_warm_start_shifts_the_previous_plan_into_chain_0_only():
     batch2 = {k: torch.full_like(v, 9) for k, v in batch.items()}
     pl._warm_start(batch2, [{"pos": np.array([1, 1]), "direction": 1}], [m], S)
     assert (batch2["actions"] == 9).all()
+
+
+def test_make_planner_honours_a_goal_source_override():
+    from conftest import make_module
+
+    m = make_module()
+    assert m.make_planner().goal_source == "augmentation"
+    assert m.make_planner(goal_source="oracle").goal_source == "oracle"

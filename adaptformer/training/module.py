@@ -367,7 +367,7 @@ class AdaptformerModule(pl.LightningModule):
             model=self.model,
             config=PlannerConfig.from_dict(cfg),
             goal_augmentation=self.plugin("goal_augmentation"),
-            goal_source=self.goal_source if self.config.use_goal_conditioning else "none",
+            goal_source=overrides.get("goal_source", self.goal_source) if self.config.use_goal_conditioning else "none",
             lambda1=self.plugin("entropy") or 0.0,
             tokenizer=self.tokenizer,
         )
