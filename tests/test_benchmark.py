@@ -226,3 +226,16 @@ def test_tables_hold_rows_of_earlier_invocations(fake):
     assert "--rows MultiRoomN2S4 --methods adaptformer --work" in md
     assert "--rows GoToObjMazeS4G1 --methods leap --episodes 3 --work" in md
     assert "train 12 s" in md
+
+
+def test_planner_settings_are_part_of_the_row_cache(fake):
+    calls, tmp = fake
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    assert len(calls["eval"]) == 1 and len(calls["train"]) == 1
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planner", "warm_start=true")
+    assert len(calls["eval"]) == 2 and len(calls["train"]) == 1  # re-evaluated, training reused
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    assert rows[0]["settings"]["planner"] == ["warm_start=true"]
+    assert "--planner warm_start=true" in rows[0]["command"]
+    with pytest.raises(ValueError, match="unknown planner key"):
+        _run(tmp, "--rows", "GoToObjMazeS4G1", "--planner", "bogus=1")

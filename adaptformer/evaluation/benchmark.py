@@ -163,6 +163,7 @@ class Settings:
     overrides: tuple[str, ...] = ()  # "model.d_model=32" -> --model.d_model 32
     batch_envs: int = 50
     val_maps: int | None = None  # PlannerCallback n_maps (validation rollouts that pick the best checkpoint)
+    planner: tuple[str, ...] = ()  # "warm_start=true": PlannerConfig overrides at evaluation (not training)
 
     def train_tag(self) -> str:
         """Short hash of what changes the trained weights beyond the configs ('' for the defaults)."""
@@ -175,8 +176,11 @@ class Settings:
         return hashlib.sha1(blob.encode()).hexdigest()[:8]
 
     def eval_settings(self) -> dict:
-        return {"episodes": self.episodes, "starts": self.starts, "seeds": self.seeds, "epochs": self.epochs,
-                "overrides": list(self.overrides), "val_maps": self.val_maps}
+        out = {"episodes": self.episodes, "starts": self.starts, "seeds": self.seeds, "epochs": self.epochs,
+               "overrides": list(self.overrides), "val_maps": self.val_maps}
+        if self.planner:  # absent when unused, so rows cached before the option existed stay valid
+            out["planner"] = list(self.planner)
+        return out
 
 
 def parse_overrides(items) -> list[str]:
@@ -319,7 +323,9 @@ def evaluate_checkpoint(ckpt: str, env: str, stochastic: float, settings: Settin
         _MODULES[ckpt] = load_module(ckpt)
     module = _MODULES[ckpt]
     check_env_fits(module, env)
-    planner = module.make_planner(seed=0)
+    from adaptformer.evaluation.test_command import parse_planner_overrides
+
+    planner = module.make_planner(seed=0, **parse_planner_overrides(list(settings.planner)))
     summaries = evaluate(planner, [env], stochastic=stochastic, out_dir=out_dir, n_maps=settings.episodes,
                          n_starts=settings.starts, n_seeds=settings.seeds, batch_envs=settings.batch_envs,
                          progress=progress, meta={"checkpoint": ckpt, "train_env": module.train_env})
@@ -357,6 +363,8 @@ def entry_command(job: Job, settings: Settings, work=None, out=None) -> str:
             args += [flag, str(v)]
     for o in settings.overrides:
         args += ["--override", o]
+    for o in settings.planner:
+        args += ["--planner", o]
     if settings.batch_envs != 50:
         args += ["--batch-envs", str(settings.batch_envs)]
     if work is not None and str(work) != "runs/benchmark":
@@ -724,6 +732,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="validation maps of the checkpoint-selecting rollouts (default: the config's, 10)")
     p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="extra fit option, e.g. model.d_model=32 (repeatable; changes the training cache key)")
+    p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
+                   help="planner setting at evaluation, e.g. warm_start=true (repeatable; trainings are reused)")
     p.add_argument("--batch-envs", type=int, default=50, help="episodes planned together in one batch")
     p.add_argument("--out", default="results", help="folder of the tables and plots (default results)")
     p.add_argument("--work", default="runs/benchmark", help="training runs and cached rows (default runs/benchmark)")
@@ -744,7 +754,11 @@ def benchmark_main(argv: list[str]) -> list[dict]:
             raise BenchmarkError(f"--{flag.replace('_', '-')} must be >= 1, got {v}")
     settings = Settings(episodes=args.episodes, starts=args.starts, seeds=args.seeds, epochs=args.epochs,
                         overrides=tuple(parse_overrides(args.override)), batch_envs=args.batch_envs,
-                        val_maps=args.val_maps)
+                        val_maps=args.val_maps, planner=tuple(args.planner))
+    if settings.planner:
+        from adaptformer.evaluation.test_command import parse_planner_overrides
+
+        parse_planner_overrides(list(settings.planner))  # a bad key fails here, before any training
     command = "adaptformer benchmark " + shlex.join(argv) if argv else "adaptformer benchmark"
     command = command.strip()
     if args.table == "landscape":
