@@ -602,7 +602,8 @@ def _settings_note(entries) -> str:
             part += ", overrides " + " ".join(s["overrides"])
         if s.get("val_maps"):
             part += f", {s['val_maps']} validation maps"
-        parts.append(part)
+        if part not in parts:
+            parts.append(part)
     lengths = [f"{e['env']}/{e['method']}{'/stoch' if e['stochastic'] else ''}: "
                f"{_num(e.get('mean_length_success'))} vs {_num(e.get('mean_optimal_success'))}"
                for e in entries if e.get("mean_length_success") == e.get("mean_length_success")
