@@ -47,7 +47,8 @@ def test_names_and_table():
     }
     for n in list_envs():
         i = ENV_INFO[n]
-        assert i.protocol == ("instruction" if i.family in ("GoToSeq", "KeyCorridor") else "trajectory")
+        assert i.protocol == ("instruction" if i.family in ("GoToSeq", "KeyCorridor") else
+                              "runs" if i.family == "MultiRoom" else "trajectory")
         assert i.expert == ("bfs" if i.family == "MultiRoom" else "bot")
         assert i.train_level in TRAIN or n == "MultiRoomN2S4"
         assert f"Adaptformer/{n}-v0" in gym.registry

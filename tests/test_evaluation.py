@@ -59,6 +59,8 @@ def test_protocol_episodes():
     instr = protocol_specs("GoToSeqS5R2")
     assert len(instr) == 150 and len({s.group for s in instr}) == 3 and len({s.seed for s in instr}) == 150
     assert len(protocol_specs("GoToLocalS8N7G2", n_maps=3, n_starts=2)) == 6
+    runs = protocol_specs("MultiRoomN2S4")  # the paper's 150 runs, each from the level's own start
+    assert len(runs) == 150 and {s.start_index for s in runs} == {0} and len({s.seed for s in runs}) == 150
     from adaptformer.envs import EVAL_SEED_BASE
 
     assert min(s.seed for s in traj + instr) >= EVAL_SEED_BASE > VAL_SEED_BASE

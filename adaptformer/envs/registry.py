@@ -27,7 +27,7 @@ class EnvInfo:
     name: str
     family: str  # "GoToLocal", "GoToObjMaze", "GoToSeq", "KeyCorridor", "MultiRoom"
     train_level: str  # short name of the level whose demonstrations it is evaluated against
-    protocol: str  # "trajectory" or "instruction"
+    protocol: str  # "trajectory" (maps x starts), "instruction" (seeds x maps) or "runs" (maps, own start)
     expert: str  # default expert: "bot" (BabyAI levels) or "bfs"
     split: str  # "train" or "test"
     entry_point: str
@@ -66,7 +66,7 @@ _add("GoToObjMazeS4G2", "GoToObjMaze", "GoToObjMazeS4", "trajectory", "bot", "te
 _add("GoToObjMazeS4G2Close", "GoToObjMaze", "GoToObjMazeS4", "trajectory", "bot", "test",
      "GoToObjMazeLevel", {"room_size": 4, "num_goals": 2, "doors_open": False},
      "GoToObjMazeS4, doors closed, 2 goals (And)")
-_add("MultiRoomN2S4", "MultiRoom", "MultiRoomN2S4", "trajectory", "bfs", "test",
+_add("MultiRoomN2S4", "MultiRoom", "MultiRoomN2S4", "runs", "bfs", "test",
      "MultiRoomLevel", {"minNumRooms": 2, "maxNumRooms": 2, "maxRoomSize": 4},
      "MiniGrid MultiRoom, 2 rooms of size <= 4, reach the green goal")
 

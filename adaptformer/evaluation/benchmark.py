@@ -519,6 +519,9 @@ def protocol_used(env: str, settings: Settings) -> dict:
     from adaptformer.envs import ENV_INFO
 
     proto = ENV_INFO[env].protocol
+    if proto == "runs":
+        return {"kind": proto, "maps": settings.episodes or 150, "starts": settings.starts or 1,
+                "paper": "150 runs"}
     if proto == "trajectory":
         return {"kind": proto, "maps": settings.episodes or 50, "starts": settings.starts or 5,
                 "paper": "50 maps x 5 starts, mean and std over maps"}

@@ -1,7 +1,8 @@
 """The paper's evaluation protocol.
 
 * trajectory rows: 50 maps x 5 start positions; success mean and std over maps;
-* instruction rows: 3 seeds x 50 environment initialisations (150 maps); mean and std over seeds.
+* instruction rows: 3 seeds x 50 environment initialisations (150 maps); mean and std over seeds;
+* the random-walk row (MultiRoomN2S4): 150 runs, one per map from the level's own start.
 
 Test maps start at ``EVAL_SEED_BASE`` (disjoint from training seeds); validation rollouts use
 ``VAL_SEED_BASE`` (between the two) so model selection never sees the test maps.
@@ -34,6 +35,10 @@ def protocol_specs(env_id: str, n_maps: int | None = None, n_starts: int | None 
     """Episodes of one table row. Trajectory: n_maps (50) x n_starts (5), grouped by map.
     Instruction: n_seeds (3) x episodes (50) maps from the level's own start, grouped by seed."""
     proto = ENV_INFO[short_name(env_id)].protocol
+    if proto == "runs":  # the random-walk row: 150 runs, each from the level's own start on its own map
+        n_maps = 150 if n_maps is None else n_maps
+        n_starts = 1 if n_starts is None else n_starts
+        return [EpisodeSpec(seed_base + m, k, m) for m in range(n_maps) for k in range(n_starts)]
     if proto == "trajectory":
         n_maps = 50 if n_maps is None else n_maps
         n_starts = 5 if n_starts is None else n_starts

@@ -8,7 +8,8 @@ from pathlib import Path
 
 DESCRIPTION = """Plan with a trained checkpoint and report success under the paper's protocol:
 trajectory rows 50 maps x 5 start positions (mean and std over maps), instruction rows
-3 seeds x 50 initialisations (mean and std over seeds). Maps come from evaluation seeds,
+3 seeds x 50 initialisations (mean and std over seeds), the random-walk row (MultiRoomN2S4)
+150 runs from the level's own start. Maps come from evaluation seeds,
 disjoint from training seeds. Writes results.json and results.md to --out.
 
 --devices N (and --num-nodes M) shard the maps across N x M processes through Lightning
