@@ -111,8 +111,6 @@ class GoalAugmentation(Plugin):
                     break
                 if ok and i not in chosen:
                     chosen.append(i)
-                    if len(chosen) == k:
-                        break
             if chosen:
                 idx = torch.tensor(chosen, device=goals.device)
                 goals[b, : len(chosen), 0], goals[b, : len(chosen), 1] = idx // H, idx % H

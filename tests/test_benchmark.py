@@ -239,3 +239,6 @@ def test_planner_settings_are_part_of_the_row_cache(fake):
     assert "--planner warm_start=true" in rows[0]["command"]
     with pytest.raises(ValueError, match="unknown planner key"):
         _run(tmp, "--rows", "GoToObjMazeS4G1", "--planner", "bogus=1")
+    with pytest.raises(ValueError, match="goal_order"):  # a bad value too fails before any work
+        _run(tmp, "--rows", "GoToObjMazeS4G2", "--planner", "goal_order=far")
+    assert len(calls["eval"]) == 2 and len(calls["train"]) == 1

@@ -517,14 +517,13 @@ def make_entry(job: Job, summary: dict, info: dict, eval_seconds: float, setting
 
 def protocol_used(env: str, settings: Settings) -> dict:
     from adaptformer.envs import ENV_INFO
+    from adaptformer.evaluation.protocol import MAP_PROTOCOLS
 
     proto = ENV_INFO[env].protocol
-    if proto == "runs":
-        return {"kind": proto, "maps": settings.episodes or 150, "starts": settings.starts or 1,
-                "paper": "150 runs"}
-    if proto == "trajectory":
-        return {"kind": proto, "maps": settings.episodes or 50, "starts": settings.starts or 5,
-                "paper": "50 maps x 5 starts, mean and std over maps"}
+    if proto in MAP_PROTOCOLS:
+        maps, starts = MAP_PROTOCOLS[proto]
+        return {"kind": proto, "maps": settings.episodes or maps, "starts": settings.starts or starts,
+                "paper": "150 runs" if proto == "runs" else "50 maps x 5 starts, mean and std over maps"}
     return {"kind": proto, "seeds": settings.seeds or 3, "episodes_per_seed": settings.episodes or 50,
             "paper": "3 seeds x 50 initialisations, mean and std over seeds"}
 
@@ -599,7 +598,7 @@ def _settings_note(entries) -> str:
     if not entries:
         return ""
     parts = []
-    for s in {json.dumps(e.get("settings", {}), sort_keys=True): e.get("settings", {}) for e in entries}.values():
+    for s in (e.get("settings", {}) for e in entries):
         part = f"epochs {s.get('epochs') or 'of the config'}"
         if s.get("overrides"):
             part += ", overrides " + " ".join(s["overrides"])
@@ -762,7 +761,10 @@ def benchmark_main(argv: list[str]) -> list[dict]:
     if settings.planner:
         from adaptformer.evaluation.test_command import parse_planner_overrides
 
-        parse_planner_overrides(list(settings.planner))  # a bad key fails here, before any training
+        from adaptformer.planner import PlannerConfig
+
+        # a bad key or value fails here, before any training
+        PlannerConfig.from_dict(parse_planner_overrides(list(settings.planner)))
     command = "adaptformer benchmark " + shlex.join(argv) if argv else "adaptformer benchmark"
     command = command.strip()
     if args.table == "landscape":

@@ -20,6 +20,8 @@ from adaptformer.evaluation.rollout import run_episodes
 
 VAL_SEED_BASE = EVAL_SEED_BASE // 2  # held-out validation maps: neither training nor test seeds
 SEED_BLOCK = 10_000  # instruction rows: seed block s uses maps base + s * SEED_BLOCK + i
+# protocols grouped by map -> (maps, starts per map) by default; "runs": each map from the level's own start
+MAP_PROTOCOLS = {"trajectory": (50, 5), "runs": (150, 1)}
 
 
 @dataclass(frozen=True)
@@ -35,13 +37,10 @@ def protocol_specs(env_id: str, n_maps: int | None = None, n_starts: int | None 
     """Episodes of one table row. Trajectory: n_maps (50) x n_starts (5), grouped by map.
     Instruction: n_seeds (3) x episodes (50) maps from the level's own start, grouped by seed."""
     proto = ENV_INFO[short_name(env_id)].protocol
-    if proto == "runs":  # the random-walk row: 150 runs, each from the level's own start on its own map
-        n_maps = 150 if n_maps is None else n_maps
-        n_starts = 1 if n_starts is None else n_starts
-        return [EpisodeSpec(seed_base + m, k, m) for m in range(n_maps) for k in range(n_starts)]
-    if proto == "trajectory":
-        n_maps = 50 if n_maps is None else n_maps
-        n_starts = 5 if n_starts is None else n_starts
+    if proto in MAP_PROTOCOLS:
+        default_maps, default_starts = MAP_PROTOCOLS[proto]
+        n_maps = default_maps if n_maps is None else n_maps
+        n_starts = default_starts if n_starts is None else n_starts
         return [EpisodeSpec(seed_base + m, k, m) for m in range(n_maps) for k in range(n_starts)]
     n_seeds = 3 if n_seeds is None else n_seeds
     episodes = (50 if n_maps is None else n_maps) if episodes is None else episodes

@@ -94,8 +94,7 @@ def test_main(argv: list[str]) -> dict:
 
     import torch
 
-    from adaptformer.envs import short_name
-    from adaptformer.envs import EVAL_SEED_BASE
+    from adaptformer.envs import EVAL_SEED_BASE, short_name
     from adaptformer.evaluation.protocol import VAL_SEED_BASE, evaluate
     from adaptformer.evaluation.report import markdown_table
     from adaptformer.training.checkpoint import load_module, resolve_checkpoint
@@ -114,7 +113,6 @@ def test_main(argv: list[str]) -> dict:
             overrides[key] = value
     planner = module.make_planner(**overrides)
 
-    fabric = None
     rank, world = 0, 1
     if args.devices * args.num_nodes > 1:  # every check above ran before any process is started
         fabric = launch_fabric(args)
