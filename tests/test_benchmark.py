@@ -242,3 +242,15 @@ def test_planner_settings_are_part_of_the_row_cache(fake):
     with pytest.raises(ValueError, match="goal_order"):  # a bad value too fails before any work
         _run(tmp, "--rows", "GoToObjMazeS4G2", "--planner", "goal_order=far")
     assert len(calls["eval"]) == 2 and len(calls["train"]) == 1
+
+
+def test_demos_equal_to_config_reuse_plain_training(tmp_path):
+    plain = bm.TrainSpec("maze", "adaptformer")
+    assert bm.config_demos(plain) == 500  # configs/maze.yaml data.episodes
+    same = bm.TrainSpec("maze", "adaptformer", 500)
+    other = bm.TrainSpec("maze", "adaptformer", 50)
+    s = bm.Settings()
+    assert bm.run_dir(tmp_path, same, s) == bm.run_dir(tmp_path, plain, s)
+    assert bm.run_dir(tmp_path, other, s) == tmp_path / "train" / "maze__adaptformer__demos50"
+    # the Figure 3 row of the default count still has its own row key
+    assert bm.Job("demos", "GoToObjMazeS4G2", "adaptformer", False, same).key.endswith("__demos500")

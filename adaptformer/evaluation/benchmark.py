@@ -201,9 +201,19 @@ def _override_args(overrides) -> list[str]:
 
 
 # ------------------------------------------------------------------ training
+def config_demos(spec: TrainSpec) -> int | None:
+    """data.episodes of the row config (the number of demonstrations its plain training uses)."""
+    import yaml
+
+    cfg = yaml.safe_load(spec.row_config.read_text()) or {}
+    return (cfg.get("data") or {}).get("episodes")
+
+
 def run_dir(work: Path, spec: TrainSpec, settings: Settings) -> Path:
+    """train/<config>__<method>[__demos<N>][__<settings tag>]; a --demos count equal to the row
+    config's own data.episodes is that config's plain training (Figure 3 reuses the Table 1 run)."""
     name = f"{spec.config}__{spec.method}"
-    if spec.demos:
+    if spec.demos and spec.demos != config_demos(spec):
         name += f"__demos{spec.demos}"
     tag = settings.train_tag()
     return Path(work) / "train" / (name + (f"__{tag}" if tag else ""))
