@@ -11,10 +11,17 @@ from plugins.registry import Plugin, register_plugin
 class EntropyConstraint(Plugin):
     """Entropy constraint: policy term -lambda1 * H, lambda1 <- max(0, lambda1 - lr * (H - beta))."""
 
-    def __init__(self, beta: float = 1.0, lr: float = 0.01, init_lambda: float = 1.0):
+    def __init__(self, beta: float = 1.0, lr: float = 0.01, init_lambda: float = 1.0, measure: str = "gaussian"):
         super().__init__()
+        from adaptformer.model.transformer import ENTROPY_MEASURES
+
         if init_lambda < 0:
             raise ValueError(f"entropy init_lambda must be >= 0, got {init_lambda}")
+        if measure not in ENTROPY_MEASURES:
+            raise ValueError(f"entropy measure must be one of {', '.join(ENTROPY_MEASURES)}, got {measure!r}")
+        # "gaussian": the logit Gaussian's closed-form entropy (the paper's Gaussian policy);
+        # "policy": the entropy of the action distribution, which keeps mass on undemonstrated actions
+        self.measure = measure
         self.beta = float(beta)  # the entropy lower bound (per step, in the head's own units)
         self.lr = float(lr)  # dual step size alpha
         # a buffer, not a parameter: no optimizer touches it, and it is saved in checkpoints

@@ -242,3 +242,29 @@ def test_state_visible_shows_the_state_and_hides_the_action():
         assert not torch.allclose(model(moved, mask, state_visible=current).action_mean, base)
         assert torch.allclose(model(other_action, mask, state_visible=current).action_mean, base)
         assert torch.allclose(hidden, model(b, mask).action_mean)
+
+
+def test_policy_entropy_measure_is_the_action_distributions():
+    model, batch = tiny(), make_batch()
+    mask = torch.zeros(3, 6, dtype=torch.bool)
+    mask[:, 1] = True
+    out = model(batch, mask)
+    p = torch.softmax(out.action_mean, -1)
+    # outside training: the entropy of softmax(mu), bounded by log(#actions), unlike the Gaussian's
+    torch.testing.assert_close(model.action_entropy(out, "policy"), -(p * p.log()).sum(-1))
+    assert (model.action_entropy(out, "policy") <= math.log(out.action_mean.shape[-1]) + 1e-6).all()
+    # training: Monte Carlo over z ~ N(mu, sigma^2), differentiable in mu (the Gaussian's is not)
+    h = model.action_entropy(out, "policy", training=True).sum()
+    (g,) = torch.autograd.grad(h, out.action_mean)
+    assert g.abs().sum() > 0
+    with pytest.raises(ValueError, match="unknown entropy measure 'softmax'"):
+        model.action_entropy(out, "softmax")
+
+
+def test_energy_with_policy_entropy_is_deterministic():
+    model, batch = tiny(), make_batch()
+    with torch.no_grad():
+        e1 = model.energy(batch, entropy_weight=0.5, entropy_measure="policy")
+        e2 = model.energy(batch, entropy_weight=0.5, entropy_measure="policy")
+    torch.testing.assert_close(e1, e2, atol=0, rtol=0)
+    assert not torch.allclose(e1, model.energy(batch, entropy_weight=0.5))

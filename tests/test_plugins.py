@@ -82,6 +82,8 @@ def test_lambda1_rises_below_beta_and_falls_to_zero_above():
     restored = EntropyConstraint()
     restored.load_state_dict(ent.state_dict())  # lambda1 is a buffer: checkpointed
     assert float(restored.lambda1) == 2.0
+    with pytest.raises(ValueError, match="entropy measure must be one of gaussian, policy, got 'softmax'"):
+        EntropyConstraint(measure="softmax")
 
 
 # ---------------------------------------------------------------- discriminator

@@ -73,13 +73,16 @@ def test_plugin_toggles_train(data_root, toggles):
     assert all(torch.isfinite(v).all() for v in after.values() if v.is_floating_point())
 
 
-@pytest.mark.parametrize("beta,direction", [(50.0, "up"), (0.0, "down")])
-def test_lambda1_dual_step_through_module(data_root, beta, direction):
+@pytest.mark.parametrize("beta,direction,measure", [(50.0, "up", "gaussian"), (0.0, "down", "gaussian"),
+                                                    (50.0, "up", "policy")])
+def test_lambda1_dual_step_through_module(data_root, beta, direction, measure):
     """H(π) of six actions is at most ln 6 < 50 (λ1 must rise) and always > 0 (λ1 must fall to 0)."""
-    plugins = {**TINY_PLUGINS, "entropy": {"beta": beta, "lr": 0.5, "init_lambda": 1.0}}
+    plugins = {**TINY_PLUGINS, "entropy": {"beta": beta, "lr": 0.5, "init_lambda": 1.0, "measure": measure}}
     m, _, steps = _fit(data_root, plugins, trainer_kw={"limit_train_batches": 4, "max_epochs": 2})
     lam = [s["train/lambda1_step"] for s in steps]
     ent = [s["train/entropy_step"] for s in steps]
+    if measure == "policy":  # the action distribution's entropy: at most ln 6
+        assert all(0 < h <= math.log(6) + 1e-5 for h in ent)
     if direction == "up":
         assert all(h < beta for h in ent)
         assert all(b > a for a, b in zip([1.0] + lam, lam))  # strictly rising each step

@@ -17,6 +17,7 @@ from adaptformer import N_ACTIONS, PAD_ACTION
 # (or the NLL) push log-variance to where the softmax saturates and gradients vanish.
 LOGVAR_MIN, LOGVAR_MAX = -5.0, 2.0
 N_DIRECTIONS = 4
+ENTROPY_MEASURES = ("gaussian", "policy")  # what the entropy constraint bounds (see action_entropy)
 # MiniGrid direction vectors: 0 = +x (right), 1 = +y (down), 2 = -x, 3 = -y.
 DIR_VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))
 
@@ -332,12 +333,24 @@ class EnergyTransformer(nn.Module):
         z = out.action_mean + std * eps  # (S, B, T, 6)
         return -self._gather(F.log_softmax(z, -1), actions).mean(0)  # (B, T)
 
-    def action_entropy(self, out: ModelOutput) -> torch.Tensor:
-        """(B, T): Gaussian 0.5 * sum log(2 pi e sigma^2) over the logits, or the categorical entropy."""
-        if out.action_logvar is None:
-            logp = F.log_softmax(out.action_mean, -1)
-            return -(logp.exp() * logp).sum(-1)
-        return 0.5 * (math.log(2 * math.pi * math.e) + out.action_logvar).sum(-1)
+    def action_entropy(self, out: ModelOutput, measure: str = "gaussian", training: bool = False) -> torch.Tensor:
+        """(B, T) entropy of the policy at each step, in nats.
+
+        measure "gaussian": the logit Gaussian's 0.5 * sum log(2 pi e sigma^2) (closed form; it does
+        not depend on the means, so it cannot keep mass on actions the demonstrations never show);
+        "policy": the entropy of the action distribution itself, H(softmax(z)), averaged over
+        reparameterised z ~ N(mu, sigma^2) for the Gaussian head in training, and of softmax(mu)
+        otherwise (as action_log_prob: the energy stays deterministic). The categorical head has
+        only the latter, whatever the measure."""
+        if measure not in ENTROPY_MEASURES:
+            raise ValueError(f"unknown entropy measure {measure!r}; valid: {', '.join(ENTROPY_MEASURES)}")
+        if out.action_logvar is None or (measure == "policy" and not training):
+            return _categorical_entropy(out.action_mean)
+        if measure == "gaussian":
+            return 0.5 * (math.log(2 * math.pi * math.e) + out.action_logvar).sum(-1)
+        std = (0.5 * out.action_logvar).exp()
+        eps = torch.randn((self.config.n_logit_samples, *std.shape), device=std.device, dtype=std.dtype)
+        return _categorical_entropy(out.action_mean + std * eps).mean(0)
 
     def sample_actions(self, out: ModelOutput, generator: torch.Generator | None = None,
                        temperature: float = 1.0) -> torch.Tensor:
@@ -387,13 +400,13 @@ class EnergyTransformer(nn.Module):
         out = self.forward(expanded, mask, condition=self.condition(batch, repeats=k))
         return expanded, mask, out
 
-    def energy(self, batch: dict, entropy_weight: float = 0.0) -> torch.Tensor:
+    def energy(self, batch: dict, entropy_weight: float = 0.0, entropy_measure: str = "gaussian") -> torch.Tensor:
         """E(tau) = sum over valid t of [-log pi(a_t | tau without step t) - w * H_t] -> (B,), one forward pass."""
         B, T = batch["valid"].shape
         expanded, mask, out = self.masked_forward(batch)  # B*T rows, row b*T + t masks step t
         per_step = -self.action_log_prob(out, expanded["actions"])  # (B*T, T)
         if entropy_weight:
-            per_step = per_step - entropy_weight * self.action_entropy(out)
+            per_step = per_step - entropy_weight * self.action_entropy(out, entropy_measure)
         per_step = (per_step * mask).sum(1).reshape(B, T)  # (B, T) term of the masked step of each copy
         return (per_step * batch["valid"]).sum(1)  # (B,)
 
@@ -421,6 +434,11 @@ class EnergyTransformer(nn.Module):
             "pos": batch["pos"][:, 0],  # (B, 2) agent cell at step 0
             "grid_shape": (int(W), int(H)),
         }
+
+
+def _categorical_entropy(logits: torch.Tensor) -> torch.Tensor:
+    logp = F.log_softmax(logits, -1)
+    return -(logp.exp() * logp).sum(-1)
 
 
 def _sample(logits: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:

@@ -541,7 +541,8 @@ class GibbsPlanner:
     def _energy(self, batch, lam) -> torch.Tensor:
         t0 = self._now()
         T = batch["valid"].shape[1]
-        e = self._chunked(lambda b, _: self.model.energy(b, lam), batch, None, T)  # (B,)
+        measure = getattr(self._lambda1, "measure", "gaussian")  # the entropy plug-in's, when it is one
+        e = self._chunked(lambda b, _: self.model.energy(b, lam, measure), batch, None, T)  # (B,)
         self.stats["energy_s"] += self._now() - t0
         self.stats["n_energy_rows"] += batch["valid"].shape[0] * batch["valid"].shape[1]
         return e.double()

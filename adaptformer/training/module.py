@@ -166,7 +166,9 @@ class AdaptformerModule(pl.LightningModule):
         sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
         n = self._count(sel, training)
         nll = (self.model.action_nll(out, copies["actions"], training=training) * sel).sum() / n
-        entropy = (self.model.action_entropy(out) * sel).sum() / n
+        entropy_plugin = self.plugin("entropy")
+        measure = entropy_plugin.measure if entropy_plugin is not None else "gaussian"
+        entropy = (self.model.action_entropy(out, measure, training=training) * sel).sum() / n
         state_nll = self._state_nll(out, copies, sel) / n
         losses = {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
         if self.hparams.plan_loss_weight > 0:
