@@ -22,9 +22,12 @@ trainer:
       init_args:
         monitor: val/success   # select by planning success: val NLL rises while success still improves
         mode: max
-        save_last: true
         every_n_epochs: 10    # the epochs the PlannerCallback logs val/success
         filename: "best-{epoch}"
+    # last.ckpt after every epoch (what --ckpt_path last resumes); the monitored callback's own
+    # save_last writes it only when val/success improves
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args: {filename: last}
 model:
   d_model: 128
   n_layers: 3

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import subprocess
+from pathlib import Path
 
 import pytest
 import torch
 
 from conftest import (ENV, PYTHON, TINY_PLUGINS, checkpoint_callback, fixed_batch, make_datamodule, make_module,
                       make_trainer, tiny_config, write_config)
+
+REPO = Path(__file__).resolve().parents[1]
 
 PLUGIN_NAMES = ("goal_augmentation", "discriminator", "entropy")
 
@@ -214,3 +218,37 @@ def test_checkpoint_of_another_grid_size_one_line(cli_run):
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert "8x8" in lines[0] and "10x10" in lines[0] and "GoToObjMazeS4G2" in lines[0]
     assert not (run / "test_out").exists()
+
+
+FALLING_SUCCESS = '''
+import lightning.pytorch as pl
+
+class FallingSuccess(pl.Callback):
+    """Logs val/success = 1 / (epoch + 1): the best epoch is the first, so later epochs never improve."""
+    def on_validation_epoch_end(self, trainer, module):
+        module.log("val/success", 1.0 / (trainer.current_epoch + 1))
+'''
+
+
+def test_shipped_checkpoint_callbacks_keep_the_last_epoch(data_root, tmp_path):
+    """The row configs' ModelCheckpoints: best-{epoch} by val/success, and last.ckpt at every epoch even
+    when val/success did not improve (a resume from `last` must not go back to the best epoch)."""
+    import yaml
+
+    row = yaml.safe_load((REPO / "configs" / "maze.yaml").read_text())
+    ckpts = [c for c in row["trainer"]["callbacks"] if c["class_path"].endswith("ModelCheckpoint")]
+    assert len(ckpts) == 2
+    for c in ckpts:
+        c["init_args"] = {**c["init_args"], "dirpath": str(tmp_path / "ckpt"), "every_n_epochs": 1}
+    (tmp_path / "falling.py").write_text(FALLING_SUCCESS)
+    cfg = tiny_config(tmp_path, data_root, logger=False, trainer={"max_epochs": 3, "limit_train_batches": 2},
+                      callbacks=[{"class_path": "falling.FallingSuccess"}, *ckpts])
+    path = write_config(tmp_path / "cfg.yaml", cfg)
+    proc = subprocess.run([PYTHON, "-c", "from adaptformer.cli import main; main()", "fit", "--config", str(path)],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                          env={**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{REPO}"})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    names = sorted(p.name for p in (tmp_path / "ckpt").iterdir())
+    assert names == ["best-epoch=0.ckpt", "last.ckpt"], names
+    epoch = lambda name: torch.load(tmp_path / "ckpt" / name, map_location="cpu", weights_only=True)["epoch"]  # noqa: E731
+    assert epoch("last.ckpt") == 2 and epoch("best-epoch=0.ckpt") == 0
