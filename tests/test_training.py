@@ -252,3 +252,13 @@ def test_shipped_checkpoint_callbacks_keep_the_last_epoch(data_root, tmp_path):
     assert names == ["best-epoch=0.ckpt", "last.ckpt"], names
     epoch = lambda name: torch.load(tmp_path / "ckpt" / name, map_location="cpu", weights_only=True)["epoch"]  # noqa: E731
     assert epoch("last.ckpt") == 2 and epoch("best-epoch=0.ckpt") == 0
+    # resumed to 5 epochs from last: last.ckpt keeps following the newest epoch
+    cfg["trainer"]["max_epochs"] = 5
+    write_config(path, cfg)
+    proc = subprocess.run([PYTHON, "-c", "from adaptformer.cli import main; main()", "fit", "--config", str(path),
+                           "--ckpt_path", str(tmp_path / "ckpt" / "last.ckpt")],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                          env={**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{REPO}"})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["best-epoch=0.ckpt", "last.ckpt"]
+    assert epoch("last.ckpt") == 4
