@@ -281,3 +281,37 @@ def test_make_planner_honours_a_goal_source_override():
     m = make_module()
     assert m.make_planner().goal_source == "augmentation"
     assert m.make_planner(goal_source="oracle").goal_source == "oracle"
+
+
+def test_avoid_noops_records_failed_actions_and_never_proposes_them(model, ga):
+    """An action after which the state did not change is never chosen again in that state; the
+    other actions stay available, and a changed grid (a door opened) is not a no-op."""
+    p = make_planner(model, ga, avoid_noops=True, iterations=3, warm_start=True)
+    st = STATES[0]
+    mem = p.new_episode(0)
+    seen = []
+    for _ in range(5):  # the environment never changes: every executed action is a no-op here
+        seen.append(int(p.act([st], [mem])[0]))
+    assert len(set(seen)) == 5  # each replan excludes every action that already failed
+    assert sorted(mem.banned(st, 6)) == sorted(seen[:4])  # the fifth is recorded at the next observation
+    p.act([st], [mem])
+    assert sorted(mem.banned(st, 6)) == sorted(seen)
+    # all six failed: nothing is excluded any more (the planner still acts)
+    for _ in range(3):
+        assert 0 <= int(p.act([st], [mem])[0]) < 6
+    # another pose, or the same pose with a changed grid, is not affected
+    assert mem.banned(STATES[1], 6) == []
+    moved = {**st, "grid": st["grid"].copy()}
+    moved["grid"][5, 5] = (1, 0, 0)
+    mem2 = p.new_episode(0)
+    p.act([st], [mem2])
+    p.act([moved], [mem2])
+    assert mem2.noops == set()
+
+
+def test_avoid_noops_off_keeps_plans_unchanged(model, ga):
+    mems_a = [EpisodeMemory(i) for i in range(len(STATES))]
+    mems_b = [EpisodeMemory(i) for i in range(len(STATES))]
+    a = make_planner(model, ga).plan(STATES, mems_a)
+    b = make_planner(model, ga, avoid_noops=True).plan(STATES, mems_b)  # nothing recorded yet
+    assert torch.equal(a.actions, b.actions)

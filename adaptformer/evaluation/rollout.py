@@ -18,6 +18,7 @@ import numpy as np
 
 from adaptformer import envs as envs_mod
 from adaptformer.evaluation.metrics import stalling_actions, wasted_turns
+from adaptformer.planner.gibbs import same_state
 
 _OPTIMAL_CACHE: dict[tuple, int | None] = {}
 
@@ -76,11 +77,6 @@ def _frame(env):
     return np.asarray(env.unwrapped.get_frame())
 
 
-def _same_state(a: dict, b: dict) -> bool:
-    return (a["direction"] == b["direction"] and a["carrying"] == b["carrying"]
-            and np.array_equal(a["pos"], b["pos"]) and np.array_equal(a["grid"], b["grid"]))
-
-
 class _Slot:
     def __init__(self, env):
         self.env = env
@@ -136,7 +132,7 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
                 _, r, term, trunc, info = sl.env.step(int(a))
                 new = envs_mod.extract_state(sl.env)
                 sl.actions.append(int(info.get("executed_action", a)))
-                sl.noops.append(_same_state(sl.state, new))
+                sl.noops.append(same_state(sl.state, new))
                 sl.state = new
                 sl.reward += float(r)
                 sl.success = sl.success or r > 0

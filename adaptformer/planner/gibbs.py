@@ -67,6 +67,11 @@ class PlannerConfig:
     # (when the agent is where that plan predicted), the other chains fresh; the energy picks. Keeps
     # successive replans consistent instead of re-deciding each turn (left, right, left, ...).
     warm_start: bool = False
+    # Remember, per episode, each (cell, direction, carried object, action) whose execution left the
+    # observed state unchanged (forward into a closed door or an object, pick up with nothing ahead)
+    # and never choose that action again in the same state: step 0 of every proposal excludes it.
+    # The energy alone cannot see that a planned step failed (plans are imagined by the model).
+    avoid_noops: bool = False
     # "model": the model's steps-to-go at the current state sizes each plan (length L <= horizon,
     # return-to-go R_t = 1 - (L - 1 - t)), as demonstration windows end where the mission ends;
     # "horizon": every plan spans the horizon with the fixed target_return below.
@@ -148,6 +153,24 @@ class EpisodeMemory:
     last_energy: float = float("nan")  # energy of the executed plan of the last replan
     committed: tuple | None = None  # goal_order "nearest": the goal kept in slot 0 until reached
     prev_plan: tuple | None = None  # warm_start: (actions (T,), pos (T, 2), dir (T,), length) of the last plan
+    noops: set = field(default_factory=set)  # avoid_noops: (x, y, direction, carrying, action) seen to do nothing
+    last: tuple | None = None  # avoid_noops: (state before the last action, the action)
+
+    def note_noop(self, state: dict) -> bool:
+        """avoid_noops: record the last action as a no-op when the state did not change; True if so."""
+        if self.last is None:
+            return False
+        before, action = self.last
+        self.last = None
+        if not same_state(before, state):
+            return False
+        self.noops.add(_pose(state) + (action,))
+        return True
+
+    def banned(self, state: dict, n_actions: int) -> list[int]:
+        """Actions recorded as no-ops in this state."""
+        pose = _pose(state)
+        return [a for a in range(n_actions) if pose + (a,) in self.noops]
 
     def observe(self, state: dict) -> None:
         """Mark last proposals as reached when the agent stands on them or faces them."""
@@ -163,6 +186,15 @@ class EpisodeMemory:
         for c in cells:
             if c == pos or c == front:
                 self.reached.add(c)
+
+
+def _pose(state: dict) -> tuple:
+    return (int(state["pos"][0]), int(state["pos"][1]), int(state["direction"]), int(state.get("carrying", 0)))
+
+
+def same_state(a: dict, b: dict) -> bool:
+    """Two ``extract_state`` dicts with the same pose, carried object and grid (an action did nothing)."""
+    return _pose(a) == _pose(b) and np.array_equal(a["grid"], b["grid"])
 
 
 def drop_reached(goals: np.ndarray, subgoal: np.ndarray, reached: set, max_goals: int):
@@ -262,6 +294,7 @@ class GibbsPlanner:
                 mcfg, "use_goal_conditioning", True):
             raise ValueError("goal_source 'augmentation' needs the goal_augmentation plug-in")
         self.max_goals = int(getattr(mcfg, "max_goals", 4))
+        self._ban = None  # avoid_noops: (B, A) step-0 actions excluded in the current replan
         self.stats = {"plan_s": 0.0, "forward_s": 0.0, "energy_s": 0.0, "context_s": 0.0,
                       "n_plans": 0, "n_forward_rows": 0, "n_energy_rows": 0}
         self._mission_cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -291,6 +324,8 @@ class GibbsPlanner:
         """
         for st, mem in zip(states, memories):
             mem.observe(st)
+            if self.config.avoid_noops and mem.note_noop(st):
+                mem.queue = []  # an open-loop plan that already failed a step: replan
         need = [i for i, m in enumerate(memories) if not m.queue]
         if need:
             plan = self.plan([states[i] for i in need], [memories[i] for i in need],
@@ -304,6 +339,9 @@ class GibbsPlanner:
         for i, m in enumerate(memories):
             out[i] = m.queue.pop(0)
             m.steps += 1
+            if self.config.avoid_noops:
+                m.last = ({k: states[i][k] for k in ("pos", "direction", "carrying", "grid") if k in states[i]},
+                          int(out[i]))
         return out
 
     @torch.no_grad()
@@ -327,6 +365,14 @@ class GibbsPlanner:
         chain = torch.arange(S, device=dev).repeat(N)  # (B,) sample index s of each row
         for m in memories:
             m.replans += 1
+
+        self._ban = None
+        if cfg.avoid_noops:
+            ban = torch.zeros(N, N_ACTIONS, dtype=torch.bool, device=dev)
+            for i, (st, m) in enumerate(zip(states, memories)):
+                ban[i, m.banned(st, N_ACTIONS)] = True
+            ban[ban.all(1)] = False  # every action failed here: nothing left to exclude
+            self._ban = ban.repeat_interleave(S, 0) if bool(ban.any()) else None  # (B, A)
 
         lam = self.lambda1
         # initial proposal tau^0 = (s_0, [M], ..., [M]): every action masked, the current state visible
@@ -428,6 +474,9 @@ class GibbsPlanner:
                     or int(dirs[1]) != int(st["direction"]):
                 continue
             b = n * S
+            ban = getattr(self, "_ban", None)
+            if ban is not None and bool(ban[b, int(acts[1])]):
+                continue  # the shifted plan would start with an action seen to fail here
             batch["actions"][b, : T - 1] = torch.as_tensor(acts[1:], device=batch["actions"].device)
             batch["pos"][b, 1 : T - 1] = torch.as_tensor(pos[2:], device=batch["pos"].device)
             batch["direction"][b, 1 : T - 1] = torch.as_tensor(dirs[2:], device=batch["direction"].device)
@@ -510,7 +559,11 @@ class GibbsPlanner:
             u2 = hash_uniform(k0, k1, k2, chain[:, None, None], it, _P_EPS2, lane)
             eps = torch.sqrt(-2.0 * torch.log(u1)) * torch.cos(2 * np.pi * u2)  # (B, T, 6) N(0, 1), Box-Muller
             z = z.double() + (0.5 * logvar.double()).exp() * eps
-        a = self._gumbel_pick(z[..., :N_ACTIONS], keys, chain, it, _P_ACT)  # (B, T)
+        z = z[..., :N_ACTIONS]
+        if self._ban is not None:  # avoid_noops: step 0 never proposes an action seen to fail here
+            z = z.clone()
+            z[:, 0] = z[:, 0].masked_fill(self._ban, float("-inf"))
+        a = self._gumbel_pick(z, keys, chain, it, _P_ACT)  # (B, T)
         x = self._gumbel_pick(out.x_logits, keys, chain, it, _P_X)  # (B, T)
         y = self._gumbel_pick(out.y_logits, keys, chain, it, _P_Y)  # (B, T)
         d = self._gumbel_pick(out.dir_logits, keys, chain, it, _P_DIR)  # (B, T)
