@@ -632,7 +632,8 @@ def table2_markdown(entries: list[dict], command: str) -> str:
         command,
         "Each ablation is an overlay in configs/ablations/ on the row's config; `full` is Adaptformer "
         "itself (Table 1). Drop: full minus ablation, ours and (in brackets) the paper's.")
-    lines += ["| env | ablation | success (paper) | drop vs full (paper) | episodes | SPL |", "|---|---|---|---|---|---|"]
+    lines += ["| env | ablation | success (paper) | drop vs full (paper) | episodes | SPL | stall rate |",
+              "|---|---|---|---|---|---|---|"]
     for env in dict.fromkeys(e["env"] for e in entries):
         full = next((e for e in entries if e["env"] == env and e["method"] == "adaptformer"), None)
         for e in [x for x in entries if x["env"] == env]:
@@ -642,7 +643,8 @@ def table2_markdown(entries: list[dict], command: str) -> str:
                 ref = paper.TABLE2.get(env, {}).get(e["method"])
                 ours = "-" if full is None else f"{100 * (full['success_mean'] - e['success_mean']):.0f} %"
                 drop = f"{ours} (paper {_pct(ref['drop'], ref['drop_std']) if ref else '-'})"
-            lines.append(f"| {env} | {label} | {_cell(e)} | {drop} | {e['episodes']} | {_num(e.get('spl'))} |")
+            lines.append(f"| {env} | {label} | {_cell(e)} | {drop} | {e['episodes']} | {_num(e.get('spl'))} "
+                         f"| {_num(e.get('stall_rate'))} |")
     lines += ["", _settings_note(entries), *_commands_section(entries)]
     return "\n".join(lines) + "\n"
 
