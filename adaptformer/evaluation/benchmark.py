@@ -681,6 +681,9 @@ def plot_demos(entries: list[dict], path: Path) -> None:
         ax.plot(x, 100 * y, marker="o", label=paper.METHOD_LABELS[m])
         ax.fill_between(x, 100 * np.clip(y - s, 0, 1), 100 * np.clip(y + s, 0, 1), alpha=0.2)
     ax.set_xscale("log")
+    ticks = sorted({e["demos"] for e in entries})
+    ax.set_xticks(ticks, [str(t) for t in ticks])  # the run counts themselves, not 2x10^2 labels
+    ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
     ax.set_xlabel("training demonstrations")
     ax.set_ylabel(f"success on {DEMOS_ROW} (%)")
     ax.set_ylim(0, 100)
