@@ -162,8 +162,10 @@ def test_overlay_caps_validation_and_fixes_dirs(tmp_path, monkeypatch):
     ov = bm.make_overlay(spec, tmp_path / "run", epochs=2, val_maps=3)
     cbs = {c["class_path"].rsplit(".", 1)[-1]: c["init_args"] for c in ov["trainer"]["callbacks"]}
     assert cbs["PlannerCallback"]["n_maps"] == 3
-    assert cbs["PlannerCallback"]["every_n_epochs"] == 2 and cbs["ModelCheckpoint"]["every_n_epochs"] == 2
-    assert cbs["ModelCheckpoint"]["dirpath"] == str(tmp_path / "run" / "checkpoints")
+    ckpts = [c["init_args"] for c in ov["trainer"]["callbacks"] if c["class_path"].endswith("ModelCheckpoint")]
+    best = next(c for c in ckpts if c.get("monitor") == "val/success")
+    assert cbs["PlannerCallback"]["every_n_epochs"] == 2 and best["every_n_epochs"] == 2
+    assert len(ckpts) == 2 and all(c["dirpath"] == str(tmp_path / "run" / "checkpoints") for c in ckpts)
     assert ov["trainer"]["logger"]["init_args"]["save_dir"] == str(tmp_path / "run")
     import yaml
 
