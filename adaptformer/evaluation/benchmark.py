@@ -84,6 +84,11 @@ class TrainSpec:
     def row_config(self) -> Path:
         return CONFIG_DIR / f"{self.config}.yaml"
 
+    def load_row_config(self) -> dict:
+        import yaml
+
+        return yaml.safe_load(self.row_config.read_text()) or {}
+
 
 @dataclass(frozen=True)
 class Job:
@@ -203,10 +208,7 @@ def _override_args(overrides) -> list[str]:
 # ------------------------------------------------------------------ training
 def config_demos(spec: TrainSpec) -> int | None:
     """data.episodes of the row config (the number of demonstrations its plain training uses)."""
-    import yaml
-
-    cfg = yaml.safe_load(spec.row_config.read_text()) or {}
-    return (cfg.get("data") or {}).get("episodes")
+    return (spec.load_row_config().get("data") or {}).get("episodes")
 
 
 def run_dir(work: Path, spec: TrainSpec, settings: Settings) -> Path:
@@ -223,10 +225,7 @@ def make_overlay(spec: TrainSpec, rdir: Path, epochs: int | None, val_maps: int 
     """Trainer settings that put every output of the fit under rdir (callbacks copied from the row
     config; validation and checkpoint every_n_epochs capped at the epoch budget so a short run still
     validates and saves)."""
-    import yaml
-
-    cfg = yaml.safe_load(spec.row_config.read_text()) or {}
-    trainer = cfg.get("trainer", {}) or {}
+    trainer = spec.load_row_config().get("trainer", {}) or {}
     max_epochs = epochs if epochs is not None else trainer.get("max_epochs")
     callbacks = []
     for cb in trainer.get("callbacks", []) or []:

@@ -328,10 +328,13 @@ class EnergyTransformer(nn.Module):
         """-log pi(a_t) -> (B, T); Gaussian head in training: mean over reparameterised z ~ N(mu, sigma^2)."""
         if out.action_logvar is None or not training:
             return -self.action_log_prob(out, actions)
+        return -self._gather(F.log_softmax(self._logit_samples(out), -1), actions).mean(0)  # (B, T)
+
+    def _logit_samples(self, out: ModelOutput) -> torch.Tensor:
+        """n_logit_samples reparameterised z = mu + sigma * eps of the Gaussian head -> (S, B, T, 6)."""
         std = (0.5 * out.action_logvar).exp()  # (B, T, 6)
         eps = torch.randn((self.config.n_logit_samples, *std.shape), device=std.device, dtype=std.dtype)
-        z = out.action_mean + std * eps  # (S, B, T, 6)
-        return -self._gather(F.log_softmax(z, -1), actions).mean(0)  # (B, T)
+        return out.action_mean + std * eps
 
     def action_entropy(self, out: ModelOutput, measure: str = "gaussian", training: bool = False) -> torch.Tensor:
         """(B, T) entropy of the policy at each step, in nats.
@@ -348,9 +351,7 @@ class EnergyTransformer(nn.Module):
             return _categorical_entropy(out.action_mean)
         if measure == "gaussian":
             return 0.5 * (math.log(2 * math.pi * math.e) + out.action_logvar).sum(-1)
-        std = (0.5 * out.action_logvar).exp()
-        eps = torch.randn((self.config.n_logit_samples, *std.shape), device=std.device, dtype=std.dtype)
-        return _categorical_entropy(out.action_mean + std * eps).mean(0)
+        return _categorical_entropy(self._logit_samples(out)).mean(0)
 
     def sample_actions(self, out: ModelOutput, generator: torch.Generator | None = None,
                        temperature: float = 1.0) -> torch.Tensor:

@@ -340,8 +340,7 @@ class GibbsPlanner:
             out[i] = m.queue.pop(0)
             m.steps += 1
             if self.config.avoid_noops:
-                m.last = ({k: states[i][k] for k in ("pos", "direction", "carrying", "grid") if k in states[i]},
-                          int(out[i]))
+                m.last = (states[i], int(out[i]))
         return out
 
     @torch.no_grad()
