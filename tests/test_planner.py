@@ -170,6 +170,10 @@ def test_config_validation():
         PlannerConfig(goal_source="bot")
     with pytest.raises(ValueError):
         PlannerConfig.from_dict({"horizn": 3})
+    with pytest.raises(ValueError, match="avoid_noops must be true or false, got 'maybe'"):
+        PlannerConfig.from_dict({"avoid_noops": "maybe"})  # a string would be truthy
+    with pytest.raises(ValueError, match="warm_start must be true or false"):
+        PlannerConfig(warm_start=1)
 
 
 # ------------------------------------------------------------------ rollouts in the real envs

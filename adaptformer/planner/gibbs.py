@@ -97,6 +97,9 @@ class PlannerConfig:
             raise ValueError(f"goal_order must be 'proposal' or 'nearest', got {self.goal_order!r}")
         if self.execute not in EXECUTE_MODES:
             raise ValueError(f"execute must be one of {EXECUTE_MODES}, got {self.execute!r}")
+        for name in ("argmax", "warm_start", "avoid_noops", "timing"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
             raise ValueError("horizon, n_samples, n_mask must be >= 1 and iterations >= 0")
 
