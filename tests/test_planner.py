@@ -319,3 +319,54 @@ def test_avoid_noops_off_keeps_plans_unchanged(model, ga):
     a = make_planner(model, ga).plan(STATES, mems_a)
     b = make_planner(model, ga, avoid_noops=True).plan(STATES, mems_b)  # nothing recorded yet
     assert torch.equal(a.actions, b.actions)
+
+
+def test_noop_situation_includes_the_cell_ahead(model, ga):
+    """Forward into a closed door fails; once the door ahead is open it is a new situation."""
+    p = make_planner(model, ga, avoid_noops=True)
+    closed = fake_state(3, 3, 0)
+    closed["grid"][4, 3] = (4, 0, 2)  # a locked/closed door ahead (+x)
+    mem = p.new_episode(0)
+    mem.last = (closed, 2)  # forward was executed and nothing changed
+    assert mem.note_noop(closed) and mem.banned(closed, 6) == [2]
+    opened = {**closed, "grid": closed["grid"].copy()}
+    opened["grid"][4, 3] = (4, 0, 0)  # the same door, open
+    assert mem.banned(opened, 6) == []
+
+
+def test_explore_noops_draws_uniformly_from_actions_not_seen_to_fail(model, ga):
+    """Where an action failed, the executed action is a uniform draw from the others (no replan),
+    keyed by the episode so runs repeat; elsewhere the planner acts as with avoid_noops."""
+    st = STATES[0]
+
+    def run(key, n):
+        p = make_planner(model, ga, explore_noops=True, warm_start=True)
+        mem = p.new_episode(key)
+        first = int(p.act([st], [mem])[0])  # planned; the state never changes, so it fails
+        replans = mem.replans
+        acts = [int(p.act([st], [mem])[0]) for _ in range(n)]
+        return first, acts, mem, replans
+
+    first, acts, mem, replans = run(0, 4)
+    assert acts[0] != first and first not in acts  # the failed action is excluded
+    assert mem.replans == replans  # explored steps do not plan
+    assert len(set(acts)) == len(acts)  # each explored action failed in turn and is excluded next
+    assert run(0, 4)[1] == acts  # same episode key, same draws
+    draws = [run(k, 1)[1][0] for k in range(60)]
+    counts = np.bincount(draws, minlength=6)
+    assert (counts > 0).sum() >= 5  # spread over the five actions left, not the plan's favourite
+    with pytest.raises(ValueError, match="explore_noops must be true or false"):
+        PlannerConfig.from_dict({"explore_noops": 1})
+
+
+def test_noop_record_follows_the_executed_action(model, ga):
+    """In a stochastic env the executed action may differ from the chosen one: the no-op recorded
+    is the executed action's, so a replaced action does not ban the planned one."""
+    p = make_planner(model, ga, avoid_noops=True)
+    st = STATES[0]
+    mem = p.new_episode(0)
+    chosen = int(p.act([st], [mem])[0])
+    other = (chosen + 1) % 6
+    mem.executed(other)
+    p.act([st], [mem])  # the state did not change: the executed action was a no-op
+    assert other in mem.banned(st, 6) and chosen not in mem.banned(st, 6)

@@ -132,6 +132,8 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
                 _, r, term, trunc, info = sl.env.step(int(a))
                 new = envs_mod.extract_state(sl.env)
                 sl.actions.append(int(info.get("executed_action", a)))
+                if "executed_action" in info:
+                    sl.memory.executed(info["executed_action"])  # avoid_noops: judge the executed action
                 sl.noops.append(same_state(sl.state, new))
                 sl.state = new
                 sl.reward += float(r)

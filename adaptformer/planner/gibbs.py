@@ -36,7 +36,7 @@ GOAL_SOURCES = ("augmentation", "oracle", "none")
 EXECUTE_MODES = ("first", "horizon")
 
 # Hash purposes (one stream each, so changing one draw never shifts another).
-_P_MASK, _P_EPS1, _P_EPS2, _P_ACT, _P_X, _P_Y, _P_DIR = range(7)
+_P_MASK, _P_EPS1, _P_EPS2, _P_ACT, _P_X, _P_Y, _P_DIR, _P_EXPLORE = range(8)
 
 
 @dataclass
@@ -72,6 +72,12 @@ class PlannerConfig:
     # and never choose that action again in the same state: step 0 of every proposal excludes it.
     # The energy alone cannot see that a planned step failed (plans are imagined by the model).
     avoid_noops: bool = False
+    # In a situation (cell, direction, carried object, cell ahead) where an action was seen to do
+    # nothing, execute an action drawn uniformly from the others instead of the plan (an explicit
+    # exploration step; implies avoid_noops). The energy ranks plans by the demonstrations' action
+    # likelihoods, so an action absent from them (toggle at a door that demonstrations found open)
+    # is never the lowest-energy plan; this lets the agent try it where the planned action failed.
+    explore_noops: bool = False
     # "model": the model's steps-to-go at the current state sizes each plan (length L <= horizon,
     # return-to-go R_t = 1 - (L - 1 - t)), as demonstration windows end where the mission ends;
     # "horizon": every plan spans the horizon with the fixed target_return below.
@@ -97,7 +103,7 @@ class PlannerConfig:
             raise ValueError(f"goal_order must be 'proposal' or 'nearest', got {self.goal_order!r}")
         if self.execute not in EXECUTE_MODES:
             raise ValueError(f"execute must be one of {EXECUTE_MODES}, got {self.execute!r}")
-        for name in ("argmax", "warm_start", "avoid_noops", "timing"):
+        for name in ("argmax", "warm_start", "avoid_noops", "explore_noops", "timing"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
@@ -156,7 +162,7 @@ class EpisodeMemory:
     last_energy: float = float("nan")  # energy of the executed plan of the last replan
     committed: tuple | None = None  # goal_order "nearest": the goal kept in slot 0 until reached
     prev_plan: tuple | None = None  # warm_start: (actions (T,), pos (T, 2), dir (T,), length) of the last plan
-    noops: set = field(default_factory=set)  # avoid_noops: (x, y, direction, carrying, action) seen to do nothing
+    noops: set = field(default_factory=set)  # avoid_noops: (situation, action) seen to do nothing
     last: tuple | None = None  # avoid_noops: (state before the last action, the action)
 
     def note_noop(self, state: dict) -> bool:
@@ -167,13 +173,19 @@ class EpisodeMemory:
         self.last = None
         if not same_state(before, state):
             return False
-        self.noops.add(_pose(state) + (action,))
+        self.noops.add(_situation(state) + (action,))
         return True
 
+    def executed(self, action: int) -> None:
+        """The environment executed another action than the one chosen (a stochastic env's
+        replacement): the no-op check must be about the executed one."""
+        if self.last is not None:
+            self.last = (self.last[0], int(action))
+
     def banned(self, state: dict, n_actions: int) -> list[int]:
-        """Actions recorded as no-ops in this state."""
-        pose = _pose(state)
-        return [a for a in range(n_actions) if pose + (a,) in self.noops]
+        """Actions recorded as no-ops in this situation."""
+        key = _situation(state)
+        return [a for a in range(n_actions) if key + (a,) in self.noops]
 
     def observe(self, state: dict) -> None:
         """Mark last proposals as reached when the agent stands on them or faces them."""
@@ -193,6 +205,15 @@ class EpisodeMemory:
 
 def _pose(state: dict) -> tuple:
     return (int(state["pos"][0]), int(state["pos"][1]), int(state["direction"]), int(state.get("carrying", 0)))
+
+
+def _situation(state: dict) -> tuple:
+    """Pose, carried object and the contents of the cell ahead: what decides whether an action acts
+    (forward into a door that was opened since is a new situation)."""
+    x, y = DIR_VEC[int(state["direction"])] + np.asarray(state["pos"])
+    grid = state["grid"]
+    ahead = tuple(int(v) for v in grid[x, y]) if 0 <= x < grid.shape[0] and 0 <= y < grid.shape[1] else ()
+    return _pose(state) + ahead
 
 
 def same_state(a: dict, b: dict) -> bool:
@@ -325,11 +346,21 @@ class GibbsPlanner:
         states: ``extract_state`` dicts; oracle_goals: list of (G, 2) arrays, only for goal_source
         "oracle" (never read otherwise).
         """
-        for st, mem in zip(states, memories):
+        cfg = self.config
+        track = cfg.avoid_noops or cfg.explore_noops
+        explore = {}  # env index -> action drawn uniformly from those not seen to fail here
+        for i, (st, mem) in enumerate(zip(states, memories)):
             mem.observe(st)
-            if self.config.avoid_noops and mem.note_noop(st):
+            if track and mem.note_noop(st):
                 mem.queue = []  # an open-loop plan that already failed a step: replan
-        need = [i for i, m in enumerate(memories) if not m.queue]
+            if cfg.explore_noops:
+                banned = mem.banned(st, N_ACTIONS)
+                if banned and len(banned) < N_ACTIONS:
+                    allowed = [a for a in range(N_ACTIONS) if a not in banned]
+                    u = float(hash_uniform(cfg.seed, mem.key, mem.steps, _P_EXPLORE))
+                    explore[i] = allowed[min(int(u * len(allowed)), len(allowed) - 1)]
+                    mem.queue, mem.prev_plan = [], None  # the plan is not followed: no warm start from it
+        need = [i for i, m in enumerate(memories) if not m.queue and i not in explore]
         if need:
             plan = self.plan([states[i] for i in need], [memories[i] for i in need],
                              None if oracle_goals is None else [oracle_goals[i] for i in need])
@@ -340,9 +371,9 @@ class GibbsPlanner:
                 memories[i].queue = [int(a) for a in acts[j, :n_exec]]
         out = np.empty(len(memories), dtype=np.int64)
         for i, m in enumerate(memories):
-            out[i] = m.queue.pop(0)
+            out[i] = explore[i] if i in explore else m.queue.pop(0)
             m.steps += 1
-            if self.config.avoid_noops:
+            if track:
                 m.last = (states[i], int(out[i]))
         return out
 
@@ -369,7 +400,7 @@ class GibbsPlanner:
             m.replans += 1
 
         self._ban = None
-        if cfg.avoid_noops:
+        if cfg.avoid_noops or cfg.explore_noops:
             ban = torch.zeros(N, N_ACTIONS, dtype=torch.bool, device=dev)
             for i, (st, m) in enumerate(zip(states, memories)):
                 ban[i, m.banned(st, N_ACTIONS)] = True
