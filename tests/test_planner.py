@@ -370,3 +370,20 @@ def test_noop_record_follows_the_executed_action(model, ga):
     mem.executed(other)
     p.act([st], [mem])  # the state did not change: the executed action was a no-op
     assert other in mem.banned(st, 6) and chosen not in mem.banned(st, 6)
+
+
+def test_explore_noops_tries_each_action_once_before_repeating(model, ga):
+    """Coming back to a situation where forward failed, exploration picks an action not yet executed
+    there (left, then pickup, ...), so five visits try the five other actions."""
+    p = make_planner(model, ga, explore_noops=True)
+    a, b = STATES[0], STATES[1]
+    from adaptformer.planner.gibbs import _situation
+
+    mem = p.new_episode(3)
+    mem.noops.add(_situation(a) + (2,))  # forward did nothing here
+    at_a = []
+    for _ in range(5):
+        at_a.append(int(p.act([a], [mem])[0]))
+        p.act([b], [mem])  # the state changed: nothing recorded as a no-op
+    assert sorted(at_a) == [0, 1, 3, 4, 5]
+    assert int(p.act([a], [mem])[0]) in (0, 1, 3, 4, 5)  # all tried: uniform over the five again

@@ -73,10 +73,11 @@ class PlannerConfig:
     # The energy alone cannot see that a planned step failed (plans are imagined by the model).
     avoid_noops: bool = False
     # In a situation (cell, direction, carried object, cell ahead) where an action was seen to do
-    # nothing, execute an action drawn uniformly from the others instead of the plan (an explicit
-    # exploration step; implies avoid_noops). The energy ranks plans by the demonstrations' action
-    # likelihoods, so an action absent from them (toggle at a door that demonstrations found open)
-    # is never the lowest-energy plan; this lets the agent try it where the planned action failed.
+    # nothing, execute an action drawn uniformly from the others instead of the plan, from those not
+    # yet executed there while there are any (an explicit exploration step; implies avoid_noops).
+    # The energy ranks plans by the demonstrations' action likelihoods, so an action absent from
+    # them (toggle at a door that demonstrations found open) is never the lowest-energy plan; this
+    # lets the agent try it where the planned action failed.
     explore_noops: bool = False
     # "model": the model's steps-to-go at the current state sizes each plan (length L <= horizon,
     # return-to-go R_t = 1 - (L - 1 - t)), as demonstration windows end where the mission ends;
@@ -164,6 +165,7 @@ class EpisodeMemory:
     prev_plan: tuple | None = None  # warm_start: (actions (T,), pos (T, 2), dir (T,), length) of the last plan
     noops: set = field(default_factory=set)  # avoid_noops: (situation, action) seen to do nothing
     last: tuple | None = None  # avoid_noops: (state before the last action, the action)
+    tried: set = field(default_factory=set)  # explore_noops: (situation, action) executed so far
 
     def note_noop(self, state: dict) -> bool:
         """avoid_noops: record the last action as a no-op when the state did not change; True if so."""
@@ -357,6 +359,8 @@ class GibbsPlanner:
                 banned = mem.banned(st, N_ACTIONS)
                 if banned and len(banned) < N_ACTIONS:
                     allowed = [a for a in range(N_ACTIONS) if a not in banned]
+                    untried = [a for a in allowed if _situation(st) + (a,) not in mem.tried]
+                    allowed = untried or allowed  # each action once before any is repeated
                     u = float(hash_uniform(cfg.seed, mem.key, mem.steps, _P_EXPLORE))
                     explore[i] = allowed[min(int(u * len(allowed)), len(allowed) - 1)]
                     mem.queue, mem.prev_plan = [], None  # the plan is not followed: no warm start from it
@@ -375,6 +379,8 @@ class GibbsPlanner:
             m.steps += 1
             if track:
                 m.last = (states[i], int(out[i]))
+                if cfg.explore_noops:
+                    m.tried.add(_situation(states[i]) + (int(out[i]),))
         return out
 
     @torch.no_grad()
