@@ -110,6 +110,11 @@ class PlannerConfig:
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
             raise ValueError("horizon, n_samples, n_mask must be >= 1 and iterations >= 0")
 
+    @property
+    def tracks_noops(self) -> bool:
+        """Whether episodes record the actions that did nothing (avoid_noops, explore_noops)."""
+        return self.avoid_noops or self.explore_noops
+
     @classmethod
     def from_dict(cls, d: dict | None) -> "PlannerConfig":
         d = dict(d or {})
@@ -199,7 +204,7 @@ class EpisodeMemory:
         if not cells:
             return
         pos = tuple(int(v) for v in state["pos"])
-        front = tuple(int(v) for v in np.asarray(state["pos"]) + DIR_VEC[int(state["direction"])])
+        front = _front(state)
         for c in cells:
             if c == pos or c == front:
                 self.reached.add(c)
@@ -209,10 +214,15 @@ def _pose(state: dict) -> tuple:
     return (int(state["pos"][0]), int(state["pos"][1]), int(state["direction"]), int(state.get("carrying", 0)))
 
 
+def _front(state: dict) -> tuple:
+    """(x, y) of the cell the agent faces."""
+    return tuple(int(v) for v in np.asarray(state["pos"]) + DIR_VEC[int(state["direction"])])
+
+
 def _situation(state: dict) -> tuple:
     """Pose, carried object and the contents of the cell ahead: what decides whether an action acts
     (forward into a door that was opened since is a new situation)."""
-    x, y = DIR_VEC[int(state["direction"])] + np.asarray(state["pos"])
+    x, y = _front(state)
     grid = state["grid"]
     ahead = tuple(int(v) for v in grid[x, y]) if 0 <= x < grid.shape[0] and 0 <= y < grid.shape[1] else ()
     return _pose(state) + ahead
@@ -349,7 +359,7 @@ class GibbsPlanner:
         "oracle" (never read otherwise).
         """
         cfg = self.config
-        track = cfg.avoid_noops or cfg.explore_noops
+        track = cfg.tracks_noops
         explore = {}  # env index -> action drawn uniformly from those not seen to fail here
         for i, (st, mem) in enumerate(zip(states, memories)):
             mem.observe(st)
@@ -359,7 +369,8 @@ class GibbsPlanner:
                 banned = mem.banned(st, N_ACTIONS)
                 if banned and len(banned) < N_ACTIONS:
                     allowed = [a for a in range(N_ACTIONS) if a not in banned]
-                    untried = [a for a in allowed if _situation(st) + (a,) not in mem.tried]
+                    key = _situation(st)
+                    untried = [a for a in allowed if key + (a,) not in mem.tried]
                     allowed = untried or allowed  # each action once before any is repeated
                     u = float(hash_uniform(cfg.seed, mem.key, mem.steps, _P_EXPLORE))
                     explore[i] = allowed[min(int(u * len(allowed)), len(allowed) - 1)]
@@ -406,7 +417,7 @@ class GibbsPlanner:
             m.replans += 1
 
         self._ban = None
-        if cfg.avoid_noops or cfg.explore_noops:
+        if cfg.tracks_noops:
             ban = torch.zeros(N, N_ACTIONS, dtype=torch.bool, device=dev)
             for i, (st, m) in enumerate(zip(states, memories)):
                 ban[i, m.banned(st, N_ACTIONS)] = True
