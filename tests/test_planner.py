@@ -140,7 +140,9 @@ def test_reached_proposals_are_dropped(model):
     mem = p.new_episode(0)
     plan = p.plan([fake_state(1, 2, 0)], [mem])  # far from both
     assert plan.goals[0, :2].tolist() == [[3, 2], [5, 5]] and plan.subgoal[0].tolist() == [3, 2]
-    plan = p.plan([fake_state(2, 2, 0)], [mem])  # facing (3, 2): reached
+    facing = fake_state(2, 2, 0)
+    facing["grid"][3, 2] = (5, 1, 0)  # a key at (3, 2)
+    plan = p.plan([facing], [mem])  # facing the key at (3, 2): reached
     assert (3, 2) in mem.reached
     assert plan.goals[0].tolist() == [[5, 5], [-1, -1], [-1, -1], [-1, -1]]
     assert plan.subgoal[0].tolist() == [-1, -1]
@@ -150,6 +152,30 @@ def test_reached_proposals_are_dropped(model):
     mem.goals = np.array([[5, 5]])
     mem.observe(fake_state(5, 5, 1))
     assert (5, 5) in mem.reached
+
+
+def test_a_goal_square_is_reached_by_standing_on_it_not_by_facing_it():
+    """MultiRoom's goal is a square to step onto: facing it (or a floor cell proposed as goal) is
+    not reaching it, even when it is the sub-goal too; facing an object goal is."""
+    from minigrid.core.constants import OBJECT_TO_IDX, STATE_TO_IDX
+
+    from adaptformer.planner import gibbs
+
+    assert gibbs.STAND_ON_TYPES == tuple(OBJECT_TO_IDX[k] for k in ("empty", "floor", "goal", "lava"))
+    assert (gibbs.DOOR_TYPE, gibbs.DOOR_OPEN) == (OBJECT_TO_IDX["door"], STATE_TO_IDX["open"])
+    st = fake_state(2, 2, 0)
+    st["grid"][3, 2] = (8, 1, 0)  # the goal square ahead
+    mem = EpisodeMemory(0, goals=np.array([[3, 2], [5, 5]]), subgoal=np.array([3, 2]))
+    mem.observe(st)
+    assert mem.reached == set()
+    mem.observe(fake_state(3, 2, 0))  # on it
+    assert (3, 2) in mem.reached
+    ball = fake_state(4, 5, 0)  # facing the ball at (5, 5)
+    mem.observe(ball)
+    assert (5, 5) in mem.reached
+    mem2 = EpisodeMemory(0, goals=np.array([[5, 5]]), subgoal=np.array([3, 2]))
+    mem2.observe(st)  # facing a sub-goal that is no goal: reached as before
+    assert mem2.reached == {(3, 2)}
 
 
 def test_drop_reached_pads_and_dedups():
@@ -387,3 +413,31 @@ def test_explore_noops_tries_each_action_once_before_repeating(model, ga):
         p.act([b], [mem])  # the state changed: nothing recorded as a no-op
     assert sorted(at_a) == [0, 1, 3, 4, 5]
     assert int(p.act([a], [mem])[0]) in (0, 1, 3, 4, 5)  # all tried: uniform over the five again
+
+
+def test_noop_scope_local_shares_noops_across_cells_with_the_same_cell_ahead(model, ga):
+    """noop_scope "local": toggle seen to do nothing against a wall is banned against any wall (same
+    carried object); "situation" keeps it to the cell and direction where it failed."""
+    from adaptformer.planner.gibbs import _local
+
+    a, c = fake_state(3, 3, 0), fake_state(6, 6, 0)
+    a["grid"][4, 3] = (2, 5, 0)  # a wall ahead (+x)
+    c["grid"][7, 6] = (2, 5, 0)  # another wall, elsewhere
+    mem = EpisodeMemory(0)
+    mem.last = (a, 5)  # toggle executed, nothing changed
+    assert mem.note_noop(a)
+    assert mem.banned(c, 6, "local") == [5] and mem.banned(c, 6) == []
+    carrying = {**c, "carrying": 7}
+    assert mem.banned(carrying, 6, "local") == []  # another carried object: another local key
+
+    # explore_noops + local: where the plan would repeat a known no-op, an exploration draw replaces it
+    first = int(make_planner(model, ga, explore_noops=True).act([c], [EpisodeMemory(1)])[0])
+    for scope, expect_first in (("situation", True), ("local", False)):
+        p = make_planner(model, ga, explore_noops=True, noop_scope=scope)
+        m = EpisodeMemory(1)
+        m.local_noops.add(_local(c) + (first,))
+        got = int(p.act([c], [m])[0])
+        assert m.replans == 1  # a plan was made in both cases
+        assert (got == first) == expect_first
+    with pytest.raises(ValueError, match="noop_scope must be one of"):
+        PlannerConfig.from_dict({"noop_scope": "global"})

@@ -32,8 +32,13 @@ from adaptformer import N_ACTIONS
 
 # MiniGrid direction vectors: 0 = +x, 1 = +y, 2 = -x, 3 = -y.
 DIR_VEC = np.array([(1, 0), (0, 1), (-1, 0), (0, -1)], dtype=np.int64)
+# Grid cells the agent stands on rather than faces (MiniGrid OBJECT_TO_IDX empty, floor, goal, lava;
+# an open door is a door, 4, in state 0): a goal proposed there is reached by stepping onto it.
+STAND_ON_TYPES = (1, 3, 8, 9)
+DOOR_TYPE, DOOR_OPEN = 4, 0
 GOAL_SOURCES = ("augmentation", "oracle", "none")
 EXECUTE_MODES = ("first", "horizon")
+NOOP_SCOPES = ("situation", "local")
 
 # Hash purposes (one stream each, so changing one draw never shifts another).
 _P_MASK, _P_EPS1, _P_EPS2, _P_ACT, _P_X, _P_Y, _P_DIR, _P_EXPLORE = range(8)
@@ -79,6 +84,11 @@ class PlannerConfig:
     # them (toggle at a door that demonstrations found open) is never the lowest-energy plan; this
     # lets the agent try it where the planned action failed.
     explore_noops: bool = False
+    # Which past no-ops ban an action (avoid_noops, explore_noops): "situation" those of the same
+    # cell, direction, carried object and cell ahead; "local" those of the same carried object and
+    # cell ahead anywhere in the episode (toggle against a wall, once seen to do nothing, is not
+    # tried against another wall). Exploration still starts only where the exact situation failed.
+    noop_scope: str = "situation"
     # "model": the model's steps-to-go at the current state sizes each plan (length L <= horizon,
     # return-to-go R_t = 1 - (L - 1 - t)), as demonstration windows end where the mission ends;
     # "horizon": every plan spans the horizon with the fixed target_return below.
@@ -102,6 +112,8 @@ class PlannerConfig:
             raise ValueError(f"plan_length must be 'model' or 'horizon', got {self.plan_length!r}")
         if self.goal_order not in ("proposal", "nearest"):
             raise ValueError(f"goal_order must be 'proposal' or 'nearest', got {self.goal_order!r}")
+        if self.noop_scope not in NOOP_SCOPES:
+            raise ValueError(f"noop_scope must be one of {NOOP_SCOPES}, got {self.noop_scope!r}")
         if self.execute not in EXECUTE_MODES:
             raise ValueError(f"execute must be one of {EXECUTE_MODES}, got {self.execute!r}")
         for name in ("argmax", "warm_start", "avoid_noops", "explore_noops", "timing"):
@@ -169,6 +181,7 @@ class EpisodeMemory:
     committed: tuple | None = None  # goal_order "nearest": the goal kept in slot 0 until reached
     prev_plan: tuple | None = None  # warm_start: (actions (T,), pos (T, 2), dir (T,), length) of the last plan
     noops: set = field(default_factory=set)  # avoid_noops: (situation, action) seen to do nothing
+    local_noops: set = field(default_factory=set)  # the same as (carried, cell ahead, action)
     last: tuple | None = None  # avoid_noops: (state before the last action, the action)
     tried: set = field(default_factory=set)  # explore_noops: (situation, action) executed so far
 
@@ -181,6 +194,7 @@ class EpisodeMemory:
         if not same_state(before, state):
             return False
         self.noops.add(_situation(state) + (action,))
+        self.local_noops.add(_local(state) + (action,))
         return True
 
     def executed(self, action: int) -> None:
@@ -189,25 +203,38 @@ class EpisodeMemory:
         if self.last is not None:
             self.last = (self.last[0], int(action))
 
-    def banned(self, state: dict, n_actions: int) -> list[int]:
-        """Actions recorded as no-ops in this situation."""
-        key = _situation(state)
-        return [a for a in range(n_actions) if key + (a,) in self.noops]
+    def banned(self, state: dict, n_actions: int, scope: str = "situation") -> list[int]:
+        """Actions recorded as no-ops in this situation ("situation"), or anywhere with the same
+        carried object and cell ahead ("local")."""
+        if scope == "local":
+            key, seen = _local(state), self.local_noops
+        else:
+            key, seen = _situation(state), self.noops
+        return [a for a in range(n_actions) if key + (a,) in seen]
 
     def observe(self, state: dict) -> None:
-        """Mark last proposals as reached when the agent stands on them or faces them."""
-        cells = []
+        """Mark last proposals as reached when the agent stands on them or faces them; a goal on a
+        cell one stands on (MultiRoom's goal square) only by standing on it: facing it is not there yet."""
+        goals = set()
         if self.goals is not None:
-            cells += [tuple(int(v) for v in g) for g in self.goals if g[0] >= 0]
+            goals = {tuple(int(v) for v in g) for g in self.goals if g[0] >= 0}
+        cells = set(goals)
         if self.subgoal is not None and self.subgoal[0] >= 0:
-            cells.append(tuple(int(v) for v in self.subgoal))
+            cells.add(tuple(int(v) for v in self.subgoal))
         if not cells:
             return
         pos = tuple(int(v) for v in state["pos"])
         front = _front(state)
+        if front in goals and _stand_on(_ahead(state)):
+            cells.discard(front)  # a goal square (also when it is the sub-goal too) is reached on it
         for c in cells:
             if c == pos or c == front:
                 self.reached.add(c)
+
+
+def _stand_on(cell: tuple) -> bool:
+    """Whether a grid encoding (type, colour, state) is a cell the agent can stand on."""
+    return bool(cell) and (cell[0] in STAND_ON_TYPES or (cell[0] == DOOR_TYPE and cell[2] == DOOR_OPEN))
 
 
 def _pose(state: dict) -> tuple:
@@ -219,13 +246,22 @@ def _front(state: dict) -> tuple:
     return tuple(int(v) for v in np.asarray(state["pos"]) + DIR_VEC[int(state["direction"])])
 
 
+def _ahead(state: dict) -> tuple:
+    """The grid encoding of the cell the agent faces; () off the grid."""
+    x, y = _front(state)
+    grid = state["grid"]
+    return tuple(int(v) for v in grid[x, y]) if 0 <= x < grid.shape[0] and 0 <= y < grid.shape[1] else ()
+
+
 def _situation(state: dict) -> tuple:
     """Pose, carried object and the contents of the cell ahead: what decides whether an action acts
     (forward into a door that was opened since is a new situation)."""
-    x, y = _front(state)
-    grid = state["grid"]
-    ahead = tuple(int(v) for v in grid[x, y]) if 0 <= x < grid.shape[0] and 0 <= y < grid.shape[1] else ()
-    return _pose(state) + ahead
+    return _pose(state) + _ahead(state)
+
+
+def _local(state: dict) -> tuple:
+    """Carried object and the contents of the cell ahead, wherever the agent stands."""
+    return (int(state.get("carrying", 0)),) + _ahead(state)
 
 
 def same_state(a: dict, b: dict) -> bool:
@@ -365,16 +401,8 @@ class GibbsPlanner:
             mem.observe(st)
             if track and mem.note_noop(st):
                 mem.queue = []  # an open-loop plan that already failed a step: replan
-            if cfg.explore_noops:
-                banned = mem.banned(st, N_ACTIONS)
-                if banned and len(banned) < N_ACTIONS:
-                    allowed = [a for a in range(N_ACTIONS) if a not in banned]
-                    key = _situation(st)
-                    untried = [a for a in allowed if key + (a,) not in mem.tried]
-                    allowed = untried or allowed  # each action once before any is repeated
-                    u = float(hash_uniform(cfg.seed, mem.key, mem.steps, _P_EXPLORE))
-                    explore[i] = allowed[min(int(u * len(allowed)), len(allowed) - 1)]
-                    mem.queue, mem.prev_plan = [], None  # the plan is not followed: no warm start from it
+            if cfg.explore_noops and mem.banned(st, N_ACTIONS):
+                self._explore(i, st, mem, explore)
         need = [i for i, m in enumerate(memories) if not m.queue and i not in explore]
         if need:
             plan = self.plan([states[i] for i in need], [memories[i] for i in need],
@@ -384,6 +412,9 @@ class GibbsPlanner:
             for j, i in enumerate(need):
                 n_exec = 1 if self.config.execute == "first" else max(1, int(lengths[j]))
                 memories[i].queue = [int(a) for a in acts[j, :n_exec]]
+                if (cfg.explore_noops and cfg.noop_scope == "local"
+                        and memories[i].queue[0] in memories[i].banned(states[i], N_ACTIONS, "local")):
+                    self._explore(i, states[i], memories[i], explore)  # the plan repeats a known no-op
         out = np.empty(len(memories), dtype=np.int64)
         for i, m in enumerate(memories):
             out[i] = explore[i] if i in explore else m.queue.pop(0)
@@ -393,6 +424,21 @@ class GibbsPlanner:
                 if cfg.explore_noops:
                     m.tried.add(_situation(states[i]) + (int(out[i]),))
         return out
+
+    def _explore(self, i: int, state: dict, mem: EpisodeMemory, explore: dict) -> None:
+        """explore_noops: set explore[i] to a uniform draw from the actions not recorded as no-ops
+        (noop_scope), those not yet executed in this situation first; nothing if none is left."""
+        cfg = self.config
+        banned = set(mem.banned(state, N_ACTIONS)) | set(mem.banned(state, N_ACTIONS, cfg.noop_scope))
+        allowed = [a for a in range(N_ACTIONS) if a not in banned]
+        if not allowed:
+            return
+        key = _situation(state)
+        untried = [a for a in allowed if key + (a,) not in mem.tried]
+        allowed = untried or allowed  # each action once before any is repeated
+        u = float(hash_uniform(cfg.seed, mem.key, mem.steps, _P_EXPLORE))
+        explore[i] = allowed[min(int(u * len(allowed)), len(allowed) - 1)]
+        mem.queue, mem.prev_plan = [], None  # the plan is not followed: no warm start from it
 
     @torch.no_grad()
     def plan(self, states: list[dict], memories: list[EpisodeMemory], oracle_goals=None) -> Plan:
@@ -419,8 +465,10 @@ class GibbsPlanner:
         self._ban = None
         if cfg.tracks_noops:
             ban = torch.zeros(N, N_ACTIONS, dtype=torch.bool, device=dev)
+            # with explore_noops a known no-op is left in the plan: act() explores where it comes first
+            scope = "situation" if cfg.explore_noops else cfg.noop_scope
             for i, (st, m) in enumerate(zip(states, memories)):
-                ban[i, m.banned(st, N_ACTIONS)] = True
+                ban[i, m.banned(st, N_ACTIONS, scope)] = True
             ban[ban.all(1)] = False  # every action failed here: nothing left to exclude
             self._ban = ban.repeat_interleave(S, 0) if bool(ban.any()) else None  # (B, A)
 
