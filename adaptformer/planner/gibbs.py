@@ -181,7 +181,7 @@ class EpisodeMemory:
     committed: tuple | None = None  # goal_order "nearest": the goal kept in slot 0 until reached
     prev_plan: tuple | None = None  # warm_start: (actions (T,), pos (T, 2), dir (T,), length) of the last plan
     noops: set = field(default_factory=set)  # avoid_noops: (situation, action) seen to do nothing
-    local_noops: set = field(default_factory=set)  # the same as (carried, cell ahead, action)
+    local_noops: set = field(default_factory=set)  # the same no-ops as (carried, cell ahead, action)
     last: tuple | None = None  # avoid_noops: (state before the last action, the action)
     tried: set = field(default_factory=set)  # explore_noops: (situation, action) executed so far
 
@@ -429,7 +429,7 @@ class GibbsPlanner:
         """explore_noops: set explore[i] to a uniform draw from the actions not recorded as no-ops
         (noop_scope), those not yet executed in this situation first; nothing if none is left."""
         cfg = self.config
-        banned = set(mem.banned(state, N_ACTIONS)) | set(mem.banned(state, N_ACTIONS, cfg.noop_scope))
+        banned = mem.banned(state, N_ACTIONS, cfg.noop_scope)  # "local" holds every "situation" no-op
         allowed = [a for a in range(N_ACTIONS) if a not in banned]
         if not allowed:
             return

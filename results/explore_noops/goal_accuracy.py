@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     module = load_module(resolve_checkpoint(args.ckpt))
     planner = module.make_planner(**parse_planner_overrides(args.planner))
-    specs = [s for s in protocol_specs(args.env, n_maps=args.maps, n_starts=1)][: args.maps]
+    specs = protocol_specs(args.env, n_maps=args.maps, n_starts=1)[: args.maps]
     slot0 = anywhere = replans = successes = 0
     for spec in specs:
         env = envs.make_env(args.env)
