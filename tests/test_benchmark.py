@@ -256,3 +256,56 @@ def test_demos_equal_to_config_reuse_plain_training(tmp_path):
     assert bm.run_dir(tmp_path, other, s) == tmp_path / "train" / "maze__adaptformer__demos50"
     # the Figure 3 row of the default count still has its own row key
     assert bm.Job("demos", "GoToObjMazeS4G2", "adaptformer", False, same).key.endswith("__demos500")
+
+
+@pytest.mark.parametrize("argv", [
+    ["--table", "1"],
+    ["--table", "1", "--rows", "GoToObjMazeS4G2", "GoToObjMazeS4G1", "--methods", "leap", "adaptformer",
+     "--epochs", "3", "--planner", "warm_start=true", "--override", "model.d_model=32"],
+    ["--table", "2", "--rows", "GoToSeqS5R2", "--episodes", "4"],
+    ["--table", "demos", "--demos", "50", "1000", "--methods", "leap"],
+])
+def test_jobs_groups_rerun_exactly_their_jobs(argv):
+    """--jobs N runs one `adaptformer benchmark` per training; each child's arguments select exactly the rows
+    of its training and keep every setting that changes the training or the evaluation."""
+    args = bm.build_parser().parse_args([*argv, "--jobs", "2"])
+    jobs = bm.plan_jobs(args.table, args.rows, args.methods, args.demos)
+    groups = bm.training_groups(jobs)
+    assert sorted(j.key for _, g in groups for j in g) == sorted(j.key for j in jobs)
+    base = bm.Settings(episodes=args.episodes, epochs=args.epochs, overrides=tuple(bm.parse_overrides(args.override)),
+                       planner=tuple(args.planner))
+    for spec, group in groups:
+        child = bm.build_parser().parse_args(bm.group_argv(args, spec, group))
+        assert child.jobs == 1 and child.no_progress
+        assert bm.plan_jobs(child.table, child.rows, child.methods, child.demos) == group
+        s = bm.Settings(episodes=child.episodes, epochs=child.epochs,
+                        overrides=tuple(bm.parse_overrides(child.override)), planner=tuple(child.planner))
+        assert s.eval_settings() == base.eval_settings() and s.train_tag() == base.train_tag()
+
+
+@pytest.mark.slow
+def test_jobs_runs_trainings_side_by_side_and_reports_failures(tmp_path):
+    """The real CLI with --jobs 2: two trainings in two processes, both rows in the table, a log per training;
+    a training that fails is named in one line with its log, and the finished rows are kept."""
+    env = {**os.environ, "ADAPTFORMER_DATA": str(tmp_path / "data")}
+    tiny = ["--epochs", "1", "--episodes", "2", "--starts", "1", "--val-maps", "1", "--no-progress",
+            "--override", "model.d_model=32", "--override", "model.n_layers=1", "--override", "model.n_heads=2",
+            "--override", "data.episodes=12", "--override", "trainer.limit_train_batches=2",
+            "--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
+    cmd = [sys.executable, "-m", "adaptformer.cli", "benchmark", "--table", "1", "--rows", "GoToObjMazeS4G1",
+           "--methods", "leap", "leap_no_gc", "--jobs", "2", *tiny]
+    proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=400)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    rows = json.loads((tmp_path / "out" / "table1.json").read_text())["rows"]
+    assert [(r["env"], r["method"]) for r in rows] == [("GoToObjMazeS4G1", "leap"), ("GoToObjMazeS4G1", "leap_no_gc")]
+    assert "started maze__leap " in proc.stdout and "maze__leap_no_gc finished" in proc.stdout
+    for name in ("maze__leap", "maze__leap_no_gc"):
+        assert "success" in (tmp_path / "work" / "logs" / f"{name}.log").read_text()
+    # a group that fails (bad model option in its fit) next to one served from the cache
+    bad = [*cmd[:cmd.index("--methods") + 1], "leap", "adaptformer", "--jobs", "2", *tiny,
+           "--override", "model.no_such_option=1"]
+    proc = subprocess.run(bad, cwd=REPO, env=env, capture_output=True, text=True, timeout=400)
+    assert proc.returncode != 0
+    err = proc.stderr.strip().splitlines()
+    assert err and "trainings failed" in err[-1] and "maze__adaptformer" in err[-1] and ".log" in err[-1]
+    assert json.loads((tmp_path / "out" / "table1.json").read_text())["rows"]  # nothing already saved is lost

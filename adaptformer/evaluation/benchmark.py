@@ -435,6 +435,118 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
     return [results[k] for k in range(len(jobs))]
 
 
+# ------------------------------------------------------------------ --jobs N
+def training_groups(jobs: list[Job]) -> list[tuple[TrainSpec, list[Job]]]:
+    """The jobs grouped by the training they share, in order of first appearance."""
+    groups: dict[TrainSpec, list[Job]] = {}
+    for job in jobs:
+        groups.setdefault(job.train, []).append(job)
+    return list(groups.items())
+
+
+def group_argv(args: argparse.Namespace, spec: TrainSpec, jobs: list[Job]) -> list[str]:
+    """`adaptformer benchmark` arguments that run exactly one training group (its rows, one method)."""
+    argv = ["--table", args.table]
+    if args.table == "demos":
+        argv += ["--demos", str(spec.demos)]
+    else:
+        argv += ["--rows", *dict.fromkeys(j.env for j in jobs)]
+    argv += ["--methods", spec.method]
+    for flag in ("episodes", "starts", "seeds", "epochs", "val_maps"):
+        v = getattr(args, flag)
+        if v is not None:
+            argv += [f"--{flag.replace('_', '-')}", str(v)]
+    for o in args.override:
+        argv += ["--override", o]
+    for o in args.planner:
+        argv += ["--planner", o]
+    argv += ["--batch-envs", str(args.batch_envs), "--out", str(args.out), "--work", str(args.work), "--no-progress"]
+    if args.force:
+        argv.append("--force")
+    return argv
+
+
+def _group_name(spec: TrainSpec) -> str:
+    return f"{spec.config}__{spec.method}" + (f"__demos{spec.demos}" if spec.demos else "")
+
+
+def run_parallel(args: argparse.Namespace, groups, work: Path, settings: Settings, command: str = "adaptformer benchmark",
+                 log=None) -> list[dict]:
+    """Run each training group as its own `adaptformer benchmark` process, args.jobs at a time; returns
+    the finished entries (read back from the row cache) in job order. A failed group is reported after
+    the others finish, with its log; the rows that did finish are still returned and written."""
+    import os
+    import signal
+
+    log = log or _log
+    work = Path(work)
+    (work / "logs").mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    if "OMP_NUM_THREADS" not in env:
+        env["OMP_NUM_THREADS"] = str(max(1, (os.cpu_count() or 1) // args.jobs))
+    t0 = time.perf_counter()
+    pending = list(groups)
+    running: dict[subprocess.Popen, tuple[str, Path, float, object]] = {}
+    failed: list[str] = []
+    n, started = len(groups), 0
+    try:
+        while pending or running:
+            while pending and len(running) < args.jobs:
+                spec, jobs = pending.pop(0)
+                name = _group_name(spec)
+                path = work / "logs" / f"{name}.log"
+                f = open(path, "ab")
+                cmd = [sys.executable, "-m", "adaptformer.cli", "benchmark", *group_argv(args, spec, jobs)]
+                f.write(f"$ adaptformer benchmark {shlex.join(cmd[4:])}\n".encode())
+                f.flush()
+                proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+                running[proc] = (name, path, time.perf_counter(), f)
+                started += 1
+                log(f"[benchmark {started}/{n}] started {name} "
+                    f"({len(jobs)} rows, {env['OMP_NUM_THREADS']} threads, log {path}) [{_elapsed(t0)}]")
+            time.sleep(0.5)
+            for proc in [p for p in running if p.poll() is not None]:
+                name, path, ts, f = running.pop(proc)
+                f.close()
+                took = _dur(time.perf_counter() - ts)
+                if proc.returncode:
+                    tail = _last_line(path)
+                    failed.append(f"{name}: {tail}" if ".log" in tail else f"{name}: {tail} (log {path})")
+                    log(f"[benchmark] {name} FAILED after {took}: {tail} (log {path}) [{_elapsed(t0)}]")
+                else:
+                    log(f"[benchmark] {name} finished in {took} [{_elapsed(t0)}]")
+    except KeyboardInterrupt:
+        # SIGINT lets each child stop its fit subprocess (train() terminates it); finished rows stay cached
+        for proc in running:
+            proc.send_signal(signal.SIGINT)
+        for proc, (_, _, _, f) in running.items():
+            try:
+                proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+            f.close()
+        raise
+    entries = []
+    for _, jobs in groups:
+        for job in jobs:
+            e = _read_json(work / "rows" / job.table / f"{job.key}.json")
+            if isinstance(e, dict) and e.get("settings") == settings.eval_settings():
+                entries.append(e)
+    if failed:
+        write_outputs(args.table, with_cached_rows(args.table, entries, work), Path(args.out),
+                      command)
+        raise BenchmarkError(f"{len(failed)} of {n} trainings failed: " + "; ".join(failed))
+    return entries
+
+
+def _last_line(path: Path) -> str:
+    try:
+        lines = [ln for ln in Path(path).read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return "no log"
+    return lines[-1][-300:].removeprefix("adaptformer: error: ") if lines else "no output"
+
+
 def _entry_id(e: dict) -> tuple:
     return e["env"], e["method"], bool(e["stochastic"]), e.get("demos")
 
@@ -752,6 +864,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
                    help="planner setting at evaluation, e.g. warm_start=true (repeatable; trainings are reused)")
     p.add_argument("--batch-envs", type=int, default=50, help="episodes planned together in one batch")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="trainings run side by side, each with its rows' evaluations, in its own process "
+                        "(threads: cores / N each unless OMP_NUM_THREADS is set; logs under --work/logs/)")
     p.add_argument("--out", default="results", help="folder of the tables and plots (default results)")
     p.add_argument("--work", default="runs/benchmark", help="training runs and cached rows (default runs/benchmark)")
     p.add_argument("--force", action="store_true", help="retrain and re-evaluate even when cached")
@@ -765,7 +880,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def benchmark_main(argv: list[str]) -> list[dict]:
     args = build_parser().parse_args(argv)
-    for flag in ("episodes", "starts", "seeds", "epochs", "batch_envs", "val_maps"):
+    for flag in ("episodes", "starts", "seeds", "epochs", "batch_envs", "val_maps", "jobs"):
         v = getattr(args, flag)
         if v is not None and v < 1:
             raise BenchmarkError(f"--{flag.replace('_', '-')} must be >= 1, got {v}")
@@ -797,8 +912,12 @@ def benchmark_main(argv: list[str]) -> list[dict]:
             print(f"  evaluate {j.key} -> {Path(args.work) / 'rows' / j.table / (j.key + '.json')}")
         print(f"{len(seen)} trainings, {len(jobs)} evaluations; outputs under {args.out}")
         return []
-    entries = run_jobs(jobs, Path(args.work), settings, out=args.out, force=args.force,
-                       progress=not args.no_progress)
+    groups = training_groups(jobs)
+    if args.jobs > 1 and len(groups) > 1:
+        entries = run_parallel(args, groups, Path(args.work), settings, command)
+    else:
+        entries = run_jobs(jobs, Path(args.work), settings, out=args.out, force=args.force,
+                           progress=not args.no_progress)
     entries = with_cached_rows(args.table, entries, Path(args.work))
     paths = write_outputs(args.table, entries, Path(args.out), command)
     print(Path(paths[1]).read_text(), end="")
