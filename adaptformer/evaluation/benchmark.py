@@ -737,14 +737,26 @@ def _settings_note(entries) -> str:
     return out
 
 
+def _epochs(e: dict) -> str:
+    """The training's epoch budget: --epochs where given, else the row config's trainer.max_epochs."""
+    given = (e.get("settings") or {}).get("epochs")
+    if given:
+        return str(given)
+    config = ROW_CONFIG.get(e["env"])
+    if config is None:
+        return "-"
+    epochs = (TrainSpec(config, e["method"]).load_row_config().get("trainer") or {}).get("max_epochs")
+    return str(epochs) if epochs else "-"
+
+
 def table2_markdown(entries: list[dict], command: str) -> str:
     lines = _md_header(
         "Table 2: ablations of Adaptformer, ours beside the paper's",
         command,
         "Each ablation is an overlay in configs/ablations/ on the row's config; `full` is Adaptformer "
         "itself (Table 1). Drop: full minus ablation, ours and (in brackets) the paper's.")
-    lines += ["| env | ablation | success (paper) | drop vs full (paper) | episodes | SPL | stall rate |",
-              "|---|---|---|---|---|---|---|"]
+    lines += ["| env | ablation | success (paper) | drop vs full (paper) | episodes | epochs | SPL | stall rate |",
+              "|---|---|---|---|---|---|---|---|"]
     for env in dict.fromkeys(e["env"] for e in entries):
         full = next((e for e in entries if e["env"] == env and e["method"] == "adaptformer"), None)
         for e in [x for x in entries if x["env"] == env]:
@@ -754,8 +766,8 @@ def table2_markdown(entries: list[dict], command: str) -> str:
                 ref = paper.TABLE2.get(env, {}).get(e["method"])
                 ours = "-" if full is None else f"{100 * (full['success_mean'] - e['success_mean']):.0f} %"
                 drop = f"{ours} (paper {_pct(ref['drop'], ref['drop_std']) if ref else '-'})"
-            lines.append(f"| {env} | {label} | {_cell(e)} | {drop} | {e['episodes']} | {_num(e.get('spl'))} "
-                         f"| {_num(e.get('stall_rate'))} |")
+            lines.append(f"| {env} | {label} | {_cell(e)} | {drop} | {e['episodes']} | {_epochs(e)} "
+                         f"| {_num(e.get('spl'))} | {_num(e.get('stall_rate'))} |")
     lines += ["", _settings_note(entries), *_commands_section(entries)]
     return "\n".join(lines) + "\n"
 
