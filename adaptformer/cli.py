@@ -146,7 +146,8 @@ def main(argv: Sequence[str] | None = None) -> None:
               file=sys.stderr)
         raise SystemExit(2)
     except KeyboardInterrupt:
-        print("adaptformer: interrupted", file=sys.stderr)
+        hint = "; finished rows are cached: the same command resumes" if command == "benchmark" else ""
+        print(f"adaptformer: interrupted{hint}", file=sys.stderr)
         raise SystemExit(130)
     except SystemExit as exc:
         if type(exc).__name__ == "SIGTERMException":  # Lightning stops after the batch it was running

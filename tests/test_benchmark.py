@@ -314,3 +314,32 @@ def test_jobs_runs_trainings_side_by_side_and_reports_failures(tmp_path):
     err = proc.stderr.strip().splitlines()
     assert err and "trainings failed" in err[-1] and "maze__adaptformer" in err[-1] and ".log" in err[-1]
     assert json.loads((tmp_path / "out" / "table1.json").read_text())["rows"]  # nothing already saved is lost
+
+
+@pytest.mark.slow
+def test_sigterm_stops_jobs_children_and_their_fits(tmp_path):
+    """SIGTERM to `adaptformer benchmark --jobs 2` stops both children and their fit processes (none is left
+    running) and ends in one line with exit code 130."""
+    import signal
+    import time
+
+    env = {**os.environ, "ADAPTFORMER_DATA": str(tmp_path / "data")}
+    cmd = [sys.executable, "-m", "adaptformer.cli", "benchmark", "--table", "1", "--rows", "GoToObjMazeS4G1",
+           "--methods", "leap", "leap_no_gc", "--jobs", "2", "--epochs", "200", "--episodes", "2", "--starts", "1",
+           "--val-maps", "1", "--override", "model.d_model=32", "--override", "model.n_layers=1",
+           "--override", "model.n_heads=2", "--override", "data.episodes=12",
+           "--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    logs = [tmp_path / "work" / "train" / d for d in ("maze__leap", "maze__leap_no_gc")]
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not all(any(d.parent.glob(d.name + "__*/fit.log")) for d in logs):
+        time.sleep(0.5)
+    time.sleep(5)  # the fits are running
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, out[-1500:] + err[-1500:]
+    assert err.strip().splitlines()[-1].startswith("adaptformer: interrupted")
+    left = subprocess.run(["pgrep", "-f", str(tmp_path / "work")], capture_output=True, text=True).stdout.split()
+    if left:  # do not leave them running after a failure
+        subprocess.run(["pkill", "-f", str(tmp_path / "work")])
+    assert not left, left

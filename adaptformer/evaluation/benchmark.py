@@ -516,9 +516,9 @@ def run_parallel(args: argparse.Namespace, groups, work: Path, settings: Setting
                 else:
                     log(f"[benchmark] {name} finished in {took} [{_elapsed(t0)}]")
     except KeyboardInterrupt:
-        # SIGINT lets each child stop its fit subprocess (train() terminates it); finished rows stay cached
+        # each child stops its fit subprocess (train() terminates it) on SIGTERM; finished rows stay cached
         for proc in running:
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(signal.SIGTERM)
         for proc, (_, _, _, f) in running.items():
             try:
                 proc.wait(timeout=60)
@@ -890,7 +890,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def benchmark_main(argv: list[str]) -> list[dict]:
+    """Run `adaptformer benchmark`. SIGTERM stops it like Ctrl-C: the running fit is stopped after its
+    batch (its last.ckpt resumes it), --jobs children are stopped too, finished rows stay cached."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        return _benchmark_main(argv)
+    old = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        return _benchmark_main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _benchmark_main(argv: list[str]) -> list[dict]:
     args = build_parser().parse_args(argv)
     for flag in ("episodes", "starts", "seeds", "epochs", "batch_envs", "val_maps", "jobs"):
         v = getattr(args, flag)
