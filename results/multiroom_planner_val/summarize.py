@@ -14,9 +14,9 @@ HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent))
 from planner_val_table import planner_table  # noqa: E402
 
-ORDER = ("base", "k10", "argmax", "s8", "s16")
+ORDER = ("base", "k10", "argmax", "s8", "s16", "s32")
 WHAT = {"base": "config planner (K=4 iterations, S=2 samples)", "k10": "K=10 iterations", "argmax": "argmax",
-        "s8": "S=8 samples", "s16": "S=16 samples"}
+        "s8": "S=8 samples", "s16": "S=16 samples", "s32": "S=32 samples"}
 text = planner_table(HERE, ORDER, WHAT, count="runs", digits=1)
 (HERE / "table.md").write_text(text)
 print(text, end="")
