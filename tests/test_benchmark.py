@@ -201,15 +201,21 @@ def test_paper_numbers():
     assert paper.paper_value("GoToSeqS5R2", "leap", stochastic=True) is None
 
 
+def _tiny(tmp_path, epochs=1, batches=2) -> list[str]:
+    """CLI options of a seconds-long benchmark: tiny model and data, one map, work and out under tmp_path
+    (batches=None: whole epochs)."""
+    limit = ["--override", f"trainer.limit_train_batches={batches}"] if batches else []
+    return ["--epochs", str(epochs), "--episodes", "2", "--starts", "1", "--val-maps", "1", "--no-progress",
+            "--override", "model.d_model=32", "--override", "model.n_layers=1", "--override", "model.n_heads=2",
+            "--override", "data.episodes=12", *limit, "--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
+
+
 @pytest.mark.slow
 def test_end_to_end_tiny_benchmark(tmp_path):
     """The real CLI: fit (subprocess) + evaluation of one row, files written, a rerun served from cache."""
     env = {**os.environ, "ADAPTFORMER_DATA": str(tmp_path / "data")}
     cmd = [sys.executable, "-m", "adaptformer.cli", "benchmark", "--table", "1", "--rows", "GoToObjMazeS4G1",
-           "--methods", "leap", "--epochs", "1", "--episodes", "2", "--starts", "1", "--val-maps", "1", "--no-progress",
-           "--override", "model.d_model=32", "--override", "model.n_layers=1", "--override", "model.n_heads=2",
-           "--override", "data.episodes=12", "--override", "trainer.limit_train_batches=2",
-           "--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
+           "--methods", "leap", *_tiny(tmp_path)]
     proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     rows = json.loads((tmp_path / "out" / "table1.json").read_text())["rows"]
@@ -280,7 +286,7 @@ def test_jobs_groups_rerun_exactly_their_jobs(argv):
     base = bm.Settings(episodes=args.episodes, epochs=args.epochs, overrides=tuple(bm.parse_overrides(args.override)),
                        planner=tuple(args.planner))
     for spec, group in groups:
-        child = bm.build_parser().parse_args(bm.group_argv(args, spec, group))
+        child = bm.build_parser().parse_args(bm.group_argv(args, base, spec, group))
         assert child.jobs == 1 and child.no_progress
         assert bm.plan_jobs(child.table, child.rows, child.methods, child.demos) == group
         s = bm.Settings(episodes=child.episodes, epochs=child.epochs,
@@ -293,10 +299,7 @@ def test_jobs_runs_trainings_side_by_side_and_reports_failures(tmp_path):
     """The real CLI with --jobs 2: two trainings in two processes, both rows in the table, a log per training;
     a training that fails is named in one line with its log, and the finished rows are kept."""
     env = {**os.environ, "ADAPTFORMER_DATA": str(tmp_path / "data")}
-    tiny = ["--epochs", "1", "--episodes", "2", "--starts", "1", "--val-maps", "1", "--no-progress",
-            "--override", "model.d_model=32", "--override", "model.n_layers=1", "--override", "model.n_heads=2",
-            "--override", "data.episodes=12", "--override", "trainer.limit_train_batches=2",
-            "--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
+    tiny = _tiny(tmp_path)
     cmd = [sys.executable, "-m", "adaptformer.cli", "benchmark", "--table", "1", "--rows", "GoToObjMazeS4G1",
            "--methods", "leap", "leap_no_gc", "--jobs", "2", *tiny]
     proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=400)
@@ -325,10 +328,7 @@ def test_sigterm_stops_jobs_children_and_their_fits(tmp_path):
 
     env = {**os.environ, "ADAPTFORMER_DATA": str(tmp_path / "data")}
     cmd = [sys.executable, "-m", "adaptformer.cli", "benchmark", "--table", "1", "--rows", "GoToObjMazeS4G1",
-           "--methods", "leap", "leap_no_gc", "--jobs", "2", "--epochs", "200", "--episodes", "2", "--starts", "1",
-           "--val-maps", "1", "--override", "model.d_model=32", "--override", "model.n_layers=1",
-           "--override", "model.n_heads=2", "--override", "data.episodes=12",
-           "--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
+           "--methods", "leap", "leap_no_gc", "--jobs", "2", *_tiny(tmp_path, epochs=200, batches=None)]
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     logs = [tmp_path / "work" / "train" / d for d in ("maze__leap", "maze__leap_no_gc")]
     deadline = time.monotonic() + 120

@@ -361,11 +361,9 @@ def _elapsed(t0: float) -> str:
     return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
 
 
-def entry_command(job: Job, settings: Settings, work=None, out=None) -> str:
-    """The shell command that reproduces one entry (it reruns only that row and method)."""
-    args = ["--table", job.table, "--rows", job.env, "--methods", job.method]
-    if job.train.demos:
-        args += ["--demos", str(job.train.demos)]
+def settings_args(settings: Settings, work=None, out=None) -> list[str]:
+    """The `adaptformer benchmark` options that reproduce settings (and non-default --work / --out)."""
+    args = []
     for flag, v in (("--episodes", settings.episodes), ("--starts", settings.starts), ("--seeds", settings.seeds),
                     ("--epochs", settings.epochs), ("--val-maps", settings.val_maps)):
         if v is not None:
@@ -380,7 +378,15 @@ def entry_command(job: Job, settings: Settings, work=None, out=None) -> str:
         args += ["--work", str(work)]
     if out is not None and str(out) != "results":
         args += ["--out", str(out)]
-    return "adaptformer benchmark " + shlex.join(args)
+    return args
+
+
+def entry_command(job: Job, settings: Settings, work=None, out=None) -> str:
+    """The shell command that reproduces one entry (it reruns only that row and method)."""
+    args = ["--table", job.table, "--rows", job.env, "--methods", job.method]
+    if job.train.demos:
+        args += ["--demos", str(job.train.demos)]
+    return "adaptformer benchmark " + shlex.join(args + settings_args(settings, work, out))
 
 
 def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: bool = False,
@@ -444,23 +450,14 @@ def training_groups(jobs: list[Job]) -> list[tuple[TrainSpec, list[Job]]]:
     return list(groups.items())
 
 
-def group_argv(args: argparse.Namespace, spec: TrainSpec, jobs: list[Job]) -> list[str]:
+def group_argv(args: argparse.Namespace, settings: Settings, spec: TrainSpec, jobs: list[Job]) -> list[str]:
     """`adaptformer benchmark` arguments that run exactly one training group (its rows, one method)."""
     argv = ["--table", args.table]
     if args.table == "demos":
         argv += ["--demos", str(spec.demos)]
     else:
         argv += ["--rows", *dict.fromkeys(j.env for j in jobs)]
-    argv += ["--methods", spec.method]
-    for flag in ("episodes", "starts", "seeds", "epochs", "val_maps"):
-        v = getattr(args, flag)
-        if v is not None:
-            argv += [f"--{flag.replace('_', '-')}", str(v)]
-    for o in args.override:
-        argv += ["--override", o]
-    for o in args.planner:
-        argv += ["--planner", o]
-    argv += ["--batch-envs", str(args.batch_envs), "--out", str(args.out), "--work", str(args.work), "--no-progress"]
+    argv += ["--methods", spec.method, *settings_args(settings, args.work, args.out), "--no-progress"]
     if args.force:
         argv.append("--force")
     return argv
@@ -470,11 +467,11 @@ def _group_name(spec: TrainSpec) -> str:
     return f"{spec.config}__{spec.method}" + (f"__demos{spec.demos}" if spec.demos else "")
 
 
-def run_parallel(args: argparse.Namespace, groups, work: Path, settings: Settings, command: str = "adaptformer benchmark",
-                 log=None) -> list[dict]:
+def run_parallel(args: argparse.Namespace, groups, work: Path, settings: Settings,
+                 log=None) -> tuple[list[dict], list[str]]:
     """Run each training group as its own `adaptformer benchmark` process, args.jobs at a time; returns
-    the finished entries (read back from the row cache) in job order. A failed group is reported after
-    the others finish, with its log; the rows that did finish are still returned and written."""
+    the finished entries (read back from the row cache) in job order and one line per failed group
+    (its last log line), reported after the others finished."""
     import os
     import signal
 
@@ -496,7 +493,7 @@ def run_parallel(args: argparse.Namespace, groups, work: Path, settings: Setting
                 name = _group_name(spec)
                 path = work / "logs" / f"{name}.log"
                 f = open(path, "ab")
-                cmd = [sys.executable, "-m", "adaptformer.cli", "benchmark", *group_argv(args, spec, jobs)]
+                cmd = [sys.executable, "-m", "adaptformer.cli", "benchmark", *group_argv(args, settings, spec, jobs)]
                 f.write(f"$ adaptformer benchmark {shlex.join(cmd[4:])}\n".encode())
                 f.flush()
                 proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
@@ -532,11 +529,7 @@ def run_parallel(args: argparse.Namespace, groups, work: Path, settings: Setting
             e = _read_json(work / "rows" / job.table / f"{job.key}.json")
             if isinstance(e, dict) and e.get("settings") == settings.eval_settings():
                 entries.append(e)
-    if failed:
-        write_outputs(args.table, with_cached_rows(args.table, entries, work), Path(args.out),
-                      command)
-        raise BenchmarkError(f"{len(failed)} of {n} trainings failed: " + "; ".join(failed))
-    return entries
+    return entries, failed
 
 
 def _last_line(path: Path) -> str:
@@ -942,14 +935,16 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
             print(f"  evaluate {j.key} -> {Path(args.work) / 'rows' / j.table / (j.key + '.json')}")
         print(f"{len(seen)} trainings, {len(jobs)} evaluations; outputs under {args.out}")
         return []
-    groups = training_groups(jobs)
+    groups, failed = training_groups(jobs), []
     if args.jobs > 1 and len(groups) > 1:
-        entries = run_parallel(args, groups, Path(args.work), settings, command)
+        entries, failed = run_parallel(args, groups, Path(args.work), settings)
     else:
         entries = run_jobs(jobs, Path(args.work), settings, out=args.out, force=args.force,
                            progress=not args.no_progress)
     entries = with_cached_rows(args.table, entries, Path(args.work))
     paths = write_outputs(args.table, entries, Path(args.out), command)
+    if failed:  # the rows that did finish are written above
+        raise BenchmarkError(f"{len(failed)} of {len(groups)} trainings failed: " + "; ".join(failed))
     print(Path(paths[1]).read_text(), end="")
     print("wrote " + ", ".join(map(str, paths)))
     return entries
