@@ -178,6 +178,59 @@ def test_a_goal_square_is_reached_by_standing_on_it_not_by_facing_it():
     assert mem2.reached == {(3, 2)}
 
 
+def test_a_goal_to_pick_up_is_reached_when_its_cell_changes_not_on_sight():
+    """In a mission that acts on objects (pick up, open, put), facing the goal keeps it as a goal (the
+    agent may still have to drop what it carries first, as in KeyCorridor); it is reached once the faced
+    cell changes. Go-to missions still reach a goal by facing it."""
+    from adaptformer.planner.gibbs import acts_on_objects
+
+    assert acts_on_objects("pick up the ball") and acts_on_objects("open the red door")
+    assert acts_on_objects("put the red ball next to the blue key")
+    assert not acts_on_objects("go to the red ball, then go to a blue key")
+    assert not acts_on_objects("traverse the rooms to get to the goal")
+    facing = fake_state(4, 5, 0, mission="pick up the ball")  # the ball at (5, 5) ahead
+    mem = EpisodeMemory(0, goals=np.array([[5, 5]]), subgoal=np.array([5, 5]))
+    mem.observe(facing)
+    assert mem.reached == set()
+    turned = fake_state(4, 5, 1, mission="pick up the ball")  # turned away (to drop the key): still a goal
+    mem.observe(turned)
+    assert mem.reached == set()
+    picked = fake_state(4, 5, 0, mission="pick up the ball")
+    picked["grid"][5, 5] = (1, 0, 0)  # the ball is gone from its cell
+    mem.observe(picked)
+    assert mem.reached == {(5, 5)}
+    g, s = drop_reached(mem.goals, mem.subgoal, mem.reached, 2)
+    assert g.tolist() == [[-1, -1], [-1, -1]] and s.tolist() == [-1, -1]
+    go_to = EpisodeMemory(0, goals=np.array([[5, 5]]))
+    go_to.observe(fake_state(4, 5, 0))  # "go to the red ball and ...": facing it is reaching it
+    assert go_to.reached == {(5, 5)}
+
+
+def test_a_sub_goal_of_a_pick_up_mission_is_reached_when_the_agent_leaves_it():
+    """Pick-up windows end with the agent's own cell as sub-goal: standing on it (dropping the key,
+    picking up) keeps it; facing it or leaving it after standing on it reaches it. Go-to missions reach
+    a sub-goal on arrival, as before."""
+    mission = "pick up the ball"
+    mem = EpisodeMemory(0, goals=np.array([[5, 5]]), subgoal=np.array([4, 5]))
+    mem.observe(fake_state(3, 5, 0, mission=mission))  # facing the sub-goal cell: not there yet
+    assert mem.reached == set()
+    mem.observe(fake_state(4, 5, 0, mission=mission))  # on it, facing the ball
+    mem.observe(fake_state(4, 5, 1, mission=mission))  # turned on the spot: still on it
+    assert mem.reached == set()
+    g, s = drop_reached(mem.goals, mem.subgoal, mem.reached, 1)
+    assert g.tolist() == [[5, 5]] and s.tolist() == [4, 5]
+    mem.observe(fake_state(4, 6, 1, mission=mission))  # left it
+    assert mem.reached == {(4, 5)}
+    go_to = EpisodeMemory(0, goals=np.array([[5, 5]]), subgoal=np.array([4, 5]))
+    go_to.observe(fake_state(4, 5, 1))
+    assert go_to.reached == {(4, 5)}
+    arrival = EpisodeMemory(0, goals=np.array([[5, 5]]), subgoal=np.array([4, 5]))
+    arrival.observe(fake_state(4, 5, 0, mission=mission), reach="arrival")  # the go-to rule for every mission
+    assert arrival.reached == {(4, 5), (5, 5)}
+    with pytest.raises(ValueError, match="reach must be one of"):
+        PlannerConfig(reach="never")
+
+
 def test_drop_reached_pads_and_dedups():
     g, s = drop_reached(np.array([[1, 1], [1, 1], [-1, -1], [2, 2]]), np.array([2, 2]), {(2, 2)}, 3)
     assert g.tolist() == [[1, 1], [-1, -1], [-1, -1]] and s.tolist() == [-1, -1]

@@ -39,6 +39,7 @@ DOOR_TYPE, DOOR_OPEN = 4, 0
 GOAL_SOURCES = ("augmentation", "oracle", "none")
 EXECUTE_MODES = ("first", "horizon")
 NOOP_SCOPES = ("situation", "local")
+REACH_RULES = ("mission", "arrival")
 
 # Hash purposes (one stream each, so changing one draw never shifts another).
 _P_MASK, _P_EPS1, _P_EPS2, _P_ACT, _P_X, _P_Y, _P_DIR, _P_EXPLORE = range(8)
@@ -89,6 +90,11 @@ class PlannerConfig:
     # cell ahead anywhere in the episode (toggle against a wall, once seen to do nothing, is not
     # tried against another wall). Exploration still starts only where the exact situation failed.
     noop_scope: str = "situation"
+    # When a proposed goal or sub-goal counts as reached (and is dropped from the goal tokens):
+    # "mission": on arrival (facing an object, standing on a square) for go-to missions; where the
+    # mission acts on objects (pick up, open, put), a goal once its cell changed and a sub-goal once
+    # the agent stood on it and left it (EpisodeMemory.observe). "arrival": on arrival for every mission.
+    reach: str = "mission"
     # "model": the model's steps-to-go at the current state sizes each plan (length L <= horizon,
     # return-to-go R_t = 1 - (L - 1 - t)), as demonstration windows end where the mission ends;
     # "horizon": every plan spans the horizon with the fixed target_return below.
@@ -114,6 +120,8 @@ class PlannerConfig:
             raise ValueError(f"goal_order must be 'proposal' or 'nearest', got {self.goal_order!r}")
         if self.noop_scope not in NOOP_SCOPES:
             raise ValueError(f"noop_scope must be one of {NOOP_SCOPES}, got {self.noop_scope!r}")
+        if self.reach not in REACH_RULES:
+            raise ValueError(f"reach must be one of {REACH_RULES}, got {self.reach!r}")
         if self.execute not in EXECUTE_MODES:
             raise ValueError(f"execute must be one of {EXECUTE_MODES}, got {self.execute!r}")
         for name in ("argmax", "warm_start", "avoid_noops", "explore_noops", "timing"):
@@ -184,6 +192,8 @@ class EpisodeMemory:
     local_noops: set = field(default_factory=set)  # the same no-ops as (carried, cell ahead, action)
     last: tuple | None = None  # avoid_noops: (state before the last action, the action)
     tried: set = field(default_factory=set)  # explore_noops: (situation, action) executed so far
+    faced: dict = field(default_factory=dict)  # missions that act on objects: faced goal -> its cell then
+    arrived: set = field(default_factory=set)  # missions that act on objects: sub-goals stood on, not yet left
 
     def note_noop(self, state: dict) -> bool:
         """avoid_noops: record the last action as a no-op when the state did not change; True if so."""
@@ -212,24 +222,61 @@ class EpisodeMemory:
             key, seen = _situation(state), self.noops
         return [a for a in range(n_actions) if key + (a,) in seen]
 
-    def observe(self, state: dict) -> None:
+    def observe(self, state: dict, reach: str = "mission") -> None:
         """Mark last proposals as reached when the agent stands on them or faces them; a goal on a
-        cell one stands on (MultiRoom's goal square) only by standing on it: facing it is not there yet."""
+        cell one stands on (MultiRoom's goal square) only by standing on it: facing it is not there yet.
+
+        Where the mission acts on objects (pick up, open, put: :func:`acts_on_objects`), the last steps
+        at a place act there (drop what is carried, pick up, toggle), so arriving is not doing:
+        a goal is reached once the cell it faced has changed (the object picked up, the door opened)
+        or by standing on it, and the sub-goal (a cell to stand on) once the agent has stood on it and
+        left it. Demonstration windows that end with the pick-up have the agent's own cell as sub-goal
+        and the object as goal; dropping either on arrival leaves the model a context it never saw
+        (KeyCorridor: in the doorway facing the ball, it planned to walk away instead of picking up).
+        reach "arrival": every mission as a go-to mission."""
         goals = set()
         if self.goals is not None:
             goals = {tuple(int(v) for v in g) for g in self.goals if g[0] >= 0}
+        grid = state["grid"]
+        pos = tuple(int(v) for v in state["pos"])
+        for c, before in list(self.faced.items()):  # goals faced before: has their cell changed?
+            if tuple(int(v) for v in grid[c]) != before:
+                self.reached.add(c)
+                del self.faced[c]
+        for c in [c for c in self.arrived if c != pos]:  # sub-goals stood on and now left
+            self.reached.add(c)
+            self.arrived.discard(c)
         cells = set(goals)
+        acts = reach == "mission" and acts_on_objects(state.get("mission", ""))
         if self.subgoal is not None and self.subgoal[0] >= 0:
-            cells.add(tuple(int(v) for v in self.subgoal))
+            sub = tuple(int(v) for v in self.subgoal)
+            if acts and sub not in goals:
+                if sub == pos:
+                    self.arrived.add(sub)  # reached when the agent leaves it (above)
+            else:
+                cells.add(sub)
         if not cells:
             return
-        pos = tuple(int(v) for v in state["pos"])
         front = _front(state)
-        if front in goals and _stand_on(_ahead(state)):
+        ahead = _ahead(state)
+        if front in goals and _stand_on(ahead):
             cells.discard(front)  # a goal square (also when it is the sub-goal too) is reached on it
+        if front in goals and ahead and front not in self.reached and acts:
+            cells.discard(front)  # reached when the faced cell changes (above), not on sight
+            self.faced.setdefault(front, ahead)
         for c in cells:
             if c == pos or c == front:
                 self.reached.add(c)
+
+
+_OBJECT_VERBS = ("pick up", "open", "put ")
+
+
+def acts_on_objects(mission: str) -> bool:
+    """Whether a BabyAI mission asks to act on an object (pick up, open, put next to) rather than only
+    to go to it: then facing a goal does not complete it."""
+    m = mission.lower()
+    return any(v in m for v in _OBJECT_VERBS)
 
 
 def _stand_on(cell: tuple) -> bool:
@@ -398,7 +445,7 @@ class GibbsPlanner:
         track = cfg.tracks_noops
         explore = {}  # env index -> action drawn uniformly from those not seen to fail here
         for i, (st, mem) in enumerate(zip(states, memories)):
-            mem.observe(st)
+            mem.observe(st, cfg.reach)
             if track and mem.note_noop(st):
                 mem.queue = []  # an open-loop plan that already failed a step: replan
             if cfg.explore_noops and mem.banned(st, N_ACTIONS):
@@ -606,7 +653,7 @@ class GibbsPlanner:
             for i, m in enumerate(memories):
                 # a proposal the agent is on / facing right now counts as reached before conditioning
                 m.goals, m.subgoal = prop_goals[i], prop_sub[i]
-                m.observe(states[i])
+                m.observe(states[i], self.config.reach)
                 goals[i], subgoal[i] = drop_reached(prop_goals[i], prop_sub[i], m.reached, G)
                 if self.config.goal_order == "nearest":
                     goals[i], m.committed = commit_nearest(goals[i], states[i]["pos"], m.committed)
