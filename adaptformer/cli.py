@@ -150,6 +150,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         print(f"adaptformer: interrupted{hint}", file=sys.stderr)
         raise SystemExit(130)
     except SystemExit as exc:
+        if type(exc).__name__ == "DemosTerminated":  # while the fit generated its demonstrations
+            print("adaptformer: stopped by SIGTERM while generating demonstrations; none were written, "
+                  "the same command generates them", file=sys.stderr)
+            raise SystemExit(143) from None
         if type(exc).__name__ == "SIGTERMException":  # Lightning stops after the batch it was running
             hint = "; resume with --ckpt_path last" if command == "fit" else ""
             print(f"adaptformer: stopped by SIGTERM{hint}", file=sys.stderr)

@@ -115,6 +115,48 @@ def test_sigterm_stops_fit_with_one_line_and_resumable_checkpoint(data_root, tmp
     assert _final_state(run)["global_step"] > state["global_step"]
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["demos", "fit"])
+def test_sigterm_while_generating_demos_stops_the_workers_too(tmp_path, command):
+    """SIGTERM while demonstrations are generated (`adaptformer demos`, or a fit's first use of a dataset)
+    stops the worker processes with their parent: exit 143, one line, no traceback, no process left, no
+    dataset written. Killed outright, the parent left its pool workers behind."""
+    import signal
+    import time
+
+    data = tmp_path / "data"
+    if command == "demos":
+        argv = ["demos", "--env", "GoToObjMazeS4", "--episodes", "50000", "--workers", "2", "--out", str(data)]
+        last = "adaptformer demos: stopped by SIGTERM; no dataset was written"
+    else:
+        argv = ["fit", "--config", "configs/maze.yaml", "--data.episodes", "50000",
+                "--trainer.default_root_dir", str(tmp_path / "run")]
+        last = ("adaptformer: stopped by SIGTERM while generating demonstrations; none were written, "
+                "the same command generates them")
+    proc = subprocess.Popen([*CLI, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "OMP_NUM_THREADS": "1", "ADAPTFORMER_DATA": str(data)},
+                            cwd=Path(__file__).resolve().parents[1])
+
+    def ours():
+        return subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+
+    deadline = time.time() + 180
+    while len(ours()) < 3 and time.time() < deadline and proc.poll() is None:  # the parent and 2 workers
+        time.sleep(0.5)
+    assert len(ours()) >= 3, "the demonstration workers did not start"
+    time.sleep(1)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    left = ours()
+    if left:  # do not leave them running after a failure
+        subprocess.run(["pkill", "-f", str(tmp_path)])
+    assert proc.returncode == 143, err[-2000:]
+    assert err.replace("\r", "\n").strip().splitlines()[-1] == last
+    assert "Traceback" not in err
+    assert not left, left
+    assert not any(p.is_file() for p in data.rglob("*")), "nothing is written"
+
+
 def test_sampler_skips_trained_batches_and_shards():
     from adaptformer.data.datamodule import ResumableBatchSampler
 

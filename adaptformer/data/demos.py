@@ -15,7 +15,9 @@ import contextlib
 import io
 import multiprocessing as mp
 import os
+import signal
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -54,6 +56,25 @@ def _one(job: tuple) -> Any:
         return expert_episode(env_id, seed, expert, max_steps=max_steps)
 
 
+def _worker_init() -> None:
+    """Pool workers leave Ctrl-C (SIGINT, sent to the whole terminal process group) and SIGTERM to the
+    parent, which terminates them: no traceback from each worker, no worker left behind."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+class DemosTerminated(SystemExit):
+    """SIGTERM while demonstrations were being generated: the workers are stopped, nothing is written
+    (exit code 143, as a process ended by SIGTERM)."""
+
+    def __init__(self):
+        super().__init__(143)
+
+
+def _terminate(signum, frame):
+    raise DemosTerminated()
+
+
 def _keep(rec: Any, expert: str) -> bool:
     if rec is None:
         return False
@@ -82,9 +103,14 @@ def collect_episodes(
     bar = tqdm(total=episodes, desc=f"demos {env_id} ({expert})", unit="ep", file=sys.stderr,
                disable=not progress, dynamic_ncols=True, leave=False)
     pool = None
+    old_term = None
     try:
         if workers > 1:
-            pool = mp.get_context(start_method or DEFAULT_START_METHOD).Pool(workers)
+            pool = mp.get_context(start_method or DEFAULT_START_METHOD).Pool(workers, initializer=_worker_init)
+            if threading.current_thread() is threading.main_thread():
+                # SIGTERM becomes an exception, so the finally below terminates the workers (killed
+                # outright, the parent would leave them writing into a closed pipe or blocked forever)
+                old_term = signal.signal(signal.SIGTERM, _terminate)
         while len(kept) < episodes:
             if next_seed - seed >= max_attempts:
                 raise DemosError(
@@ -110,6 +136,8 @@ def collect_episodes(
                     bar.update(1)
     finally:
         bar.close()
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
         if pool is not None:
             pool.terminate()
             pool.join()
@@ -288,6 +316,9 @@ def demos_main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("adaptformer demos: interrupted; no dataset was written", file=sys.stderr)
         return 130
+    except DemosTerminated:
+        print("adaptformer demos: stopped by SIGTERM; no dataset was written", file=sys.stderr)
+        return 143
     secs = time.perf_counter() - t0
     rate = meta.get("expert_success_rate")
     mean_len = meta.get("mean_length")
