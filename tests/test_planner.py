@@ -227,6 +227,11 @@ def test_a_sub_goal_of_a_pick_up_mission_is_reached_when_the_agent_leaves_it():
     arrival = EpisodeMemory(0, goals=np.array([[5, 5]]), subgoal=np.array([4, 5]))
     arrival.observe(fake_state(4, 5, 0, mission=mission), reach="arrival")  # the go-to rule for every mission
     assert arrival.reached == {(4, 5), (5, 5)}
+    leave = EpisodeMemory(0, goals=np.array([[5, 5]]), subgoal=np.array([2, 2]))
+    leave.observe(fake_state(2, 2, 1), reach="leave")  # a go-to mission: the sub-goal waits for leaving
+    assert leave.reached == set()
+    leave.observe(fake_state(2, 3, 1), reach="leave")
+    assert leave.reached == {(2, 2)}
     with pytest.raises(ValueError, match="reach must be one of"):
         PlannerConfig(reach="never")
 

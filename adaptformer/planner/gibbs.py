@@ -39,7 +39,7 @@ DOOR_TYPE, DOOR_OPEN = 4, 0
 GOAL_SOURCES = ("augmentation", "oracle", "none")
 EXECUTE_MODES = ("first", "horizon")
 NOOP_SCOPES = ("situation", "local")
-REACH_RULES = ("mission", "arrival")
+REACH_RULES = ("mission", "arrival", "leave")
 
 # Hash purposes (one stream each, so changing one draw never shifts another).
 _P_MASK, _P_EPS1, _P_EPS2, _P_ACT, _P_X, _P_Y, _P_DIR, _P_EXPLORE = range(8)
@@ -94,6 +94,7 @@ class PlannerConfig:
     # "mission": on arrival (facing an object, standing on a square) for go-to missions; where the
     # mission acts on objects (pick up, open, put), a goal once its cell changed and a sub-goal once
     # the agent stood on it and left it (EpisodeMemory.observe). "arrival": on arrival for every mission.
+    # "leave": as "mission", and a sub-goal once stood on and left in go-to missions too.
     reach: str = "mission"
     # "model": the model's steps-to-go at the current state sizes each plan (length L <= horizon,
     # return-to-go R_t = 1 - (L - 1 - t)), as demonstration windows end where the mission ends;
@@ -233,7 +234,8 @@ class EpisodeMemory:
         left it. Demonstration windows that end with the pick-up have the agent's own cell as sub-goal
         and the object as goal; dropping either on arrival leaves the model a context it never saw
         (KeyCorridor: in the doorway facing the ball, it planned to walk away instead of picking up).
-        reach "arrival": every mission as a go-to mission."""
+        reach "arrival": every mission as a go-to mission; "leave": sub-goals as where the mission acts
+        on objects, in every mission."""
         goals = set()
         if self.goals is not None:
             goals = {tuple(int(v) for v in g) for g in self.goals if g[0] >= 0}
@@ -247,10 +249,10 @@ class EpisodeMemory:
             self.reached.add(c)
             self.arrived.discard(c)
         cells = set(goals)
-        acts = reach == "mission" and acts_on_objects(state.get("mission", ""))
+        acts = reach != "arrival" and acts_on_objects(state.get("mission", ""))
         if self.subgoal is not None and self.subgoal[0] >= 0:
             sub = tuple(int(v) for v in self.subgoal)
-            if acts and sub not in goals:
+            if (acts or reach == "leave") and sub not in goals:
                 if sub == pos:
                     self.arrived.add(sub)  # reached when the agent leaves it (above)
             else:
