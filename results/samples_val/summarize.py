@@ -4,7 +4,9 @@ Gibbs chains per replan (S, `--samples`) on VALIDATION maps (adaptformer test --
 Table 1 Adaptformer checkpoints of the maze (GoToObjMazeS4G2Close, GoToObjMazeS4G1: 20 maps, one start
 each) and KeyCorridorS3R3 (3 seeds x 10 initialisations), all with Table 1's warm_start, explore_noops
 and noop_scope=local; S=2 is the configs' planner. MultiRoomN2S4 is in results/multiroom_planner_val/.
-Each folder's results.json holds the exact command (meta.command).
+Each folder's results.json holds the exact command (meta.command). The KeyCorridor rows ran before
+goals of missions that act on objects were kept until acted on; their commands give the same runs with
+`--planner reach=arrival` added (results/kc_val/ has the current rule).
 """
 
 import sys
