@@ -117,6 +117,8 @@ def test_table1_json_shape_paper_values_and_resume(fake):
     assert "| Ours | LEAP |" in md.replace("env | setting ", "")
     assert "50 ± 10 % (paper 53 ± 16 %)" in md and "25 ± 10 % (paper 26 ± 20 %)" in md
     assert "adaptformer benchmark --table 1 --rows GoToObjMazeS4G2 GoToObjMazeS4G1" in md
+    # each training counted once, though three rows use it
+    assert "Totals: 2 trainings, 0 h 00 min of training; 6 evaluations," in md
 
     # a rerun skips every finished row and every finished training
     calls["train"].clear(), calls["eval"].clear()

@@ -669,7 +669,26 @@ def _commands_section(entries: list[dict]) -> list[str]:
         demos = f" {e['demos']} demos" if e.get("demos") else ""
         lines.append(f"- {e['env']} {e['method']}{setting}{demos}: `{e['command']}` "
                      f"(train {_dur(e.get('train_seconds'))}, eval {_dur(e.get('eval_seconds'))})")
+    if entries:
+        lines += ["", _totals(entries)]
     return lines
+
+
+def _totals(entries: list[dict]) -> str:
+    """Summed wall times: each training once (rows of one config and method share it), every evaluation."""
+    trainings = {}
+    for e in entries:
+        key = str(Path(e["checkpoint"]).parent.parent) if e.get("checkpoint") else (e["env"], e["method"])
+        trainings[key] = e.get("train_seconds") or 0.0
+    evals = sum(e.get("eval_seconds") or 0.0 for e in entries)
+    return (f"Totals: {len(trainings)} trainings, {_hours(sum(trainings.values()))} of training; "
+            f"{len(entries)} evaluations, {_hours(evals)} of evaluation (wall times as recorded, each "
+            f"with the other jobs that shared the cores then).")
+
+
+def _hours(seconds: float) -> str:
+    minutes = int(round(seconds / 60))
+    return f"{minutes // 60} h {minutes % 60:02d} min"
 
 
 def _dur(seconds) -> str:
