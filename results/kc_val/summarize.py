@@ -14,11 +14,12 @@ HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent))
 from planner_val_table import planner_table  # noqa: E402
 
-ORDER = ["arrival", "oracle", "act_in_place"]
+ORDER = ["arrival", "oracle", "act_in_place", "act_in_place_s8"]
 WHAT = {
     "arrival": "goal and sub-goal reached on arrival (`reach=arrival`, the rule before this change)",
     "oracle": "oracle goal (the ball until picked up) and no sub-goal, as LEAP",
     "act_in_place": "the ball reached once picked up, the sub-goal once left (`reach=mission`, the default)",
+    "act_in_place_s8": "the default rule with 8 Gibbs chains instead of 2",
 }
 text = planner_table(HERE, ORDER, WHAT, count=None, digits=1)
 (HERE / "table.md").write_text(text)
