@@ -194,7 +194,7 @@ class EpisodeMemory:
     last: tuple | None = None  # avoid_noops: (state before the last action, the action)
     tried: set = field(default_factory=set)  # explore_noops: (situation, action) executed so far
     faced: dict = field(default_factory=dict)  # missions that act on objects: faced goal -> its cell then
-    arrived: set = field(default_factory=set)  # missions that act on objects: sub-goals stood on, not yet left
+    arrived: set = field(default_factory=set)  # reach rule on leaving: sub-goals stood on, not yet left
 
     def note_noop(self, state: dict) -> bool:
         """avoid_noops: record the last action as a no-op when the state did not change; True if so."""
@@ -239,10 +239,9 @@ class EpisodeMemory:
         goals = set()
         if self.goals is not None:
             goals = {tuple(int(v) for v in g) for g in self.goals if g[0] >= 0}
-        grid = state["grid"]
         pos = tuple(int(v) for v in state["pos"])
         for c, before in list(self.faced.items()):  # goals faced before: has their cell changed?
-            if tuple(int(v) for v in grid[c]) != before:
+            if _cell(state["grid"], c) != before:
                 self.reached.add(c)
                 del self.faced[c]
         for c in [c for c in self.arrived if c != pos]:  # sub-goals stood on and now left
@@ -297,8 +296,12 @@ def _front(state: dict) -> tuple:
 
 def _ahead(state: dict) -> tuple:
     """The grid encoding of the cell the agent faces; () off the grid."""
-    x, y = _front(state)
-    grid = state["grid"]
+    return _cell(state["grid"], _front(state))
+
+
+def _cell(grid: np.ndarray, xy: tuple) -> tuple:
+    """The grid encoding (type, colour, state) of cell xy; () off the grid."""
+    x, y = xy
     return tuple(int(v) for v in grid[x, y]) if 0 <= x < grid.shape[0] and 0 <= y < grid.shape[1] else ()
 
 
