@@ -473,6 +473,31 @@ def test_explore_noops_tries_each_action_once_before_repeating(model, ga):
     assert int(p.act([a], [mem])[0]) in (0, 1, 3, 4, 5)  # all tried: uniform over the five again
 
 
+def test_turns_last_explores_the_other_non_turn_actions_before_turning(model, ga):
+    """turns_last: where forward failed, the first three explored actions are pick up, drop and toggle
+    (in a keyed order), then the two turns; without it a turn can come first."""
+    from adaptformer.planner.gibbs import _situation
+
+    a = STATES[0]
+
+    def explored(key, **kw):
+        p = make_planner(model, ga, explore_noops=True, **kw)
+        mem = p.new_episode(key)
+        mem.noops.add(_situation(a) + (2,))  # forward did nothing here
+        out = []
+        for _ in range(5):
+            out.append(int(p.act([a], [mem])[0]))
+            p.act([STATES[1]], [mem])  # the state changed: nothing recorded as a no-op
+        return out
+
+    for key in range(8):
+        got = explored(key, turns_last=True)
+        assert sorted(got[:3]) == [3, 4, 5] and sorted(got[3:]) == [0, 1]
+    assert any(explored(k)[0] in (0, 1) for k in range(8))  # uniform: a turn is drawn first somewhere
+    with pytest.raises(ValueError, match="set explore_noops=true too"):
+        PlannerConfig.from_dict({"turns_last": True})
+
+
 def test_noop_scope_local_shares_noops_across_cells_with_the_same_cell_ahead(model, ga):
     """noop_scope "local": toggle seen to do nothing against a wall is banned against any wall (same
     carried object); "situation" keeps it to the cell and direction where it failed."""

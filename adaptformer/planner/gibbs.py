@@ -40,6 +40,7 @@ GOAL_SOURCES = ("augmentation", "oracle", "none")
 EXECUTE_MODES = ("first", "horizon")
 NOOP_SCOPES = ("situation", "local")
 REACH_RULES = ("mission", "arrival", "leave")
+TURN_ACTIONS = (0, 1)  # left, right
 
 # Hash purposes (one stream each, so changing one draw never shifts another).
 _P_MASK, _P_EPS1, _P_EPS2, _P_ACT, _P_X, _P_Y, _P_DIR, _P_EXPLORE = range(8)
@@ -90,6 +91,11 @@ class PlannerConfig:
     # cell ahead anywhere in the episode (toggle against a wall, once seen to do nothing, is not
     # tried against another wall). Exploration still starts only where the exact situation failed.
     noop_scope: str = "situation"
+    # explore_noops: where an exploration step draws from the actions not yet executed in the
+    # situation, draw those that are not turns (forward, pick up, drop, toggle) before the turns.
+    # Turns always act and are what the plan itself proposes; what exploration is for are the actions
+    # the demonstrations never showed acting there (toggle at a closed door after forward failed).
+    turns_last: bool = False
     # When a proposed goal or sub-goal counts as reached (and is dropped from the goal tokens):
     # "mission": on arrival (facing an object, standing on a square) for go-to missions; where the
     # mission acts on objects (pick up, open, put), a goal once its cell changed and a sub-goal once
@@ -125,9 +131,11 @@ class PlannerConfig:
             raise ValueError(f"reach must be one of {REACH_RULES}, got {self.reach!r}")
         if self.execute not in EXECUTE_MODES:
             raise ValueError(f"execute must be one of {EXECUTE_MODES}, got {self.execute!r}")
-        for name in ("argmax", "warm_start", "avoid_noops", "explore_noops", "timing"):
+        for name in ("argmax", "warm_start", "avoid_noops", "explore_noops", "turns_last", "timing"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if self.turns_last and not self.explore_noops:
+            raise ValueError("turns_last orders explore_noops steps: set explore_noops=true too")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
             raise ValueError("horizon, n_samples, n_mask must be >= 1 and iterations >= 0")
 
@@ -479,15 +487,18 @@ class GibbsPlanner:
 
     def _explore(self, i: int, state: dict, mem: EpisodeMemory, explore: dict) -> None:
         """explore_noops: set explore[i] to a uniform draw from the actions not recorded as no-ops
-        (noop_scope), those not yet executed in this situation first; nothing if none is left."""
+        (noop_scope), those not yet executed in this situation first (with turns_last, the other
+        non-turn actions before the turns); nothing if none is left."""
         cfg = self.config
         banned = mem.banned(state, N_ACTIONS, cfg.noop_scope)  # "local" holds every "situation" no-op
         allowed = [a for a in range(N_ACTIONS) if a not in banned]
-        if not allowed:
-            return
         key = _situation(state)
         untried = [a for a in allowed if key + (a,) not in mem.tried]
+        if cfg.turns_last:
+            untried = [a for a in untried if a not in TURN_ACTIONS] or untried
         allowed = untried or allowed  # each action once before any is repeated
+        if not allowed:
+            return
         u = float(hash_uniform(cfg.seed, mem.key, mem.steps, _P_EXPLORE))
         explore[i] = allowed[min(int(u * len(allowed)), len(allowed) - 1)]
         mem.queue, mem.prev_plan = [], None  # the plan is not followed: no warm start from it

@@ -1,0 +1,36 @@
+"""Collect results/turns_last_val/*/results.json into table.md (run: python results/turns_last_val/summarize.py).
+
+`--planner turns_last=true` (exploration steps draw the untried non-turn actions before the turns) against
+the same settings without it, on VALIDATION maps, with Table 1's Adaptformer checkpoints and settings
+(warm_start, explore_noops, noop_scope=local; MultiRoom with 16 chains as its Table 1 row). The maze rows
+use 40 maps (one start each), MultiRoom 60 runs. The commands are in the table; each folder is the --out
+of its command. Below the table: per row, the episodes that turns_last turned from failure into success
+and back (same maps, same starts).
+"""
+
+import json
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE.parent))
+from planner_val_table import planner_table  # noqa: E402
+
+ROWS = ["GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "MultiRoomN2S4"]
+ORDER = [f"{r}_{s}" for r in ROWS for s in ("base", "turns_last")]
+LABEL = {f"{r}_{s}": f"{r}, {'turns_last' if s == 'turns_last' else 'uniform draw'}" for r in ROWS
+         for s in ("base", "turns_last")}
+
+
+def paired(row: str) -> str:
+    a, b = (json.loads((HERE / f"{row}_{s}" / "results.json").read_text())["episodes"][row]
+            for s in ("base", "turns_last"))
+    assert [(x["seed"], x["start_index"]) for x in a] == [(y["seed"], y["start_index"]) for y in b]
+    won = sum(not x["success"] and y["success"] for x, y in zip(a, b))
+    lost = sum(x["success"] and not y["success"] for x, y in zip(a, b))
+    return f"- {row}: {len(a)} episodes, turns_last won {won} and lost {lost}"
+
+
+text = planner_table(HERE, ORDER, LABEL, count=None, digits=1) + "\n" + "\n".join(paired(r) for r in ROWS) + "\n"
+(HERE / "table.md").write_text(text)
+print(text, end="")
