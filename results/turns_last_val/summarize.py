@@ -3,7 +3,8 @@
 `--planner turns_last=true` (exploration steps draw the untried non-turn actions before the turns) against
 the same settings without it, on VALIDATION maps, with Table 1's Adaptformer checkpoints and settings
 (warm_start, explore_noops, noop_scope=local; MultiRoom with 16 chains as its Table 1 row). The maze rows
-use 40 maps (one start each), MultiRoom 60 runs. The commands are in the table; each folder is the --out
+use 40 maps (one start each), MultiRoom 60 runs, KeyCorridor 3 seeds x 20 maps (its base folder is a copy
+of results/kc_val/act_in_place). The commands are in the table; each folder is the --out
 of its command. Below the table: per row, the episodes that turns_last turned from failure into success
 and back (same maps, same starts).
 """
@@ -16,7 +17,7 @@ HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent))
 from planner_val_table import planner_table  # noqa: E402
 
-ROWS = ["GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "MultiRoomN2S4"]
+ROWS = ["GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "MultiRoomN2S4", "KeyCorridorS3R3"]
 ORDER = [f"{r}_{s}" for r in ROWS for s in ("base", "turns_last")]
 LABEL = {f"{r}_{s}": f"{r}, {'turns_last' if s == 'turns_last' else 'uniform draw'}" for r in ROWS
          for s in ("base", "turns_last")}
