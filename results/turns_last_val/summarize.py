@@ -18,9 +18,12 @@ sys.path.insert(0, str(HERE.parent))
 from planner_val_table import planner_table  # noqa: E402
 
 ROWS = ["GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "MultiRoomN2S4", "KeyCorridorS3R3"]
-ORDER = [f"{r}_{s}" for r in ROWS for s in ("base", "turns_last")]
+# MultiRoom settings tried on top of turns_last (not kept: 1 run of 60 either way)
+EXTRA = {"MultiRoomN2S4_turns_last_plan_length_horizon": "MultiRoomN2S4, turns_last, plan_length=horizon",
+         "MultiRoomN2S4_turns_last_temperature_0.7": "MultiRoomN2S4, turns_last, temperature=0.7"}
+ORDER = [f"{r}_{s}" for r in ROWS for s in ("base", "turns_last")] + list(EXTRA)
 LABEL = {f"{r}_{s}": f"{r}, {'turns_last' if s == 'turns_last' else 'uniform draw'}" for r in ROWS
-         for s in ("base", "turns_last")}
+         for s in ("base", "turns_last")} | EXTRA
 
 
 def paired(row: str) -> str:
