@@ -5,7 +5,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-TURN_ACTIONS = (0, 1)  # left, right
+from adaptformer import TURN_ACTIONS
+
 MODEL_ACTIONS = (0, 1, 2, 3, 4, 5)  # left, right, forward, pickup, drop, toggle
 
 

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from adaptformer import N_ACTIONS
+from adaptformer import N_ACTIONS, TURN_ACTIONS
 
 # MiniGrid direction vectors: 0 = +x, 1 = +y, 2 = -x, 3 = -y.
 DIR_VEC = np.array([(1, 0), (0, 1), (-1, 0), (0, -1)], dtype=np.int64)
@@ -40,7 +40,6 @@ GOAL_SOURCES = ("augmentation", "oracle", "none")
 EXECUTE_MODES = ("first", "horizon")
 NOOP_SCOPES = ("situation", "local")
 REACH_RULES = ("mission", "arrival", "leave")
-TURN_ACTIONS = (0, 1)  # left, right
 
 # Hash purposes (one stream each, so changing one draw never shifts another).
 _P_MASK, _P_EPS1, _P_EPS2, _P_ACT, _P_X, _P_Y, _P_DIR, _P_EXPLORE = range(8)
