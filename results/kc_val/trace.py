@@ -1,5 +1,5 @@
 """Replay the KeyCorridorS3R3 episodes of an `adaptformer test` results.json and say where each run
-stopped progressing (run: python results/kc_val/trace.py results/kc_val/base).
+stopped progressing (run: python results/kc_val/trace.py results/kc_val/arrival).
 
 The recorded actions are replayed on the same map and start (deterministic env), so no model is run.
 Per episode: did the agent pick up the key, unlock the locked door, face the ball, face it while
@@ -59,4 +59,4 @@ def main(folder: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else str(Path(__file__).parent / "base"))
+    main(sys.argv[1] if len(sys.argv) > 1 else str(Path(__file__).parent / "arrival"))
