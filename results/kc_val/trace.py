@@ -8,25 +8,19 @@ the end. Prints one line per failed episode and the counts over all episodes.
 """
 
 import collections
-import json
 import sys
 from pathlib import Path
 
-from adaptformer.envs.registry import make_env
-
-DIR_VEC = [(1, 0), (0, 1), (-1, 0), (0, -1)]
+sys.path.insert(0, str(Path(__file__).parent.parent))
+from replay import cells, episodes, start  # noqa: E402
 
 
 def trace(episode: dict) -> dict:
-    env = make_env(episode["env_id"])
-    env.reset(seed=episode["seed"], options={"start_index": episode["start_index"]})
-    u = env.unwrapped
-    locked = [(x, y) for x in range(u.width) for y in range(u.height)
-              if (c := u.grid.get(x, y)) is not None and c.type == "door" and c.is_locked]
+    env, u = start(episode)
+    locked = cells(u, lambda c: c.type == "door" and c.is_locked)
     seen = {"key": None, "unlocked": None, "faced_ball": None, "faced_ball_with_key": None}
     for t, action in enumerate(episode["actions"]):
-        dx, dy = DIR_VEC[u.agent_dir]
-        ahead = u.grid.get(u.agent_pos[0] + dx, u.agent_pos[1] + dy)
+        ahead = u.grid.get(*u.front_pos)
         carrying = u.carrying.type if u.carrying is not None else None
         if carrying == "key" and seen["key"] is None:
             seen["key"] = t
@@ -42,10 +36,9 @@ def trace(episode: dict) -> dict:
 
 
 def main(folder: str) -> None:
-    data = json.loads((Path(folder) / "results.json").read_text())
-    episodes = data["episodes"]["KeyCorridorS3R3"]
+    runs = episodes(folder, "KeyCorridorS3R3")
     counts = collections.Counter()
-    for e in episodes:
+    for e in runs:
         s = trace(e)
         if not e["success"]:
             counts["failed"] += 1
@@ -55,7 +48,7 @@ def main(folder: str) -> None:
             print(f"seed {e['seed']}: {e['length']} steps, key at {s['key']}, unlocked at {s['unlocked']}, "
                   f"faced the ball at {s['faced_ball']} (with the key at {s['faced_ball_with_key']}), "
                   f"carrying {s['carrying_at_end']} at the end")
-    print(f"{len(episodes)} episodes; " + ", ".join(f"{k}: {v}" for k, v in counts.items()))
+    print(f"{len(runs)} episodes; " + ", ".join(f"{k}: {v}" for k, v in counts.items()))
 
 
 if __name__ == "__main__":

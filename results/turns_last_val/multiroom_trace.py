@@ -10,26 +10,19 @@ opened it, with the actions taken while facing it (0 left, 1 right, 2 forward, 3
 """
 
 import collections
-import json
 import sys
 from pathlib import Path
 
-from adaptformer.envs.registry import make_env
-
-DIR_VEC = [(1, 0), (0, 1), (-1, 0), (0, -1)]
+sys.path.insert(0, str(Path(__file__).parent.parent))
+from replay import cells, episodes, start  # noqa: E402
 
 
 def trace(episode: dict) -> dict:
-    env = make_env(episode["env_id"])
-    env.reset(seed=episode["seed"], options={"start_index": episode["start_index"]})
-    u = env.unwrapped
-    doors = [(x, y) for x in range(u.width) for y in range(u.height)
-             if (c := u.grid.get(x, y)) is not None and c.type == "door"]
+    env, u = start(episode)
+    doors = cells(u, lambda c: c.type == "door")
     at_door, opened, passed = [], None, None
     for t, action in enumerate(episode["actions"]):
-        pos = (int(u.agent_pos[0]), int(u.agent_pos[1]))
-        dx, dy = DIR_VEC[u.agent_dir]
-        front = (pos[0] + dx, pos[1] + dy)
+        front = tuple(int(v) for v in u.front_pos)
         if front in doors and not u.grid.get(*front).is_open:
             at_door.append(int(action))
         env.step(action)
@@ -41,9 +34,9 @@ def trace(episode: dict) -> dict:
 
 
 def main(folder: str) -> None:
-    episodes = json.loads((Path(folder) / "results.json").read_text())["episodes"]["MultiRoomN2S4"]
+    runs = episodes(folder, "MultiRoomN2S4")
     counts, lines = collections.Counter(), []
-    for e in episodes:
+    for e in runs:
         if e["success"]:
             continue
         s = trace(e)
@@ -55,7 +48,7 @@ def main(folder: str) -> None:
             counts["faced it, never opened"] += 1
             counts["... and never tried forward into it"] += 2 not in s["at_door"]
             lines.append(f"seed {e['seed']}: actions facing the closed door {s['at_door']}")
-    print(f"{len(episodes)} runs; " + ", ".join(f"{k}: {v}" for k, v in counts.items()))
+    print(f"{len(runs)} runs; " + ", ".join(f"{k}: {v}" for k, v in counts.items()))
     print("\n".join(lines))
 
 
