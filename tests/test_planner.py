@@ -498,6 +498,54 @@ def test_turns_last_explores_the_other_non_turn_actions_before_turning(model, ga
         PlannerConfig.from_dict({"turns_last": True})
 
 
+def test_turn_loops_records_the_turns_that_led_back_to_a_faced_direction():
+    """turn_loops: facing again, by turns alone, a direction already faced in the cell closes a loop
+    whose turns become no-ops where they were taken; a step that moves (or changes the grid) starts
+    over, an action that did nothing does not."""
+    from adaptformer.planner.gibbs import _situation
+
+    east, south, west = fake_state(3, 3, 0), fake_state(3, 3, 1), fake_state(3, 3, 2)
+    mem = EpisodeMemory(0)
+    assert not mem.note_loop((east, 1), south)  # right: a new direction
+    assert not mem.note_loop((south, 2), south)  # forward did nothing: the spin goes on
+    assert mem.note_loop((south, 0), east)  # left: east again
+    assert mem.noops == {_situation(east) + (1,), _situation(south) + (0,)}
+
+    mem = EpisodeMemory(0)
+    assert not mem.note_loop((east, 1), south) and not mem.note_loop((south, 1), west)
+    assert not mem.note_loop((west, 2), fake_state(2, 3, 2))  # forward moved: a new place
+    assert not mem.note_loop((fake_state(2, 3, 2), 1), fake_state(2, 3, 3))  # right: north
+    assert mem.note_loop((fake_state(2, 3, 3), 0), fake_state(2, 3, 2))  # left: west again in the new cell
+    assert mem.noops == {_situation(fake_state(2, 3, 2)) + (1,), _situation(fake_state(2, 3, 3)) + (0,)}
+
+    mem = EpisodeMemory(0)
+    gone = fake_state(3, 3, 0)
+    gone["grid"][5, 5] = (1, 0, 0)  # the ball was picked up meanwhile: not the same place
+    assert not mem.note_loop((east, 1), south) and not mem.note_loop((south, 0), gone)
+    assert mem.noops == set()
+
+
+def test_turn_loops_explore_where_the_agent_turned_full_circle(model, ga):
+    """With turn_loops, after turning back to a direction it faced in the same cell the agent explores
+    there (no replan) with an untried non-turn action (turns_last); without it the planner replans."""
+    a = STATES[0]  # (1, 1) facing east
+    right = fake_state(1, 1, 1, a["mission"])
+    for loops in (True, False):
+        p = make_planner(model, ga, explore_noops=True, turns_last=True, turn_loops=loops)
+        mem = p.new_episode(0)
+        mem.last = (a, 1)
+        p.act([right], [mem])  # after a right turn; the planner acts from "right"
+        mem.last = (right, 0)  # ... and a left turn brings it back to a
+        before = mem.replans
+        got = int(p.act([a], [mem])[0])
+        if loops:
+            assert mem.replans == before and got in (2, 3, 4, 5)
+        else:
+            assert mem.replans == before + 1
+    with pytest.raises(ValueError, match="turn_loops starts explore_noops steps"):
+        PlannerConfig.from_dict({"turn_loops": True})
+
+
 def test_noop_scope_local_shares_noops_across_cells_with_the_same_cell_ahead(model, ga):
     """noop_scope "local": toggle seen to do nothing against a wall is banned against any wall (same
     carried object); "situation" keeps it to the cell and direction where it failed."""

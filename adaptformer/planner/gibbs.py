@@ -95,6 +95,13 @@ class PlannerConfig:
     # Turns always act and are what the plan itself proposes; what exploration is for are the actions
     # the demonstrations never showed acting there (toggle at a closed door after forward failed).
     turns_last: bool = False
+    # explore_noops: when the agent faces again, by turns alone, a direction it already faced in the
+    # same cell (nothing else changed: a full circle, or left then right), each turn of that loop
+    # counts as a no-op where it was taken, so exploration starts there as where an action did nothing. Turning
+    # in place changes nothing the planner can act on; plans that keep doing it (in front of the
+    # goal square or a closed door the demonstrations never entered) would otherwise loop to the
+    # step limit.
+    turn_loops: bool = False
     # When a proposed goal or sub-goal counts as reached (and is dropped from the goal tokens):
     # "mission": on arrival (facing an object, standing on a square) for go-to missions; where the
     # mission acts on objects (pick up, open, put), a goal once its cell changed and a sub-goal once
@@ -130,11 +137,13 @@ class PlannerConfig:
             raise ValueError(f"reach must be one of {REACH_RULES}, got {self.reach!r}")
         if self.execute not in EXECUTE_MODES:
             raise ValueError(f"execute must be one of {EXECUTE_MODES}, got {self.execute!r}")
-        for name in ("argmax", "warm_start", "avoid_noops", "explore_noops", "turns_last", "timing"):
+        for name in ("argmax", "warm_start", "avoid_noops", "explore_noops", "turns_last", "turn_loops", "timing"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.turns_last and not self.explore_noops:
             raise ValueError("turns_last orders explore_noops steps: set explore_noops=true too")
+        if self.turn_loops and not self.explore_noops:
+            raise ValueError("turn_loops starts explore_noops steps: set explore_noops=true too")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
             raise ValueError("horizon, n_samples, n_mask must be >= 1 and iterations >= 0")
 
@@ -202,6 +211,8 @@ class EpisodeMemory:
     tried: set = field(default_factory=set)  # explore_noops: (situation, action) executed so far
     faced: dict = field(default_factory=dict)  # missions that act on objects: faced goal -> its cell then
     arrived: set = field(default_factory=set)  # reach rule on leaving: sub-goals stood on, not yet left
+    spin: list = field(default_factory=list)  # turn_loops: (situation, action) since the agent last moved
+    spin_place: tuple | None = None  # turn_loops: (pos, carried, grid bytes) the spin entries share
 
     def note_noop(self, state: dict) -> bool:
         """avoid_noops: record the last action as a no-op when the state did not change; True if so."""
@@ -214,6 +225,31 @@ class EpisodeMemory:
         self.noops.add(_situation(state) + (action,))
         self.local_noops.add(_local(state) + (action,))
         return True
+
+    def note_loop(self, last: tuple | None, state: dict) -> bool:
+        """turn_loops: with `last` the (state, action) before `state`: when the agent faces a direction
+        it already faced in this cell and only its direction changed since (every action in between
+        turned it or did nothing), record each action of that loop as a no-op in the situation it
+        was taken in; True if a loop closed."""
+        if last is None:
+            return False
+        before, action = last
+        if same_state(before, state):  # did nothing: note_noop's case; the spin goes on
+            return False
+        place = _place(before)
+        if place != _place(state):  # moved, picked up, toggled: a new place
+            self.spin, self.spin_place = [], None
+            return False
+        if place != self.spin_place:
+            self.spin, self.spin_place = [], place
+        self.spin.append((_situation(before), int(action)))
+        here = _situation(state)
+        for k, (situation, _) in enumerate(self.spin):
+            if situation == here:  # back to a direction faced before: each turn since led here
+                self.noops.update(s + (a,) for s, a in self.spin[k:])
+                self.spin = []
+                return True
+        return False
 
     def executed(self, action: int) -> None:
         """The environment executed another action than the one chosen (a stochastic env's
@@ -294,6 +330,15 @@ def _stand_on(cell: tuple) -> bool:
 
 def _pose(state: dict) -> tuple:
     return (int(state["pos"][0]), int(state["pos"][1]), int(state["direction"]), int(state.get("carrying", 0)))
+
+
+def _place(state: dict) -> tuple:
+    """Cell, carried object and grid: everything but the direction (which the grid also holds at
+    the agent's cell)."""
+    x, y = int(state["pos"][0]), int(state["pos"][1])
+    grid = np.array(state["grid"])
+    grid[x, y] = 0
+    return (x, y, int(state.get("carrying", 0)), grid.tobytes())
 
 
 def _front(state: dict) -> tuple:
@@ -458,6 +503,8 @@ class GibbsPlanner:
         explore = {}  # env index -> action drawn uniformly from those not seen to fail here
         for i, (st, mem) in enumerate(zip(states, memories)):
             mem.observe(st, cfg.reach)
+            if cfg.turn_loops:
+                mem.note_loop(mem.last, st)
             if track and mem.note_noop(st):
                 mem.queue = []  # an open-loop plan that already failed a step: replan
             if cfg.explore_noops and mem.banned(st, N_ACTIONS):
