@@ -8,3 +8,4 @@ N_ACTIONS = 6
 PAD_ACTION = 6
 ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle")
 TURN_ACTIONS = (0, 1)  # left, right
+FORWARD = 2

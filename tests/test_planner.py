@@ -546,6 +546,45 @@ def test_turn_loops_explore_where_the_agent_turned_full_circle(model, ga):
         PlannerConfig.from_dict({"turn_loops": True})
 
 
+def test_enter_cleared_steps_into_a_cell_an_exploration_step_made_enterable(model, ga):
+    """enter_cleared: after forward failed at a closed door and an explored toggle opened it, the next
+    action is forward (without the setting it is planned); an exploration step facing an open cell
+    enters it before anything else."""
+    from adaptformer.planner.gibbs import _situation
+
+    closed = fake_state(3, 3, 0)
+    closed["grid"][4, 3] = (4, 0, 1)  # a closed door ahead (+x)
+    opened = fake_state(3, 3, 0)
+    opened["grid"][4, 3] = (4, 0, 0)  # ... open
+    planned = {}
+    for flag in (True, False):
+        for key in range(6):
+            p = make_planner(model, ga, explore_noops=True, turns_last=True, enter_cleared=flag)
+            mem = p.new_episode(key)
+            mem.noops.add(_situation(closed) + (2,))  # forward did nothing here
+            while True:  # explore at the door until the draw is toggle
+                a = int(p.act([closed], [mem])[0])
+                if a == 5:
+                    break
+                mem.last = None  # (no state change to record)
+            before = mem.replans
+            got = int(p.act([opened], [mem])[0])
+            if flag:
+                assert got == 2 and mem.replans == before  # forward, not planned
+            else:
+                planned[key] = (got, mem.replans == before + 1)
+    assert all(replanned for _, replanned in planned.values())
+
+    free = fake_state(3, 3, 0)  # floor ahead
+    for key in range(6):
+        p = make_planner(model, ga, explore_noops=True, turns_last=True, enter_cleared=True)
+        mem = p.new_episode(key)
+        mem.noops.add(_situation(free) + (3,))  # pick up did nothing here: explore
+        assert int(p.act([free], [mem])[0]) == 2
+    with pytest.raises(ValueError, match="enter_cleared follows explore_noops steps"):
+        PlannerConfig.from_dict({"enter_cleared": True})
+
+
 def test_noop_scope_local_shares_noops_across_cells_with_the_same_cell_ahead(model, ga):
     """noop_scope "local": toggle seen to do nothing against a wall is banned against any wall (same
     carried object); "situation" keeps it to the cell and direction where it failed."""

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from adaptformer import N_ACTIONS, TURN_ACTIONS
+from adaptformer import FORWARD, N_ACTIONS, TURN_ACTIONS
 
 # MiniGrid direction vectors: 0 = +x, 1 = +y, 2 = -x, 3 = -y.
 DIR_VEC = np.array([(1, 0), (0, 1), (-1, 0), (0, -1)], dtype=np.int64)
@@ -102,6 +102,13 @@ class PlannerConfig:
     # goal square or a closed door the demonstrations never entered) would otherwise loop to the
     # step limit.
     turn_loops: bool = False
+    # explore_noops: after an exploration step made the cell ahead enterable without moving the agent
+    # (toggle opened the door, pick up took the object in the way), step forward into it; and an
+    # exploration step facing an enterable cell not yet entered from there enters it before trying
+    # anything else. Exploration is there to find a way past what blocks the agent; the model, which
+    # never saw such a cell enterable (a door always closed in the demonstrations, a goal square never
+    # reached), would often turn away from it instead.
+    enter_cleared: bool = False
     # When a proposed goal or sub-goal counts as reached (and is dropped from the goal tokens):
     # "mission": on arrival (facing an object, standing on a square) for go-to missions; where the
     # mission acts on objects (pick up, open, put), a goal once its cell changed and a sub-goal once
@@ -137,13 +144,16 @@ class PlannerConfig:
             raise ValueError(f"reach must be one of {REACH_RULES}, got {self.reach!r}")
         if self.execute not in EXECUTE_MODES:
             raise ValueError(f"execute must be one of {EXECUTE_MODES}, got {self.execute!r}")
-        for name in ("argmax", "warm_start", "avoid_noops", "explore_noops", "turns_last", "turn_loops", "timing"):
+        for name in ("argmax", "warm_start", "avoid_noops", "explore_noops", "turns_last", "turn_loops",
+                     "enter_cleared", "timing"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.turns_last and not self.explore_noops:
             raise ValueError("turns_last orders explore_noops steps: set explore_noops=true too")
         if self.turn_loops and not self.explore_noops:
             raise ValueError("turn_loops starts explore_noops steps: set explore_noops=true too")
+        if self.enter_cleared and not self.explore_noops:
+            raise ValueError("enter_cleared follows explore_noops steps: set explore_noops=true too")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
             raise ValueError("horizon, n_samples, n_mask must be >= 1 and iterations >= 0")
 
@@ -213,6 +223,7 @@ class EpisodeMemory:
     arrived: set = field(default_factory=set)  # reach rule on leaving: sub-goals stood on, not yet left
     spin: list = field(default_factory=list)  # turn_loops: (situation, action) since the agent last moved
     spin_place: tuple | None = None  # turn_loops: (pos, carried, grid bytes) the spin entries share
+    explored_in: dict | None = None  # enter_cleared: the state of the last exploration step
 
     def note_noop(self, state: dict) -> bool:
         """avoid_noops: record the last action as a no-op when the state did not change; True if so."""
@@ -250,6 +261,13 @@ class EpisodeMemory:
                 self.spin = []
                 return True
         return False
+
+    def cleared(self, state: dict) -> bool:
+        """enter_cleared: whether the last step explored and, without moving or turning the agent, made
+        the cell ahead one it can stand on (a door opened, an object picked up)."""
+        before, self.explored_in = self.explored_in, None
+        return (before is not None and _pose(before)[:3] == _pose(state)[:3]
+                and not _stand_on(_ahead(before)) and _stand_on(_ahead(state)))
 
     def executed(self, action: int) -> None:
         """The environment executed another action than the one chosen (a stochastic env's
@@ -507,7 +525,11 @@ class GibbsPlanner:
                 mem.note_loop(mem.last, st)
             if track and mem.note_noop(st):
                 mem.queue = []  # an open-loop plan that already failed a step: replan
-            if cfg.explore_noops and mem.banned(st, N_ACTIONS):
+            if (cfg.enter_cleared and mem.cleared(st)
+                    and FORWARD not in mem.banned(st, N_ACTIONS, cfg.noop_scope)):
+                explore[i] = FORWARD  # exploration cleared the way ahead: go through
+                mem.queue, mem.prev_plan = [], None
+            elif cfg.explore_noops and mem.banned(st, N_ACTIONS):
                 self._explore(i, st, mem, explore)
         need = [i for i, m in enumerate(memories) if not m.queue and i not in explore]
         if need:
@@ -547,6 +569,10 @@ class GibbsPlanner:
             return
         u = float(hash_uniform(cfg.seed, mem.key, mem.steps, _P_EXPLORE))
         explore[i] = allowed[min(int(u * len(allowed)), len(allowed) - 1)]
+        if cfg.enter_cleared and FORWARD in untried and _stand_on(_ahead(state)):
+            explore[i] = FORWARD  # the cell ahead can be entered and never was from here
+        if cfg.enter_cleared:
+            mem.explored_in = state
         mem.queue, mem.prev_plan = [], None  # the plan is not followed: no warm start from it
 
     @torch.no_grad()

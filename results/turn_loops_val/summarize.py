@@ -3,7 +3,9 @@
 `--planner turn_loops=true` (facing again, by turns alone, a direction already faced in the same cell makes
 the turns of that loop no-ops where they were taken, so exploration starts there) on top of Table 1's
 Adaptformer settings before it (warm_start, explore_noops, noop_scope=local, turns_last; MultiRoom with 16
-chains), on VALIDATION maps with Table 1's Adaptformer checkpoints. The maze rows use 40 maps (one start
+chains), then `--planner enter_cleared=true` on top of that (after an exploration step made the cell ahead
+enterable, step into it; an exploration step facing an enterable cell enters it first), on VALIDATION maps
+with Table 1's Adaptformer checkpoints. The maze rows use 40 maps (one start
 each), MultiRoom 60 runs, KeyCorridor 3 seeds x 20 maps. Each folder is the --out of its command (in the
 table); the *_base folders of G2Close, G1, MultiRoom and KeyCorridor are copies of
 results/turns_last_val/*_turns_last, the same commands. Below the table: per row, the episodes that
@@ -19,21 +21,24 @@ sys.path.insert(0, str(HERE.parent))
 from planner_val_table import planner_table  # noqa: E402
 
 ROWS = ["GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "MultiRoomN2S4", "KeyCorridorS3R3"]
-ORDER = [f"{r}_{s}" for r in ROWS for s in ("base", "turn_loops")]
-LABEL = {f"{r}_{s}": f"{r}, {'turn_loops' if s == 'turn_loops' else 'without'}" for r in ROWS
-         for s in ("base", "turn_loops")}
+SETTINGS = {"base": "without", "turn_loops": "turn_loops", "enter_cleared": "turn_loops + enter_cleared"}
+ORDER = [f"{r}_{s}" for r in ROWS for s in SETTINGS]
+LABEL = {f"{r}_{s}": f"{r}, {label}" for r in ROWS for s, label in SETTINGS.items()}
 
 
-def paired(row: str) -> str:
-    a, b = (json.loads((HERE / f"{row}_{s}" / "results.json").read_text())["episodes"][row]
-            for s in ("base", "turn_loops"))
+def paired(row: str, a_name: str, b_name: str) -> str | None:
+    files = [HERE / f"{row}_{s}" / "results.json" for s in (a_name, b_name)]
+    if not all(f.exists() for f in files):
+        return None
+    a, b = (json.loads(f.read_text())["episodes"][row] for f in files)
     assert [(x["seed"], x["start_index"]) for x in a] == [(y["seed"], y["start_index"]) for y in b]
     won = sum(not x["success"] and y["success"] for x, y in zip(a, b))
     lost = sum(x["success"] and not y["success"] for x, y in zip(a, b))
-    return f"- {row}: {len(a)} episodes, turn_loops won {won} and lost {lost}"
+    return f"- {row}: {len(a)} episodes, {SETTINGS[b_name]} against {SETTINGS[a_name]}: won {won}, lost {lost}"
 
 
-rows = [r for r in ROWS if all((HERE / f"{r}_{s}" / "results.json").exists() for s in ("base", "turn_loops"))]
-text = planner_table(HERE, ORDER, LABEL, count=None, digits=1) + "\n" + "\n".join(paired(r) for r in rows) + "\n"
+pairs = [paired(r, a, b) for r in ROWS for a, b in (("base", "turn_loops"), ("turn_loops", "enter_cleared"))]
+text = (planner_table(HERE, ORDER, LABEL, count=None, digits=1) + "\n"
+        + "\n".join(p for p in pairs if p) + "\n")
 (HERE / "table.md").write_text(text)
 print(text, end="")
