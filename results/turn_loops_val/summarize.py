@@ -5,7 +5,8 @@ the turns of that loop no-ops where they were taken, so exploration starts there
 Adaptformer settings before it (warm_start, explore_noops, noop_scope=local, turns_last; MultiRoom with 16
 chains), then `--planner enter_cleared=true` on top of that (after an exploration step made the cell ahead
 enterable, step into it; an exploration step facing an enterable cell enters it first), on VALIDATION maps
-with Table 1's Adaptformer checkpoints. The maze rows use 40 maps (one start
+with Table 1's Adaptformer checkpoints; and, for comparison, LEAP's Table 1 checkpoints with the same
+exploration settings (folder leap/). The maze rows use 40 maps (one start
 each), MultiRoom 60 runs, KeyCorridor 3 seeds x 20 maps. Each folder is the --out of its command (in the
 table); the *_base folders of G2Close, G1, MultiRoom and KeyCorridor are copies of
 results/turns_last_val/*_turns_last, the same commands. Below the table: per row, the episodes that
@@ -24,6 +25,11 @@ ROWS = ["GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "MultiRoom
 SETTINGS = {"base": "without", "turn_loops": "turn_loops", "enter_cleared": "turn_loops + enter_cleared"}
 ORDER = [f"{r}_{s}" for r in ROWS for s in SETTINGS]
 LABEL = {f"{r}_{s}": f"{r}, {label}" for r in ROWS for s, label in SETTINGS.items()}
+# LEAP (its checkpoints of Table 1, oracle goals, open-loop plans) with the same exploration settings
+# (warm_start applies to replanning every step only, so it is left out): leap/<row>
+ORDER += [f"leap/{r}" for r in ROWS]
+LABEL |= {f"leap/{r}": f"{r}, LEAP with explore_noops, noop_scope=local, turns_last, turn_loops, enter_cleared"
+          for r in ROWS}
 
 
 def paired(row: str, a_name: str, b_name: str) -> str | None:
