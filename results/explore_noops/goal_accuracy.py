@@ -23,7 +23,7 @@ def main(argv=None) -> int:
     ap.add_argument("--maps", type=int, default=10)
     ap.add_argument("--planner", action="append", default=["warm_start=true", "explore_noops=true",
                                                             "noop_scope=local"], metavar="KEY=VALUE",
-                    help="planner settings (default: Table 1's Adaptformer settings)")
+                    help="planner settings (default: warm_start, explore_noops, noop_scope=local; Table 1's Adaptformer rows add turns_last, turn_loops and enter_cleared)")
     args = ap.parse_args(argv)
 
     import torch
