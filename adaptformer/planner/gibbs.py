@@ -97,10 +97,10 @@ class PlannerConfig:
     turns_last: bool = False
     # explore_noops: when the agent faces again, by turns alone, a direction it already faced in the
     # same cell (nothing else changed: a full circle, or left then right), each turn of that loop
-    # counts as a no-op where it was taken, so exploration starts there as where an action did nothing. Turning
-    # in place changes nothing the planner can act on; plans that keep doing it (in front of the
-    # goal square or a closed door the demonstrations never entered) would otherwise loop to the
-    # step limit.
+    # counts as a no-op where it was taken, so exploration starts there as where an action did
+    # nothing. Turning in place changes nothing the planner can act on; plans that keep doing it (in
+    # front of the goal square or a closed door the demonstrations never entered) would otherwise
+    # loop to the step limit.
     turn_loops: bool = False
     # explore_noops: after an exploration step made the cell ahead enterable without moving the agent
     # (toggle opened the door, pick up took the object in the way), step forward into it; and an
@@ -148,12 +148,9 @@ class PlannerConfig:
                      "enter_cleared", "timing"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        if self.turns_last and not self.explore_noops:
-            raise ValueError("turns_last orders explore_noops steps: set explore_noops=true too")
-        if self.turn_loops and not self.explore_noops:
-            raise ValueError("turn_loops starts explore_noops steps: set explore_noops=true too")
-        if self.enter_cleared and not self.explore_noops:
-            raise ValueError("enter_cleared follows explore_noops steps: set explore_noops=true too")
+        for name, verb in (("turns_last", "orders"), ("turn_loops", "starts"), ("enter_cleared", "follows")):
+            if getattr(self, name) and not self.explore_noops:
+                raise ValueError(f"{name} {verb} explore_noops steps: set explore_noops=true too")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
             raise ValueError("horizon, n_samples, n_mask must be >= 1 and iterations >= 0")
 
@@ -567,10 +564,11 @@ class GibbsPlanner:
         allowed = untried or allowed  # each action once before any is repeated
         if not allowed:
             return
-        u = float(hash_uniform(cfg.seed, mem.key, mem.steps, _P_EXPLORE))
-        explore[i] = allowed[min(int(u * len(allowed)), len(allowed) - 1)]
         if cfg.enter_cleared and FORWARD in untried and _stand_on(_ahead(state)):
             explore[i] = FORWARD  # the cell ahead can be entered and never was from here
+        else:
+            u = float(hash_uniform(cfg.seed, mem.key, mem.steps, _P_EXPLORE))
+            explore[i] = allowed[min(int(u * len(allowed)), len(allowed) - 1)]
         if cfg.enter_cleared:
             mem.explored_in = state
         mem.queue, mem.prev_plan = [], None  # the plan is not followed: no warm start from it
