@@ -137,6 +137,27 @@ def test_table1_json_shape_paper_values_and_resume(fake):
     assert len(calls["train"]) == 2 and len(calls["eval"]) == 6
 
 
+def test_rerunning_some_rows_keeps_the_written_ones(fake):
+    """With an empty work dir (a fresh checkout with committed results), running one row rewrites
+    that row and keeps every other row already in the output table."""
+    import shutil
+
+    calls, tmp = fake
+    _run(tmp, "--table", "1", "--rows", "GoToObjMazeS4G2", "--methods", "adaptformer", "leap", "--episodes", "3")
+    before = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    assert len(before) == 4
+    shutil.rmtree(tmp / "work")
+    calls["eval"].clear()
+    _run(tmp, "--table", "1", "--rows", "GoToObjMazeS4G2", "--methods", "adaptformer", "--episodes", "2")
+    assert len(calls["eval"]) == 2
+    after = {(r["env"], r["method"], r["stochastic"]): r
+             for r in json.loads((tmp / "out" / "table1.json").read_text())["rows"]}
+    assert len(after) == 4
+    assert "--episodes 2" in after[("GoToObjMazeS4G2", "adaptformer", False)]["command"]
+    assert "--episodes 3" in after[("GoToObjMazeS4G2", "leap", True)]["command"]
+    assert "--episodes 3" in (tmp / "out" / "table1.md").read_text()  # the kept LEAP rows' commands
+
+
 def test_table2_and_demos_outputs(fake):
     calls, tmp = fake
     _run(tmp, "--table", "2", "--rows", "GoToSeqS5R2", "--episodes", "2", "--seeds", "1")

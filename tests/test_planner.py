@@ -511,6 +511,14 @@ def test_turn_loops_records_the_turns_that_led_back_to_a_faced_direction():
     assert mem.note_loop((south, 0), east)  # left: east again
     assert mem.noops == {_situation(east) + (1,), _situation(south) + (0,)}
 
+    # a loop that closes one direction after the first one faced: right, right, left (south again)
+    for scope, turn_before in (("loop", False), ("cell", True)):
+        mem = EpisodeMemory(0)
+        assert not mem.note_loop((east, 1), south, scope) and not mem.note_loop((south, 1), west, scope)
+        assert mem.note_loop((west, 0), south, scope)
+        loop = {_situation(south) + (1,), _situation(west) + (0,)}
+        assert mem.noops == (loop | {_situation(east) + (1,)} if turn_before else loop)
+
     mem = EpisodeMemory(0)
     assert not mem.note_loop((east, 1), south) and not mem.note_loop((south, 1), west)
     assert not mem.note_loop((west, 2), fake_state(2, 3, 2))  # forward moved: a new place
@@ -544,6 +552,10 @@ def test_turn_loops_explore_where_the_agent_turned_full_circle(model, ga):
             assert mem.replans == before + 1
     with pytest.raises(ValueError, match="turn_loops starts explore_noops steps"):
         PlannerConfig.from_dict({"turn_loops": True})
+    with pytest.raises(ValueError, match="loop_scope=cell says which turns turn_loops records"):
+        PlannerConfig.from_dict({"explore_noops": True, "loop_scope": "cell"})
+    with pytest.raises(ValueError, match="loop_scope must be one of"):
+        PlannerConfig.from_dict({"explore_noops": True, "turn_loops": True, "loop_scope": "room"})
 
 
 def test_enter_cleared_steps_into_a_cell_an_exploration_step_made_enterable(model, ga):

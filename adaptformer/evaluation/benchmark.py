@@ -554,20 +554,29 @@ def _table_order(table: str, e: dict) -> tuple:
     return bool(e["stochastic"]), r, m
 
 
-def with_cached_rows(table: str, entries: list[dict], work: Path) -> list[dict]:
+def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | None = None) -> list[dict]:
     """This run's entries plus every other finished row of the table cached under work (rows run by
-    earlier invocations, e.g. with other --rows or settings), in table order: the written table is the
-    union of what was run, each entry carrying its own command and settings."""
+    earlier invocations, e.g. with other --rows or settings), then the rows of the table already
+    written under out that neither has (a checkout's committed results, when work is empty), in
+    table order: the written table is the union of what was run, each entry carrying its own command
+    and settings, and rerunning some rows never drops the others."""
     have = {_entry_id(e) for e in entries}
     merged = list(entries)
-    for f in sorted((Path(work) / "rows" / table).glob("*.json")):
-        e = _read_json(f)
+    cached = [_read_json(f) for f in sorted((Path(work) / "rows" / table).glob("*.json"))]
+    written = []
+    if out is not None and (Path(out) / _OUTPUT_JSON[table]).exists():
+        payload = _read_json(Path(out) / _OUTPUT_JSON[table])
+        written = payload.get("rows", []) if isinstance(payload, dict) else []
+    for e in cached + (written if isinstance(written, list) else []):
         if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e):
             continue
         if _entry_id(e) not in have:
             have.add(_entry_id(e))
             merged.append(e)
     return sorted(merged, key=lambda e: _table_order(table, e))
+
+
+_OUTPUT_JSON = {"1": "table1.json", "2": "table2.json", "demos": "demos_vs_success.json"}
 
 
 def _clear_run(rdir: Path) -> None:
@@ -849,7 +858,7 @@ def write_outputs(table: str, entries: list[dict], out: Path, command: str) -> l
     out = Path(out)
     payload = json.dumps({"rows": entries, "command": command}, indent=2, default=_json_default) + "\n"
     if table == "1":
-        paths = [out / "table1.json", out / "table1.md"]
+        paths = [out / _OUTPUT_JSON[table], out / "table1.md"]
         md = table1_markdown(entries, command)
     elif table == "2":
         paths = [out / "table2.json", out / "table2.md"]
@@ -960,7 +969,7 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
     else:
         entries = run_jobs(jobs, Path(args.work), settings, out=args.out, force=args.force,
                            progress=not args.no_progress)
-    entries = with_cached_rows(args.table, entries, Path(args.work))
+    entries = with_cached_rows(args.table, entries, Path(args.work), Path(args.out))
     paths = write_outputs(args.table, entries, Path(args.out), command)
     if failed:  # the rows that did finish are written above
         raise BenchmarkError(f"{len(failed)} of {len(groups)} trainings failed: " + "; ".join(failed))

@@ -39,6 +39,7 @@ DOOR_TYPE, DOOR_OPEN = 4, 0
 GOAL_SOURCES = ("augmentation", "oracle", "none")
 EXECUTE_MODES = ("first", "horizon")
 NOOP_SCOPES = ("situation", "local")
+LOOP_SCOPES = ("loop", "cell")
 REACH_RULES = ("mission", "arrival", "leave")
 
 # Hash purposes (one stream each, so changing one draw never shifts another).
@@ -102,6 +103,11 @@ class PlannerConfig:
     # front of the goal square or a closed door the demonstrations never entered) would otherwise
     # loop to the step limit.
     turn_loops: bool = False
+    # turn_loops: which turns a closed loop records as no-ops: "loop" those of the loop; "cell" every
+    # turn taken in the cell since the agent arrived. Facing the goal square, turning away and
+    # circling back closes the loop one direction after the goal; with "loop" the turn away from the
+    # goal stays allowed, and the next plan often takes it again.
+    loop_scope: str = "loop"
     # explore_noops: after an exploration step made the cell ahead enterable without moving the agent
     # (toggle opened the door, pick up took the object in the way), step forward into it; and an
     # exploration step facing an enterable cell not yet entered from there enters it before trying
@@ -140,6 +146,11 @@ class PlannerConfig:
             raise ValueError(f"goal_order must be 'proposal' or 'nearest', got {self.goal_order!r}")
         if self.noop_scope not in NOOP_SCOPES:
             raise ValueError(f"noop_scope must be one of {NOOP_SCOPES}, got {self.noop_scope!r}")
+        if self.loop_scope not in LOOP_SCOPES:
+            raise ValueError(f"loop_scope must be one of {LOOP_SCOPES}, got {self.loop_scope!r}")
+        if self.loop_scope != "loop" and not self.turn_loops:
+            raise ValueError(f"loop_scope={self.loop_scope} says which turns turn_loops records: "
+                             "set turn_loops=true too")
         if self.reach not in REACH_RULES:
             raise ValueError(f"reach must be one of {REACH_RULES}, got {self.reach!r}")
         if self.execute not in EXECUTE_MODES:
@@ -234,11 +245,12 @@ class EpisodeMemory:
         self.local_noops.add(_local(state) + (action,))
         return True
 
-    def note_loop(self, last: tuple | None, state: dict) -> bool:
+    def note_loop(self, last: tuple | None, state: dict, scope: str = "loop") -> bool:
         """turn_loops: with `last` the (state, action) before `state`: when the agent faces a direction
         it already faced in this cell and only its direction changed since (every action in between
-        turned it or did nothing), record each action of that loop as a no-op in the situation it
-        was taken in; True if a loop closed."""
+        turned it or did nothing), record each action of that loop (scope "loop"), or every action
+        taken in the cell since the agent arrived (scope "cell"), as a no-op in the situation it was
+        taken in; True if a loop closed."""
         if last is None:
             return False
         before, action = last
@@ -254,7 +266,7 @@ class EpisodeMemory:
         here = _situation(state)
         for k, (situation, _) in enumerate(self.spin):
             if situation == here:  # back to a direction faced before: each turn since led here
-                self.noops.update(s + (a,) for s, a in self.spin[k:])
+                self.noops.update(s + (a,) for s, a in self.spin[k if scope == "loop" else 0:])
                 self.spin = []
                 return True
         return False
@@ -519,7 +531,7 @@ class GibbsPlanner:
         for i, (st, mem) in enumerate(zip(states, memories)):
             mem.observe(st, cfg.reach)
             if cfg.turn_loops:
-                mem.note_loop(mem.last, st)
+                mem.note_loop(mem.last, st, cfg.loop_scope)
             if track and mem.note_noop(st):
                 mem.queue = []  # an open-loop plan that already failed a step: replan
             if (cfg.enter_cleared and mem.cleared(st)
