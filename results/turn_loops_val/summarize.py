@@ -4,13 +4,20 @@
 the turns of that loop no-ops where they were taken, so exploration starts there) on top of Table 1's
 Adaptformer settings before it (warm_start, explore_noops, noop_scope=local, turns_last; MultiRoom with 16
 chains), then `--planner enter_cleared=true` on top of that (after an exploration step made the cell ahead
-enterable, step into it; an exploration step facing an enterable cell enters it first), on VALIDATION maps
+enterable, step into it; an exploration step facing an enterable cell enters it first), then
+`--planner loop_scope=cell` on top of both (a closed loop records every turn taken in the cell since
+arriving, not only the loop's), on VALIDATION maps
 with Table 1's Adaptformer checkpoints; and, for comparison, LEAP's Table 1 checkpoints with the same
 exploration settings (folder leap/). The maze rows use 40 maps (one start
 each), MultiRoom 60 runs, KeyCorridor 3 seeds x 20 maps. Each folder is the --out of its command (in the
 table); the *_base folders of G2Close, G1, MultiRoom and KeyCorridor are copies of
 results/turns_last_val/*_turns_last, the same commands. Below the table: per row, the episodes that
 turn_loops turned from failure into success and back (same maps, same starts).
+
+The *_retrained and *_loop_cell folders use the checkpoints of a later run of the same Table 1 benchmark
+commands from an empty work dir (training with 1 thread beside another fit; the earlier maze checkpoint
+was trained with 2 threads alone, and floating-point order differs): *_retrained repeats the
+turn_loops + enter_cleared command with them, *_loop_cell adds loop_scope=cell; the two are paired.
 """
 
 import json
@@ -22,7 +29,9 @@ sys.path.insert(0, str(HERE.parent))
 from planner_val_table import planner_table  # noqa: E402
 
 ROWS = ["GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "MultiRoomN2S4", "KeyCorridorS3R3"]
-SETTINGS = {"base": "without", "turn_loops": "turn_loops", "enter_cleared": "turn_loops + enter_cleared"}
+SETTINGS = {"base": "without", "turn_loops": "turn_loops", "enter_cleared": "turn_loops + enter_cleared",
+            "retrained": "turn_loops + enter_cleared, retrained checkpoint",
+            "loop_cell": "turn_loops + enter_cleared + loop_scope=cell, retrained checkpoint"}
 ORDER = [f"{r}_{s}" for r in ROWS for s in SETTINGS]
 LABEL = {f"{r}_{s}": f"{r}, {label}" for r in ROWS for s, label in SETTINGS.items()}
 # LEAP (its checkpoints of Table 1, oracle goals, open-loop plans) with the same exploration settings
@@ -43,7 +52,8 @@ def paired(row: str, a_name: str, b_name: str) -> str | None:
     return f"- {row}: {len(a)} episodes, {SETTINGS[b_name]} against {SETTINGS[a_name]}: won {won}, lost {lost}"
 
 
-pairs = [paired(r, a, b) for r in ROWS for a, b in (("base", "turn_loops"), ("turn_loops", "enter_cleared"))]
+pairs = [paired(r, a, b) for r in ROWS for a, b in (("base", "turn_loops"), ("turn_loops", "enter_cleared"),
+                                                     ("enter_cleared", "retrained"), ("retrained", "loop_cell"))]
 text = (planner_table(HERE, ORDER, LABEL, count=None, digits=1) + "\n"
         + "\n".join(p for p in pairs if p) + "\n")
 (HERE / "table.md").write_text(text)
