@@ -554,6 +554,9 @@ def _table_order(table: str, e: dict) -> tuple:
     return bool(e["stochastic"]), r, m
 
 
+_OUTPUT_JSON = {"1": "table1.json", "2": "table2.json", "demos": "demos_vs_success.json"}
+
+
 def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | None = None) -> list[dict]:
     """This run's entries plus every other finished row of the table cached under work (rows run by
     earlier invocations, e.g. with other --rows or settings), then the rows of the table already
@@ -563,20 +566,15 @@ def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | No
     have = {_entry_id(e) for e in entries}
     merged = list(entries)
     cached = [_read_json(f) for f in sorted((Path(work) / "rows" / table).glob("*.json"))]
-    written = []
-    if out is not None and (Path(out) / _OUTPUT_JSON[table]).exists():
-        payload = _read_json(Path(out) / _OUTPUT_JSON[table])
-        written = payload.get("rows", []) if isinstance(payload, dict) else []
-    for e in cached + (written if isinstance(written, list) else []):
+    payload = _read_json(Path(out) / _OUTPUT_JSON[table]) if out is not None else None  # None if absent
+    written = payload["rows"] if isinstance(payload, dict) and isinstance(payload.get("rows"), list) else []
+    for e in cached + written:
         if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e):
             continue
         if _entry_id(e) not in have:
             have.add(_entry_id(e))
             merged.append(e)
     return sorted(merged, key=lambda e: _table_order(table, e))
-
-
-_OUTPUT_JSON = {"1": "table1.json", "2": "table2.json", "demos": "demos_vs_success.json"}
 
 
 def _clear_run(rdir: Path) -> None:
@@ -861,10 +859,10 @@ def write_outputs(table: str, entries: list[dict], out: Path, command: str) -> l
         paths = [out / _OUTPUT_JSON[table], out / "table1.md"]
         md = table1_markdown(entries, command)
     elif table == "2":
-        paths = [out / "table2.json", out / "table2.md"]
+        paths = [out / _OUTPUT_JSON[table], out / "table2.md"]
         md = table2_markdown(entries, command)
     else:
-        paths = [out / "demos_vs_success.json", out / "demos_vs_success.md"]
+        paths = [out / _OUTPUT_JSON[table], out / "demos_vs_success.md"]
         md = demos_markdown(entries, command)
     atomic_write_text(paths[0], payload)
     atomic_write_text(paths[1], md)
