@@ -104,6 +104,7 @@ def collect_episodes(
                disable=not progress, dynamic_ncols=True, leave=False)
     pool = None
     old_term = None
+    finished = False
     try:
         if workers > 1:
             pool = mp.get_context(start_method or DEFAULT_START_METHOD).Pool(workers, initializer=_worker_init)
@@ -134,12 +135,21 @@ def collect_episodes(
                 if _keep(rec, expert):
                     kept.append(rec)
                     bar.update(1)
+            if pool is not None:
+                # wait for the rest of this batch: Pool.terminate() while its task thread is still
+                # feeding the workers can block forever (the thread waits on the task queue's lock)
+                for _ in results:
+                    pass
+        finished = True
     finally:
         bar.close()
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
         if pool is not None:
-            pool.terminate()
+            if finished:  # every task done: the workers exit on their own
+                pool.close()
+            else:  # an error, Ctrl-C or SIGTERM: stop the workers now
+                pool.terminate()
             pool.join()
     return kept, tried
 
