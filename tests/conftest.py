@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -16,6 +17,32 @@ PYTHON = sys.executable
 TINY_MODEL = {"d_model": 32, "n_layers": 1, "n_heads": 2, "masked_copies": 2, "max_goals": 2,
               "planner": {"iterations": 1, "n_samples": 1}}
 TINY_PLUGINS = {"goal_augmentation": {}, "discriminator": {"lambda2": 0.1, "hidden": 32}, "entropy": {"beta": 1.0}}
+
+
+# A test still running after this many seconds is hung (the slowest takes about 25 s on 2 cores):
+# pytest's faulthandler_timeout (pyproject.toml, half of this) has printed every thread's stack by
+# then, and the run ends with exit code 3 instead of waiting for CI's own time limit.
+TEST_TIME_LIMIT = float(os.environ.get("ADAPTFORMER_TEST_TIME_LIMIT", 600))
+
+
+def _abort(nodeid: str, config) -> None:
+    try:
+        capman = config.pluginmanager.getplugin("capturemanager")
+        if capman is not None:
+            capman.suspend_global_capture(in_=True)
+        print(f"\n{nodeid} ran past {TEST_TIME_LIMIT:.0f} s (ADAPTFORMER_TEST_TIME_LIMIT): hung; "
+              f"ending the test run (the stacks printed above show where)", file=sys.stderr, flush=True)
+    finally:
+        os._exit(3)
+
+
+@pytest.fixture(autouse=True)
+def _time_limit(request):
+    timer = threading.Timer(TEST_TIME_LIMIT, _abort, args=(request.node.nodeid, request.config))
+    timer.daemon = True
+    timer.start()
+    yield
+    timer.cancel()
 
 
 @pytest.fixture(scope="session")

@@ -215,6 +215,82 @@ def test_failed_seeds_skipped_deterministically(tmp_path, monkeypatch):
     assert [r.seed for r in recs] == [1, 2, 4, 5, 7] and tried == 8
 
 
+def _children() -> list[int]:
+    """Live processes whose parent is this one."""
+    me, out = os.getpid(), []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat[stat.rindex(")") + 2:].split()
+            if int(fields[1]) == me and fields[0] != "Z":
+                out.append(int(d.name))
+    return out
+
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+
+
+@needs_proc
+@pytest.mark.parametrize("start_method", ["subprocess", "fork"])
+def test_worker_exception_reaches_the_parent_and_no_worker_is_left(start_method):
+    """An expert error inside a worker is raised in the parent with its own type and message, and
+    the workers are gone when it arrives (stopping them must not wait on a pool's locks)."""
+    from adaptformer.data.demos import collect_episodes
+    from adaptformer.envs import ExpertError
+
+    before = set(_children())
+    with pytest.raises(ExpertError, match="needs a BabyAI level"):
+        collect_episodes("MultiRoomN2S4", 3, "bot", 0, workers=2, progress=False, start_method=start_method)
+    assert set(_children()) <= before
+
+
+@needs_proc
+def test_dead_or_silent_worker_is_an_error_not_a_hang():
+    import signal
+
+    from adaptformer.data.demos import WorkerError, _Workers
+
+    before = set(_children())
+    jobs = [(ENV, s, "bot", None) for s in range(6)]
+    pool = _Workers(2, "subprocess", stall_timeout=60)
+    try:
+        pool.procs[1]._p.kill()
+        pool.procs[1]._p.wait()
+        with pytest.raises(WorkerError, match=r"worker process died \(exit code -9\); rerun with --workers 1"):
+            list(pool.imap(jobs))
+    finally:
+        pool.kill()
+    pool = _Workers(2, "subprocess", stall_timeout=1)
+    try:
+        for p in pool.procs:
+            os.kill(p._p.pid, signal.SIGSTOP)
+        with pytest.raises(WorkerError, match="no demonstration worker answered for 1 s"):
+            list(pool.imap(jobs))
+    finally:
+        pool.kill()  # SIGKILL ends a stopped process too
+    assert set(_children()) <= before
+
+
+def test_workers_do_not_rerun_an_unguarded_main_script(tmp_path):
+    """A user's script without ``if __name__ == "__main__"`` can use workers (multiprocessing's spawn
+    would run the script again in each worker)."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "make_demos.py"
+    script.write_text(
+        "from adaptformer.data.demos import generate_demos\n"
+        f"p = generate_demos({ENV!r}, 4, 'bot', 0, {str(tmp_path / 'd')!r}, workers=2, progress=False)\n"
+        "print('made', p.name)\n"
+    )
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.splitlines() == [f"made {ENV}-bot-4-s0-v0"], out.stdout
+
+
 def test_demos_validation_and_cli(tmp_path, capsys):
     with pytest.raises(DemosError):
         generate_demos(ENV, 0, "bot", 0, tmp_path)

@@ -137,19 +137,42 @@ def test_sigterm_while_generating_demos_stops_the_workers_too(tmp_path, command)
                             env={**os.environ, "OMP_NUM_THREADS": "1", "ADAPTFORMER_DATA": str(data)},
                             cwd=Path(__file__).resolve().parents[1])
 
-    def ours():
-        return subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+    def descendants(root: int) -> list[int]:
+        parent = {}
+        for d in Path("/proc").iterdir():
+            try:
+                stat = (d / "stat").read_text() if d.name.isdigit() else ""
+            except OSError:
+                continue
+            if stat:
+                fields = stat[stat.rindex(")") + 2:].split()
+                if fields[0] != "Z":
+                    parent[int(d.name)] = int(fields[1])
+        out, frontier = [], {root}
+        while frontier:
+            frontier = {p for p, pp in parent.items() if pp in frontier}
+            out += sorted(frontier)
+        return out
+
+    def alive(pid: int) -> bool:
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+        except OSError:
+            return False
+        return stat[stat.rindex(")") + 2:].split()[0] != "Z"
 
     deadline = time.time() + 180
-    while len(ours()) < 3 and time.time() < deadline and proc.poll() is None:  # the parent and 2 workers
+    while len(descendants(proc.pid)) < 2 and time.time() < deadline and proc.poll() is None:  # 2 workers
         time.sleep(0.5)
-    assert len(ours()) >= 3, "the demonstration workers did not start"
+    workers = descendants(proc.pid)
+    assert len(workers) >= 2, "the demonstration workers did not start"
     time.sleep(1)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=120)
-    left = ours()
-    if left:  # do not leave them running after a failure
-        subprocess.run(["pkill", "-f", str(tmp_path)])
+    time.sleep(0.5)
+    left = [pid for pid in workers if alive(pid)]
+    for pid in left:  # do not leave them running after a failure
+        os.kill(pid, signal.SIGKILL)
     assert proc.returncode == 143, err[-2000:]
     assert err.replace("\r", "\n").strip().splitlines()[-1] == last
     assert "Traceback" not in err

@@ -29,6 +29,7 @@ _EXPORTS = {
     "generate_demos": "demos",
     "ensure_dataset": "demos",
     "collect_episodes": "demos",
+    "WorkerError": "demos",
     "demos_main": "demos",
     "WindowDataset": "windows",
     "episode_rtg": "windows",

@@ -36,7 +36,12 @@ from .storage import (
 from .tokenizer import MissionTokenizer
 
 EXPERTS = ("bot", "bfs", "random")
-DEFAULT_START_METHOD = "fork" if sys.platform.startswith("linux") else "spawn"
+# How worker processes start. "subprocess": a fresh ``python -c`` talking over a socket pair (POSIX).
+# It neither inherits the parent's locks, which a forked worker gets in whatever state the parent's
+# other threads (torch, Lightning, tqdm) held them and can block on for ever, nor re-runs the
+# parent's main script, as multiprocessing's spawn does. The multiprocessing methods remain available.
+START_METHODS = ("subprocess", "spawn", "fork", "forkserver")
+DEFAULT_START_METHOD = "subprocess" if os.name == "posix" else "spawn"
 
 
 class DemosError(ValueError):
@@ -81,6 +86,198 @@ def _keep(rec: Any, expert: str) -> bool:
     return expert == "random" or bool(getattr(rec, "success", True))
 
 
+class WorkerError(RuntimeError):
+    """A worker process died or stopped answering."""
+
+
+def _worker_loop(conn) -> None:
+    """A worker: run each ``(index, job)`` it is sent, answer ``(index, ok, result or exception)``;
+    ``None`` or a closed connection ends it."""
+    _worker_init()
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        idx, job = msg
+        try:
+            out = (idx, True, _one(job))
+        except Exception as e:  # sent back and raised in the parent
+            out = (idx, False, e)
+        try:
+            conn.send(out)
+        except (EOFError, OSError):
+            return
+        except Exception as e:  # an unpicklable result or exception
+            conn.send((idx, False, RuntimeError(f"{type(e).__name__}: {e}")))
+
+
+def _worker_main(fd: int) -> None:
+    """Entry point of a ``subprocess`` worker: its end of a socket pair is file descriptor ``fd``."""
+    from multiprocessing.connection import Connection
+
+    _worker_loop(Connection(fd))
+
+
+class _Proc:
+    """One worker process and the parent's end of its connection."""
+
+    def __init__(self, start_method: str):
+        if start_method == "subprocess":
+            import socket
+            import subprocess
+
+            from multiprocessing.connection import Connection
+
+            ours, theirs = socket.socketpair()
+            env = dict(os.environ)
+            # the parent's import path, so the worker imports this same adaptformer
+            env["PYTHONPATH"] = os.pathsep.join([p for p in sys.path if p] + [env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+            try:
+                self._p = subprocess.Popen(
+                    [sys.executable, "-c", f"from adaptformer.data.demos import _worker_main; _worker_main({theirs.fileno()})"],
+                    pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=env,
+                )
+            finally:
+                theirs.close()
+            self.conn = Connection(ours.detach())
+        else:
+            ctx = mp.get_context(start_method)
+            self.conn, child = ctx.Pipe()
+            self._p = ctx.Process(target=_worker_loop, args=(child,), daemon=True, name="adaptformer-demos")
+            self._p.start()
+            child.close()
+
+    def exitcode(self) -> int | None:
+        p = self._p
+        return p.poll() if hasattr(p, "poll") else p.exitcode
+
+    def wait(self, timeout: float | None) -> None:
+        p = self._p
+        if hasattr(p, "poll"):
+            import subprocess
+
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                pass
+        else:
+            p.join(timeout)
+
+    def kill(self) -> None:
+        if self.exitcode() is None:
+            self._p.kill()
+        self.wait(None)
+        self.conn.close()
+
+
+class _Workers:
+    """Worker processes, each behind its own connection. No lock is shared between processes, so
+    stopping them (kill, wait) cannot block on a lock a stopped worker held, as ``multiprocessing.Pool``'s
+    terminate can; jobs come back in the order they were given, whatever the worker order."""
+
+    def __init__(self, n: int, start_method: str, stall_timeout: float, depth: int = 2):
+        if start_method not in START_METHODS:
+            raise DemosError(f"start_method must be one of {START_METHODS}, got {start_method!r}")
+        self.stall_timeout = stall_timeout
+        self.depth = depth
+        self.procs: list[_Proc] = []
+        try:
+            for _ in range(n):
+                self.procs.append(_Proc(start_method))
+        except BaseException:
+            self.kill()
+            raise
+
+    def _died(self, i: int) -> WorkerError:
+        self.procs[i].wait(2)
+        return WorkerError(
+            f"a demonstration worker process died (exit code {self.procs[i].exitcode()}); "
+            f"rerun with --workers 1 to see the error"
+        )
+
+    def imap(self, jobs):
+        """Results of ``jobs`` (an iterable, read lazily), in order; an exception raised by a job is
+        raised here. At most ``depth`` jobs per worker are in flight."""
+        from multiprocessing.connection import wait
+
+        jobs = iter(jobs)
+        conns = [p.conn for p in self.procs]
+        pending: dict[int, Any] = {}  # index -> job, handed out
+        owner: dict[int, int] = {}  # index -> worker
+        load = [0] * len(self.procs)
+        done: dict[int, tuple] = {}
+        next_idx = next_out = 0
+        exhausted = False
+        while True:
+            while not exhausted and min(load) < self.depth:
+                try:
+                    job = next(jobs)
+                except StopIteration:
+                    exhausted = True
+                    break
+                w = load.index(min(load))
+                try:
+                    conns[w].send((next_idx, job))
+                except OSError:
+                    raise self._died(w) from None
+                pending[next_idx], owner[next_idx] = job, w
+                load[w] += 1
+                next_idx += 1
+            while next_out in done:
+                ok, value = done.pop(next_out)
+                next_out += 1
+                if not ok:
+                    raise value
+                yield value
+            if exhausted and not pending:
+                return
+            ready = wait(conns, timeout=self.stall_timeout)
+            if not ready:
+                raise WorkerError(
+                    f"no demonstration worker answered for {self.stall_timeout:.0f} s (waiting on job "
+                    f"{pending.get(next_out)!r}); rerun with --workers 1"
+                )
+            for r in ready:
+                try:
+                    idx, ok, value = r.recv()
+                except (EOFError, OSError):  # the worker's end closed: it exited
+                    raise self._died(conns.index(r)) from None
+                load[owner.pop(idx)] -= 1
+                pending.pop(idx)
+                done[idx] = (ok, value)
+
+    def close(self) -> None:
+        """Ask the workers to exit after their current job; kill the ones still running after 5 s."""
+        for p in self.procs:
+            try:
+                p.conn.send(None)
+            except OSError:
+                pass
+        for p in self.procs:
+            p.wait(5)
+        self.kill()
+
+    def kill(self) -> None:
+        for p in self.procs:
+            p.kill()
+        self.procs = []
+
+
+def _start_workers(n: int, start_method: str, stall_timeout: float) -> _Workers:
+    """Start the workers with SIGINT ignored, which a spawned worker keeps from its first instruction:
+    Ctrl-C (sent to the whole terminal process group) is the parent's to handle."""
+    if threading.current_thread() is not threading.main_thread():
+        return _Workers(n, start_method, stall_timeout)
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return _Workers(n, start_method, stall_timeout)
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def collect_episodes(
     env_id: str,
     episodes: int,
@@ -91,66 +288,57 @@ def collect_episodes(
     max_steps: int | None = None,
     start_method: str | None = None,
     max_attempts: int | None = None,
+    stall_timeout: float = 600.0,
 ) -> tuple[list[Any], int]:
     """The first ``episodes`` kept episodes over seeds ``seed, seed+1, ...``, and the number of
-    seeds tried up to the last kept one. Identical for any ``workers``."""
+    seeds tried up to the last kept one. Identical for any ``workers``.
+
+    With ``workers > 1`` the episodes run in worker processes (``start_method``, one of
+    ``START_METHODS``; default a fresh interpreter each, safe in a parent that runs threads, as torch
+    does); a worker that dies, or none answering for ``stall_timeout`` seconds, is a ``WorkerError``."""
     from tqdm import tqdm
 
     max_attempts = max_attempts or max(200, 20 * episodes)
     kept: list[Any] = []
     tried = 0
-    next_seed = seed
     bar = tqdm(total=episodes, desc=f"demos {env_id} ({expert})", unit="ep", file=sys.stderr,
                disable=not progress, dynamic_ncols=True, leave=False)
     pool = None
     old_term = None
     finished = False
+    jobs = ((env_id, s, expert, max_steps) for s in range(seed, seed + max_attempts))
     try:
         if workers > 1:
-            pool = mp.get_context(start_method or DEFAULT_START_METHOD).Pool(workers, initializer=_worker_init)
             if threading.current_thread() is threading.main_thread():
-                # SIGTERM becomes an exception, so the finally below terminates the workers (killed
-                # outright, the parent would leave them writing into a closed pipe or blocked forever)
+                # SIGTERM becomes an exception, so the finally below stops the workers (killed
+                # outright, the parent would leave them running)
                 old_term = signal.signal(signal.SIGTERM, _terminate)
-        while len(kept) < episodes:
-            if next_seed - seed >= max_attempts:
-                raise DemosError(
-                    f"the {expert} expert succeeded on only {len(kept)} of {next_seed - seed} seeds of {env_id}; "
-                    f"ask for fewer episodes or use another expert"
-                )
-            need = episodes - len(kept)
-            # Over-provision a little so one batch usually suffices; results past the N-th
-            # success are discarded, which keeps the output independent of the batch size.
-            n = min(max(need + need // 8 + 2 * workers, workers), max_attempts - (next_seed - seed))
-            jobs = [(env_id, s, expert, max_steps) for s in range(next_seed, next_seed + n)]
-            next_seed += n
-            if pool is None:
-                results = map(_one, jobs)
-            else:
-                results = pool.imap(_one, jobs, chunksize=max(1, min(16, n // (4 * workers))))
-            for job, rec in zip(jobs, results):
+            pool = _start_workers(workers, start_method or DEFAULT_START_METHOD, stall_timeout)
+            results = pool.imap(jobs)
+        else:
+            results = map(_one, jobs)
+        for i, rec in enumerate(results):
+            tried = i + 1
+            if _keep(rec, expert):
+                kept.append(rec)
+                bar.update(1)
                 if len(kept) >= episodes:
                     break
-                tried = job[1] - seed + 1
-                if _keep(rec, expert):
-                    kept.append(rec)
-                    bar.update(1)
-            if pool is not None:
-                # wait for the rest of this batch: Pool.terminate() while its task thread is still
-                # feeding the workers can block forever (the thread waits on the task queue's lock)
-                for _ in results:
-                    pass
+        if len(kept) < episodes:
+            raise DemosError(
+                f"the {expert} expert succeeded on only {len(kept)} of {max_attempts} seeds of {env_id}; "
+                f"ask for fewer episodes or use another expert"
+            )
         finished = True
     finally:
         bar.close()
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
         if pool is not None:
-            if finished:  # every task done: the workers exit on their own
+            if finished:
                 pool.close()
             else:  # an error, Ctrl-C or SIGTERM: stop the workers now
-                pool.terminate()
-            pool.join()
+                pool.kill()
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
     return kept, tried
 
 
@@ -225,9 +413,10 @@ def generate_demos(
         return path
     _check_writable(path.parent)
     t0 = time.perf_counter()
-    from adaptformer.envs import ExpertError
+    from adaptformer.envs import ExpertError, check_expert
 
     try:
+        check_expert(env_id, expert)  # here, not in each worker
         records, tried = collect_episodes(
             env_id, episodes, expert, seed, workers=workers, progress=progress,
             max_steps=max_steps, start_method=start_method,
@@ -319,7 +508,7 @@ def demos_main(argv: Sequence[str] | None = None) -> int:
             progress=not args.no_progress, max_steps=args.max_steps, overwrite=args.overwrite,
         )
         meta = check_metadata(path)
-    except (DemosError, DatasetError, UnknownEnvError) as e:
+    except (DemosError, DatasetError, UnknownEnvError, WorkerError) as e:
         msg = str(e.args[0]) if isinstance(e, KeyError) and e.args else str(e)
         print(f"adaptformer demos: error: {msg.splitlines()[0] if msg else type(e).__name__}", file=sys.stderr)
         return 2

@@ -26,6 +26,7 @@ from adaptformer.envs.experts import (
     ExpertError,
     bfs_optimal_length,
     bfs_plan,
+    check_expert,
     default_expert,
     expert_episode,
 )
@@ -37,5 +38,5 @@ __all__ = [
     "UnknownEnvError", "full_id", "list_envs", "make_env", "register_all", "short_name",
     "extract_state", "remaining_goal_groups", "remaining_goals", "StochasticActionWrapper",
     "reset_with_start", "EXPERTS", "EpisodeRecord", "ExpertError", "bfs_optimal_length",
-    "bfs_plan", "default_expert", "expert_episode",
+    "bfs_plan", "check_expert", "default_expert", "expert_episode",
 ]

@@ -93,6 +93,29 @@ def bfs_optimal_length(env_id: str, seed: int, start_index: int = 0) -> int | No
         env.close()
 
 
+def _check_bot(env, name: str) -> None:
+    if not hasattr(env.unwrapped, "instrs"):
+        raise ExpertError(
+            f"the 'bot' expert needs a BabyAI level; {name} has no BabyAI instruction (use expert='bfs')"
+        )
+
+
+def check_expert(env_id: str, expert: str) -> None:
+    """Raise ``ExpertError`` when ``expert`` cannot run on ``env_id`` at all (the bot on a level that
+    is not BabyAI's), so a request fails before any worker starts."""
+    name = short_name(env_id)
+    if expert not in EXPERTS:
+        raise ExpertError(f"unknown expert {expert!r}; choose one of {', '.join(EXPERTS)}")
+    if expert != "bot":
+        return
+    env = make_env(name)
+    try:
+        env.reset(seed=0)
+        _check_bot(env, name)
+    finally:
+        env.close()
+
+
 def _bot_actions(env, limit: int):
     """BabyAI's bot, replanned before every step; yields None when it fails or says done."""
     from minigrid.utils.baby_ai_bot import BabyAIBot
@@ -136,11 +159,7 @@ def expert_episode(
         limit = u.max_steps if max_steps is None else min(int(max_steps), u.max_steps)
         rec = _Recorder(env)
         if expert == "bot":
-            if not hasattr(u, "instrs"):
-                raise ExpertError(
-                    f"the 'bot' expert needs a BabyAI level; {name} has no BabyAI instruction "
-                    f"(use expert='bfs')"
-                )
+            _check_bot(env, name)
             actions = _bot_actions(env, limit)
         elif expert == "bfs":
             plan = bfs_plan(env)
