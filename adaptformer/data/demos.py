@@ -250,14 +250,24 @@ class _Workers:
                 done[idx] = (ok, value)
 
     def close(self) -> None:
-        """Ask the workers to exit after their current job; kill the ones still running after 5 s."""
+        """Ask the workers to exit after their current job, reading (and dropping) the results still
+        on their way, which a worker blocked on a full socket could not otherwise send; kill the
+        ones still running after 5 s."""
+        from multiprocessing.connection import wait
+
         for p in self.procs:
             try:
                 p.conn.send(None)
             except OSError:
                 pass
-        for p in self.procs:
-            p.wait(5)
+        open_conns = [p.conn for p in self.procs]
+        deadline = time.monotonic() + 5
+        while open_conns and deadline > time.monotonic():
+            for c in wait(open_conns, timeout=max(0.0, deadline - time.monotonic())):
+                try:
+                    c.recv()
+                except (EOFError, OSError):  # the worker has exited
+                    open_conns.remove(c)
         self.kill()
 
     def kill(self) -> None:
