@@ -158,6 +158,25 @@ def test_rerunning_some_rows_keeps_the_written_ones(fake):
     assert "--episodes 3" in (tmp / "out" / "table1.md").read_text()  # the kept LEAP rows' commands
 
 
+def test_an_unreadable_output_table_is_refused_before_any_run(fake, capsys):
+    """A damaged results/table1.json (a bad merge, a truncated copy) is neither ignored nor overwritten:
+    the benchmark stops before training, with one line naming the file and the fixes."""
+    from adaptformer.cli import main
+
+    calls, tmp = fake
+    (tmp / "out").mkdir()
+    for text in ('{"rows": [{"env": "GoToObjMazeS4G2", ', '["not", "a", "table"]'):
+        (tmp / "out" / "table1.json").write_text(text)
+        with pytest.raises(SystemExit) as e:
+            main(["benchmark", "--table", "1", "--rows", "GoToObjMazeS4G2", "--methods", "leap", "--episodes", "2",
+                  "--work", str(tmp / "work"), "--out", str(tmp / "out"), "--no-progress"])
+        err = capsys.readouterr().err.strip()
+        assert e.value.code == 2 and err.count("\n") == 0, err
+        assert "table1.json is not a readable table" in err and "--out" in err and "git checkout" in err
+        assert (tmp / "out" / "table1.json").read_text() == text
+        assert calls == {"train": [], "eval": []} and not (tmp / "out" / "table1.md").exists()
+
+
 def test_table2_and_demos_outputs(fake):
     calls, tmp = fake
     _run(tmp, "--table", "2", "--rows", "GoToSeqS5R2", "--episodes", "2", "--seeds", "1")

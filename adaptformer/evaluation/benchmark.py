@@ -557,6 +557,25 @@ def _table_order(table: str, e: dict) -> tuple:
 _OUTPUT_JSON = {"1": "table1.json", "2": "table2.json", "demos": "demos_vs_success.json"}
 
 
+def read_output_rows(table: str, out: Path) -> list[dict]:
+    """The rows of the table already written under out ([] when there is none). A file there that is
+    not such a table is a BenchmarkError: writing the table would lose the rows it holds."""
+    path = Path(out) / _OUTPUT_JSON[table]
+    if not path.exists():
+        return []
+    try:
+        payload = json.loads(path.read_text())
+        problem = None if isinstance(payload, dict) and isinstance(payload.get("rows"), list) else "no list of rows"
+    except (OSError, ValueError) as e:
+        problem = str(e).splitlines()[0] if str(e) else type(e).__name__
+    if problem:
+        raise BenchmarkError(
+            f"{path} is not a readable table ({problem}) and writing the new one would lose its rows: "
+            f"restore it (git checkout -- {path}) or move it away, or write elsewhere with --out"
+        )
+    return payload["rows"]
+
+
 def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | None = None) -> list[dict]:
     """This run's entries plus every other finished row of the table cached under work (rows run by
     earlier invocations, e.g. with other --rows or settings), then the rows of the table already
@@ -566,8 +585,7 @@ def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | No
     have = {_entry_id(e) for e in entries}
     merged = list(entries)
     cached = [_read_json(f) for f in sorted((Path(work) / "rows" / table).glob("*.json"))]
-    payload = _read_json(Path(out) / _OUTPUT_JSON[table]) if out is not None else None  # None if absent
-    written = payload["rows"] if isinstance(payload, dict) and isinstance(payload.get("rows"), list) else []
+    written = read_output_rows(table, Path(out)) if out is not None else []
     for e in cached + written:
         if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e):
             continue
@@ -950,6 +968,7 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
 
         return landscape_main(args, settings, command)
     jobs = plan_jobs(args.table, args.rows, args.methods, args.demos)
+    read_output_rows(args.table, Path(args.out))  # an unreadable table there fails now, not after the runs
     if args.dry_run:
         seen = set()
         for j in jobs:
