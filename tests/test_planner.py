@@ -59,6 +59,24 @@ def test_hash_uniform_in_range_and_keyed():
     assert torch.equal(u, hash_uniform(7, 3, torch.arange(10000)))
 
 
+def test_hash_uniform_equals_its_torch_reference_bit_for_bit():
+    """The CPU (numpy uint32) path gives exactly the int64 torch path's numbers, so plans, and the
+    committed results, do not depend on which one ran."""
+    from adaptformer.planner.gibbs import hash_uniform_torch
+
+    g = torch.Generator().manual_seed(0)
+    for keys, lane in (((50, 1, 1), (1, 8, 22)), ((7, 1), (1, 8)), ((), ())):
+        k0 = torch.randint(-2 ** 40, 2 ** 40, keys, generator=g)
+        k1 = torch.randint(0, 2 ** 33, keys, generator=g)
+        n = 1
+        for d in lane:
+            n *= d
+        ln = torch.arange(n).view(lane)
+        a, b = hash_uniform_torch(k0, k1, 5, -3, ln), hash_uniform(k0, k1, 5, -3, ln)
+        assert a.dtype == b.dtype == torch.float64 and a.shape == b.shape and torch.equal(a, b)
+    assert float(hash_uniform(1, 2, 3)) == float(hash_uniform_torch(1, 2, 3))
+
+
 def test_kept_energy_never_rises(model, ga):
     p = make_planner(model, ga, iterations=8)
     plan = p.plan(STATES, [p.new_episode(i) for i in range(len(STATES))])
