@@ -103,6 +103,30 @@ def test_same_seed_same_plan_other_seed_differs(model, ga):
     assert not torch.equal(a.actions, c.actions)
 
 
+@pytest.mark.parametrize("max_rows", [256, 8])
+def test_map_and_mission_encoded_once_per_replan_with_the_same_plan(model, ga, monkeypatch, max_rows):
+    """A replan encodes the map and the mission once per row chunk, not in each of its 2 (K + 1)
+    passes, and plans exactly what encoding them in every pass plans (chunked or not)."""
+    calls = []
+    real = model.encode_static
+    monkeypatch.setattr(model, "encode_static", lambda b: (calls.append(b["grid"].shape[0]), real(b))[1])
+    cached = make_planner(model, ga, max_rows=max_rows).plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    # B = 5 envs x 2 samples = 10 rows; proposal chunks of max_rows rows, energy chunks of max_rows // T
+    # (a proposal chunk of rows 8..9 is also an energy chunk: encoded once)
+    assert calls == ([10] if max_rows == 256 else [8, 2, 2, 2, 2, 2])
+
+    def uncached(self, s, m, o=None):
+        with torch.no_grad():
+            return self._plan(s, m, o)
+
+    monkeypatch.setattr(GibbsPlanner, "plan", uncached)
+    calls.clear()
+    fresh = make_planner(model, ga, max_rows=max_rows).plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    assert len(calls) == (8 if max_rows == 256 else 4 * 2 + 4 * 5)  # 4 proposal + 4 energy passes, per chunk
+    assert torch.equal(cached.actions, fresh.actions) and torch.equal(cached.energy, fresh.energy)
+    assert torch.equal(cached.energy_trace, fresh.energy_trace)
+
+
 def test_batched_plan_equals_one_env_at_a_time(model, ga):
     p = make_planner(model, ga)
     batched = p.plan(STATES, [EpisodeMemory(i) for i in range(5)]).actions

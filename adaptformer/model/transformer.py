@@ -222,12 +222,19 @@ class EnergyTransformer(nn.Module):
         pick = lambda idx: cells.gather(1, idx[..., None].expand(-1, -1, cells.shape[-1]))  # noqa: E731
         return self.here_proj(pick(here)) + self.ahead_proj(pick(ahead))  # (B, T, d)
 
-    def _condition_tokens(self, batch):
+    def encode_static(self, batch) -> tuple:
+        """What depends on the map and the mission alone: (cells (B, W*H, d), map token (B, d), mission
+        (B, d), has mission (B,)). A planner computes it once per replan and passes it as ``static``:
+        its passes change poses and actions, never the map or the mission."""
+        cells, map_tok = self.grid_encoder(batch["grid"])  # (B, W*H, d), (B, d)
+        mission, has_mission = self.text_encoder(batch["mission"])  # (B, d), (B,)
+        return cells, map_tok, mission, has_mission
+
+    def _condition_tokens(self, batch, static=None):
         """Map, mission, goal and sub-goal tokens (B, Nc, d), their key-padding mask (B, Nc), local features."""
         cfg = self.config
-        cells, map_tok = self.grid_encoder(batch["grid"])  # (B, W*H, d), (B, d)
+        cells, map_tok, mission, has_mission = static if static is not None else self.encode_static(batch)
         local = self._local_features(cells, batch)  # (B, T, d)
-        mission, has_mission = self.text_encoder(batch["mission"])  # (B, d), (B,)
         toks = [map_tok + self.type_embed.weight[0], mission + self.type_embed.weight[1]]
         pad = [torch.zeros_like(has_mission), ~has_mission]
         if cfg.use_goal_conditioning:
@@ -270,30 +277,31 @@ class EnergyTransformer(nn.Module):
         return tok + time + self.type_embed.weight[4]  # (B, T, d)
 
     # ---------------------------------------------------------------- forward
-    def condition(self, batch: dict, repeats: int = 1):
+    def condition(self, batch: dict, repeats: int = 1, static=None):
         """Conditioning tokens of a batch, each row repeated `repeats` times -> (B*r, Nc, d), (B*r, Nc).
 
         Masked copies of a window share its map, mission and goals: encoding them once and repeating
-        the tokens avoids running the CNN and the GRU k times over identical inputs.
+        the tokens avoids running the CNN and the GRU k times over identical inputs. ``static``: this
+        batch's ``encode_static``, when already computed.
         """
-        tokens = self._condition_tokens(batch)
+        tokens = self._condition_tokens(batch, static)
         if repeats > 1:
             tokens = tuple(t.repeat_interleave(repeats, 0) for t in tokens)
         return tokens
 
-    def forward(self, batch: dict, mask: torch.Tensor, condition=None, state_visible=None) -> ModelOutput:
+    def forward(self, batch: dict, mask: torch.Tensor, condition=None, state_visible=None, static=None) -> ModelOutput:
         """mask (B, T) bool: steps whose s_t, a_t, R_t are replaced by [M].
 
         condition: precomputed `self.condition(...)` tokens for these rows (see `masked_forward`).
         state_visible (B, T) bool: masked steps whose state s_t stays visible (only a_t, R_t hidden),
-        as for the current state at planning time.
+        as for the current state at planning time. static: ``encode_static(batch)``, when already computed.
         """
         check_compatible(self.config, batch["grid"].shape[1:3])
         B, T = batch["direction"].shape
         if T > self.config.horizon:
             raise ValueError(f"window of {T} steps is longer than the model's horizon={self.config.horizon}; "
                              f"retrain with model.horizon={T} or use shorter windows")
-        cond, cond_pad, local = condition if condition is not None else self._condition_tokens(batch)  # (B, Nc, d)
+        cond, cond_pad, local = condition if condition is not None else self._condition_tokens(batch, static)
         steps = self._step_tokens(batch, mask, local, state_visible)  # (B, T, d)
         x = torch.cat([cond, steps], 1)  # (B, Nc + T, d)
         pad = torch.cat([cond_pad, ~batch["valid"]], 1)  # (B, Nc + T)
@@ -394,17 +402,19 @@ class EnergyTransformer(nn.Module):
                     else v for key, v in batch.items()}
         return expanded, mask
 
-    def masked_forward(self, batch: dict, copies: int | None = None, generator: torch.Generator | None = None):
+    def masked_forward(self, batch: dict, copies: int | None = None, generator: torch.Generator | None = None,
+                       static=None):
         """Forward pass over the masked copies of a batch -> (expanded batch, mask (B*k, T), ModelOutput)."""
         expanded, mask = self.masked_copies(batch, copies=copies, generator=generator)
         k = mask.shape[0] // batch["valid"].shape[0]
-        out = self.forward(expanded, mask, condition=self.condition(batch, repeats=k))
+        out = self.forward(expanded, mask, condition=self.condition(batch, repeats=k, static=static))
         return expanded, mask, out
 
-    def energy(self, batch: dict, entropy_weight: float = 0.0, entropy_measure: str = "gaussian") -> torch.Tensor:
+    def energy(self, batch: dict, entropy_weight: float = 0.0, entropy_measure: str = "gaussian",
+               static=None) -> torch.Tensor:
         """E(tau) = sum over valid t of [-log pi(a_t | tau without step t) - w * H_t] -> (B,), one forward pass."""
         B, T = batch["valid"].shape
-        expanded, mask, out = self.masked_forward(batch)  # B*T rows, row b*T + t masks step t
+        expanded, mask, out = self.masked_forward(batch, static=static)  # B*T rows, row b*T + t masks step t
         per_step = -self.action_log_prob(out, expanded["actions"])  # (B*T, T)
         if entropy_weight:
             per_step = per_step - entropy_weight * self.action_entropy(out, entropy_measure)

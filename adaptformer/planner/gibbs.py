@@ -530,6 +530,7 @@ class GibbsPlanner:
             raise ValueError("goal_source 'augmentation' needs the goal_augmentation plug-in")
         self.max_goals = int(getattr(mcfg, "max_goals", 4))
         self._ban = None  # avoid_noops: (B, A) step-0 actions excluded in the current replan
+        self._static = None  # during plan(): model.encode_static per row chunk (see _chunked)
         self.stats = {"plan_s": 0.0, "forward_s": 0.0, "energy_s": 0.0, "context_s": 0.0,
                       "n_plans": 0, "n_forward_rows": 0, "n_energy_rows": 0}
         self._mission_cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -620,6 +621,13 @@ class GibbsPlanner:
     @torch.no_grad()
     def plan(self, states: list[dict], memories: list[EpisodeMemory], oracle_goals=None) -> Plan:
         """Plan a window for each of N envs (one replan each); advances each memory's replan counter."""
+        self._static = {}
+        try:
+            return self._plan(states, memories, oracle_goals)
+        finally:
+            self._static = None
+
+    def _plan(self, states, memories, oracle_goals) -> Plan:
         t_start = self._now()
         cfg, T, S = self.config, self.config.horizon, self.config.n_samples
         N = len(states)
@@ -820,7 +828,8 @@ class GibbsPlanner:
     def _propose(self, batch, mask, keys, chain, it) -> None:
         """One forward pass with `mask` steps masked; writes sampled actions/states at masked steps in place."""
         t0 = self._now()
-        out = self._chunked(lambda b, m: self.model(b, m, state_visible=_current_state(m)), batch, mask, 1)
+        out = self._chunked(lambda b, m, st: self.model(b, m, state_visible=_current_state(m), static=st),
+                            batch, mask, 1)
         self.stats["forward_s"] += self._now() - t0
         self.stats["n_forward_rows"] += mask.shape[0]
         z = out.action_mean  # (B, T, 6)
@@ -850,16 +859,26 @@ class GibbsPlanner:
         return out
 
     def _chunked(self, fn, batch, mask, rows_per_item):
-        """fn over row chunks of at most max_rows sequences; outputs concatenated along dim 0."""
+        """fn(rows, mask, static) over row chunks of at most max_rows sequences; outputs concatenated
+        along dim 0. ``static`` is the chunk's ``model.encode_static``, computed the first time this
+        replan asks for those rows in chunks of that size (the map and the mission do not change
+        within a replan) and computed on exactly those rows, so the numbers equal a fresh encoding."""
         B = batch["valid"].shape[0]
         step = B if not self.config.max_rows else max(1, self.config.max_rows // rows_per_item)
-        if step >= B:
-            return fn(batch, mask)
         outs = []
         for i in range(0, B, step):
-            part = {k: v[i:i + step] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == B else v
-                    for k, v in batch.items()}
-            outs.append(fn(part, None if mask is None else mask[i:i + step]))
+            part = batch if step >= B else {
+                k: v[i:i + step] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == B else v
+                for k, v in batch.items()}
+            static = None
+            if self._static is not None and hasattr(self.model, "encode_static"):
+                key = (i, min(step, B - i), B)
+                static = self._static.get(key)
+                if static is None:
+                    static = self._static[key] = self.model.encode_static(part)
+            outs.append(fn(part, mask if mask is None or step >= B else mask[i:i + step], static))
+        if len(outs) == 1:
+            return outs[0]
         if torch.is_tensor(outs[0]):
             return torch.cat(outs, 0)
         first = outs[0]
@@ -870,7 +889,7 @@ class GibbsPlanner:
         t0 = self._now()
         T = batch["valid"].shape[1]
         measure = getattr(self._lambda1, "measure", "gaussian")  # the entropy plug-in's, when it is one
-        e = self._chunked(lambda b, _: self.model.energy(b, lam, measure), batch, None, T)  # (B,)
+        e = self._chunked(lambda b, _, st: self.model.energy(b, lam, measure, static=st), batch, None, T)  # (B,)
         self.stats["energy_s"] += self._now() - t0
         self.stats["n_energy_rows"] += batch["valid"].shape[0] * batch["valid"].shape[1]
         return e.double()
