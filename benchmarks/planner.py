@@ -2,7 +2,9 @@
 
 Same model, same seeds, one run. Also measured in the same run: the bound on that ratio (the
 per-sequence cost of a forward pass at batch 1 vs at the batch a planning iteration really uses)
-and the share of planning time spent inside model calls (proposal passes + energy passes).
+and the share of planning time spent inside model calls (proposal passes + energy passes), and
+the batched planner against its earlier form (map and mission encoded in every pass, random
+numbers in int64 torch ops).
 
     python benchmarks/planner.py [--ckpt PATH] [--env GoToLocalS8N7G2] [--envs 50] [--steps 8]
 
@@ -115,6 +117,23 @@ def main():
           f"energy pass batch {S * T}: {e1:.3f}, batch {min(args.envs * S * T, cap)}: {eN:.3f}")
     print(f"bound on the speed-up (per-sequence model cost one env vs batched): {bound:.2f}x; "
           f"planner reaches {speedup / bound:.0%} of it")
+    # the planner's own savings, against its earlier form in the same run: the map and mission
+    # encoded in every pass (not once per replan) and the random numbers in int64 torch ops
+    import adaptformer.planner.gibbs as gibbs
+
+    def uncached(self, states, memories, oracle_goals=None):
+        with torch.no_grad():
+            return self._plan(states, memories, oracle_goals)
+
+    real_plan, real_hash = gibbs.GibbsPlanner.plan, gibbs.hash_uniform
+    gibbs.GibbsPlanner.plan, gibbs.hash_uniform = uncached, gibbs.hash_uniform_torch
+    try:
+        t_o, steps_o, _, res_o = timed(args.envs)
+    finally:
+        gibbs.GibbsPlanner.plan, gibbs.hash_uniform = real_plan, real_hash
+    same_o = [r.actions for r in res_b] == [r.actions for r in res_o]
+    print(f"batched, encodings per pass + torch hash: {steps_o / t_o:8.1f} env steps/s ({t_o:.1f} s); "
+          f"this planner is {(steps_b / t_b) / (steps_o / t_o):.2f}x faster (same actions: {same_o})")
     for name, p, t in (("batched", pb, t_b), ("one at a time", p1, t_1)):
         st = p.stats
         model_s = st["forward_s"] + st["energy_s"] + st["context_s"]
