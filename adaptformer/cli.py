@@ -36,8 +36,30 @@ class _DropAdverts(logging.Filter):
         return "Tip:" not in record.getMessage()
 
 
+def _check_ckpt_path(argv: list[str]) -> None:
+    """A `--ckpt_path FILE` that is missing or damaged fails here in one line (LightningCLI reads the
+    file before any of our hooks run, and a damaged one surfaced as an unpickler traceback)."""
+    for i, arg in enumerate(argv):
+        if arg == "--ckpt_path" and i + 1 < len(argv):
+            value = argv[i + 1]
+        elif arg.startswith("--ckpt_path="):
+            value = arg.split("=", 1)[1]
+        else:
+            continue
+        if value in ("last", "best", "hpc", "registry", "null", "None", ""):
+            continue
+        if not Path(value).is_file():
+            raise CLIError(f"--ckpt_path {value} is not a file: pass a .ckpt written by `adaptformer fit`, "
+                           f"or `last` for the newest last.ckpt of the run folder")
+        from adaptformer.training.checkpoint import read_checkpoint
+
+        read_checkpoint(value)
+
+
 def _lightning_cli(argv: list[str]) -> None:
     from lightning.pytorch.cli import LightningCLI
+
+    _check_ckpt_path(argv)
 
     for name in ("lightning.pytorch", "lightning.pytorch.utilities.rank_zero"):
         logging.getLogger(name).addFilter(_DropAdverts())

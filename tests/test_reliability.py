@@ -12,6 +12,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -335,6 +336,18 @@ def test_checkpoint_of_another_schema_version(tiny_ckpt, tmp_path, version, word
     assert proc.returncode == 2 and word in _one_line(proc.stderr)
 
 
+def test_fit_with_a_missing_or_damaged_ckpt_path_is_one_line(tmp_path):
+    """`adaptformer fit --ckpt_path FILE`: LightningCLI reads FILE before our hooks; a damaged one
+    used to end in an unpickler traceback."""
+    bad = tmp_path / "bad.ckpt"
+    bad.write_bytes(np.random.default_rng(5).integers(0, 256, 2048, dtype=np.uint8).tobytes())
+    for path, word in ((bad, "is corrupt or not a checkpoint"), (tmp_path / "none.ckpt", "is not a file")):
+        proc = _run_cli(["fit", "--config", "configs/maze.yaml", "--ckpt_path", str(path),
+                         "--trainer.default_root_dir", str(tmp_path / "run")], timeout=120)
+        assert proc.returncode == 2 and word in _one_line(proc.stderr) and str(path) in proc.stderr
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "not_a_dict"])
 def test_corrupt_checkpoint_one_line(tiny_ckpt, tmp_path, damage):
     from adaptformer.training.checkpoint import CheckpointError, load_module
@@ -344,7 +357,15 @@ def test_corrupt_checkpoint_one_line(tiny_ckpt, tmp_path, damage):
     if damage == "truncate":
         bad.write_bytes(data[: len(data) // 2])
     elif damage == "garbage":
-        bad.write_bytes(os.urandom(2048))
+        # random bytes fail anywhere in the unpickler (EOFError, UnpicklingError, IndexError,
+        # KeyError, UnicodeDecodeError, ...): about 1 in 12 such files used to escape as a traceback
+        rng = np.random.default_rng(0)
+        for _ in range(300):
+            bad.write_bytes(rng.integers(0, 256, 2048, dtype=np.uint8).tobytes())
+            with pytest.raises(CheckpointError) as err:
+                load_module(bad)
+            assert "\n" not in str(err.value) and str(bad) in str(err.value)
+        return
     else:
         torch.save([1, 2, 3], bad)
     with pytest.raises(CheckpointError) as err:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import os
-import pickle
-import zipfile
 from pathlib import Path
 
 import torch
@@ -29,16 +27,30 @@ def resolve_checkpoint(path: str | os.PathLike) -> Path:
     return p
 
 
-def load_module(path: str | os.PathLike, map_location: str = "cpu") -> AdaptformerModule:
-    """Load an AdaptformerModule, checking the file, its schema version and its contents."""
-    p = resolve_checkpoint(path)
+def read_checkpoint(path: str | os.PathLike, map_location: str = "cpu") -> dict:
+    """The checkpoint's dict (weights only, no code run), or a one-line CheckpointError.
+
+    A damaged file can fail anywhere in the unpickler (EOFError, UnpicklingError, but also
+    IndexError, KeyError or UnicodeDecodeError on random bytes): every such failure is reported
+    the same way."""
+    p = Path(path)
     try:
         raw = torch.load(p, map_location=map_location, weights_only=True)
-    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, OSError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    except Exception as err:  # noqa: BLE001 - see the docstring
+        text = str(err).strip()
+        first = text.splitlines()[0] if text else type(err).__name__
+        if "WeightsUnpickler error:" in text:  # torch's advice on weights_only is beside the point here
+            first = text.split("WeightsUnpickler error:", 1)[1].strip().splitlines()[0] or first
         raise CheckpointError(f"checkpoint {p} is corrupt or not a checkpoint ({first[:120]}): retrain or restore it") from None
     if not isinstance(raw, dict) or "state_dict" not in raw or "hyper_parameters" not in raw:
         raise CheckpointError(f"{p} is not an adaptformer checkpoint (no state_dict/hyper_parameters)")
+    return raw
+
+
+def load_module(path: str | os.PathLike, map_location: str = "cpu") -> AdaptformerModule:
+    """Load an AdaptformerModule, checking the file, its schema version and its contents."""
+    p = resolve_checkpoint(path)
+    raw = read_checkpoint(p, map_location)
     try:
         check_schema_version(raw)
     except ValueError as err:
