@@ -45,6 +45,22 @@ def _time_limit(request):
     timer.cancel()
 
 
+def live_processes() -> dict[int, int]:
+    """pid -> parent pid of every process on this machine that has not exited (Linux /proc)."""
+    out = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:  # exited meanwhile
+            continue
+        state, ppid = stat[stat.rindex(")") + 2:].split()[:2]
+        if state != "Z":
+            out[int(d.name)] = int(ppid)
+    return out
+
+
 @pytest.fixture(scope="session")
 def data_root(tmp_path_factory) -> Path:
     """A session-wide dataset root holding 12 bot demonstrations of GoToLocalS8N7; ADAPTFORMER_DATA points there."""

@@ -24,6 +24,7 @@ from adaptformer.data.storage import (
 from adaptformer.data.tokenizer import MissionTokenizer, split_clauses
 from adaptformer.data.windows import WindowDataset, episode_rtg, split_episodes
 from adaptformer.envs import EpisodeRecord, UnknownEnvError, expert_episode
+from conftest import live_processes
 
 ENV = "GoToLocalS8N7"
 
@@ -217,17 +218,7 @@ def test_failed_seeds_skipped_deterministically(tmp_path, monkeypatch):
 
 def _children() -> list[int]:
     """Live processes whose parent is this one."""
-    me, out = os.getpid(), []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                stat = (d / "stat").read_text()
-            except OSError:
-                continue
-            fields = stat[stat.rindex(")") + 2:].split()
-            if int(fields[1]) == me and fields[0] != "Z":
-                out.append(int(d.name))
-    return out
+    return [pid for pid, ppid in live_processes().items() if ppid == os.getpid()]
 
 
 needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import (ENV, EPISODES, PYTHON, checkpoint_callback, fixed_batch, make_datamodule, make_module,
-                      make_trainer, tiny_config, write_config)
+from conftest import (ENV, EPISODES, PYTHON, checkpoint_callback, fixed_batch, live_processes, make_datamodule,
+                      make_module, make_trainer, tiny_config, write_config)
 
 CLI = [PYTHON, "-c", "from adaptformer.cli import main; main()"]
 
@@ -139,28 +139,12 @@ def test_sigterm_while_generating_demos_stops_the_workers_too(tmp_path, command)
                             cwd=Path(__file__).resolve().parents[1])
 
     def descendants(root: int) -> list[int]:
-        parent = {}
-        for d in Path("/proc").iterdir():
-            try:
-                stat = (d / "stat").read_text() if d.name.isdigit() else ""
-            except OSError:
-                continue
-            if stat:
-                fields = stat[stat.rindex(")") + 2:].split()
-                if fields[0] != "Z":
-                    parent[int(d.name)] = int(fields[1])
+        parent = live_processes()
         out, frontier = [], {root}
         while frontier:
             frontier = {p for p, pp in parent.items() if pp in frontier}
             out += sorted(frontier)
         return out
-
-    def alive(pid: int) -> bool:
-        try:
-            stat = Path(f"/proc/{pid}/stat").read_text()
-        except OSError:
-            return False
-        return stat[stat.rindex(")") + 2:].split()[0] != "Z"
 
     deadline = time.time() + 180
     while len(descendants(proc.pid)) < 2 and time.time() < deadline and proc.poll() is None:  # 2 workers
@@ -171,7 +155,7 @@ def test_sigterm_while_generating_demos_stops_the_workers_too(tmp_path, command)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=120)
     time.sleep(0.5)
-    left = [pid for pid in workers if alive(pid)]
+    left = [pid for pid in workers if pid in live_processes()]
     for pid in left:  # do not leave them running after a failure
         os.kill(pid, signal.SIGKILL)
     assert proc.returncode == 143, err[-2000:]
