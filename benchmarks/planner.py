@@ -3,8 +3,8 @@
 Same model, same seeds, one run. Also measured in the same run: the bound on that ratio (the
 per-sequence cost of a forward pass at batch 1 vs at the batch a planning iteration really uses)
 and the share of planning time spent inside model calls (proposal passes + energy passes), and
-the batched planner against its earlier form (map and mission encoded in every pass, random
-numbers in int64 torch ops).
+the batched planner against its earlier forms (every proposal scored on all T masked copies; then
+also the map and mission encoded in every pass and random numbers in int64 torch ops).
 
     python benchmarks/planner.py [--ckpt PATH] [--env GoToLocalS8N7G2] [--envs 50] [--steps 8]
 
@@ -117,23 +117,44 @@ def main():
           f"energy pass batch {S * T}: {e1:.3f}, batch {min(args.envs * S * T, cap)}: {eN:.3f}")
     print(f"bound on the speed-up (per-sequence model cost one env vs batched): {bound:.2f}x; "
           f"planner reaches {speedup / bound:.0%} of it")
-    # the planner's own savings, against its earlier form in the same run: the map and mission
-    # encoded in every pass (not once per replan) and the random numbers in int64 torch ops
+    # the planner's own savings, against its earlier forms in the same run: every chain's proposal
+    # scored on all T masked copies (not only changed chains, only planned steps); then also the map
+    # and mission encoded in every pass (not once per replan) and the random numbers in int64 torch ops
     import adaptformer.planner.gibbs as gibbs
 
     def uncached(self, states, memories, oracle_goals=None):
         with torch.no_grad():
             return self._plan(states, memories, oracle_goals)
 
-    real_plan, real_hash = gibbs.GibbsPlanner.plan, gibbs.hash_uniform
-    gibbs.GibbsPlanner.plan, gibbs.hash_uniform = uncached, gibbs.hash_uniform_torch
-    try:
-        t_o, steps_o, _, res_o = timed(args.envs)
-    finally:
-        gibbs.GibbsPlanner.plan, gibbs.hash_uniform = real_plan, real_hash
-    same_o = [r.actions for r in res_b] == [r.actions for r in res_o]
-    print(f"batched, encodings per pass + torch hash: {steps_o / t_o:8.1f} env steps/s ({t_o:.1f} s); "
-          f"this planner is {(steps_b / t_b) / (steps_o / t_o):.2f}x faster (same actions: {same_o})")
+    def earlier(encodings_per_pass, torch_hash, all_copies):
+        real = gibbs.GibbsPlanner.plan, gibbs.hash_uniform, model.energy
+        if encodings_per_pass:
+            gibbs.GibbsPlanner.plan = uncached
+        if torch_hash:
+            gibbs.hash_uniform = gibbs.hash_uniform_torch
+        if all_copies:  # every chain scored at every iteration, on all T copies (padding included)
+            gibbs.GibbsPlanner.skip_unchanged = False
+
+            def energy(batch, *a, **k):
+                rows.append(batch["valid"].numel())
+                return real[2](batch, *a, **k, all_copies=True)
+
+            model.energy = energy
+        try:
+            return timed(args.envs)
+        finally:
+            gibbs.GibbsPlanner.plan, gibbs.hash_uniform = real[:2]
+            gibbs.GibbsPlanner.skip_unchanged = True
+            del model.energy
+
+    for label, flags in (("all copies of every chain scored", (False, False, True)),
+                         ("+ encodings per pass + torch hash (the first form)", (True, True, True))):
+        rows = []
+        t_o, steps_o, p_o, res_o = earlier(*flags)
+        same_o = [r.actions for r in res_b] == [r.actions for r in res_o]
+        print(f"batched, {label}: {steps_o / t_o:8.1f} env steps/s ({t_o:.1f} s, "
+              f"{sum(rows)} energy rows vs {pb.stats['n_energy_rows']}); "
+              f"this planner is {(steps_b / t_b) / (steps_o / t_o):.2f}x faster (same actions: {same_o})")
     for name, p, t in (("batched", pb, t_b), ("one at a time", p1, t_1)):
         st = p.stats
         model_s = st["forward_s"] + st["energy_s"] + st["context_s"]

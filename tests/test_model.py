@@ -268,3 +268,20 @@ def test_energy_with_policy_entropy_is_deterministic():
         e2 = model.energy(batch, entropy_weight=0.5, entropy_measure="policy")
     torch.testing.assert_close(e1, e2, atol=0, rtol=0)
     assert not torch.allclose(e1, model.energy(batch, entropy_weight=0.5))
+
+
+@pytest.mark.parametrize("weight", [0.0, 0.5])
+def test_energy_runs_only_planned_steps_and_equals_all_copies_bit_for_bit(weight):
+    """Copies that mask a padding step add nothing: they are not run, and the energy is the one of
+    all B*T copies exactly (rows of different lengths, an all-padding row, the entropy term)."""
+    model, batch = tiny(), make_batch(B=4, seed=3)
+    batch["valid"][1, 2:] = False
+    batch["valid"][3] = False
+    calls = []
+    real = model.forward
+    model.forward = lambda b, m, **kw: (calls.append(m.shape[0]), real(b, m, **kw))[1]
+    with torch.no_grad():
+        fast = model.energy(batch, entropy_weight=weight, entropy_measure="policy")
+        ref = model.energy(batch, entropy_weight=weight, entropy_measure="policy", all_copies=True)
+    assert calls == [int(batch["valid"].sum()), 4 * 6]
+    assert torch.equal(fast, ref) and fast[3] == 0

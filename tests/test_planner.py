@@ -111,9 +111,8 @@ def test_map_and_mission_encoded_once_per_replan_with_the_same_plan(model, ga, m
     real = model.encode_static
     monkeypatch.setattr(model, "encode_static", lambda b: (calls.append(b["grid"].shape[0]), real(b))[1])
     cached = make_planner(model, ga, max_rows=max_rows).plan(STATES, [EpisodeMemory(i) for i in range(5)])
-    # B = 5 envs x 2 samples = 10 rows; proposal chunks of max_rows rows, energy chunks of max_rows // T
-    # (a proposal chunk of rows 8..9 is also an energy chunk: encoded once)
-    assert calls == ([10] if max_rows == 256 else [8, 2, 2, 2, 2, 2])
+    # B = 5 envs x 2 samples = 10 rows, encoded once; chunks of the passes slice that encoding
+    assert calls == [10]
 
     def uncached(self, s, m, o=None):
         with torch.no_grad():
@@ -665,3 +664,38 @@ def test_noop_scope_local_shares_noops_across_cells_with_the_same_cell_ahead(mod
         assert (got == first) == expect_first
     with pytest.raises(ValueError, match="noop_scope must be one of"):
         PlannerConfig.from_dict({"noop_scope": "global"})
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(argmax=True, iterations=6), dict(max_rows=8, n_samples=3)])
+def test_plans_equal_the_planner_that_scores_every_copy_of_every_chain(model, ga, monkeypatch, kw):
+    """Skipping the energy of unchanged proposals and of padding steps changes no plan, energy or
+    energy trace: the reference scores all T copies of every chain at every iteration."""
+    states = [fake_state(1 + i % 5, 1 + (3 * i) % 5, i % 4) for i in range(6)]
+    fast_p = make_planner(model, ga, **kw)
+    fast = fast_p.plan(states, [EpisodeMemory(i) for i in range(6)])
+    ref_p = make_planner(model, ga, **kw)
+    ref_p.skip_unchanged = False
+    real = model.energy
+    monkeypatch.setattr(model, "energy", lambda *a, **k: real(*a, **k, all_copies=True))
+    ref = ref_p.plan(states, [EpisodeMemory(i) for i in range(6)])
+    assert torch.equal(fast.actions, ref.actions) and torch.equal(fast.pos, ref.pos)
+    assert torch.equal(fast.energy, ref.energy) and torch.equal(fast.energy_trace, ref.energy_trace)
+    # both savings were exercised: short plans (padding copies not run) and unchanged proposals
+    assert int(fast.length.min()) < 4 and fast_p.stats["n_energy_skipped"] > 0
+
+
+def test_rollouts_equal_the_planner_that_scores_every_copy(model, ga, monkeypatch):
+    """The same episodes, action for action, with the exploration settings of Table 1's rows."""
+    from adaptformer.evaluation.rollout import run_episodes
+
+    specs = [(1_000_000 + i, 0) for i in range(3)]
+    kw = dict(progress=False, optimal=False, env_kwargs={"max_steps": 12})
+    settings = dict(warm_start=True, explore_noops=True, noop_scope="local", turns_last=True, turn_loops=True,
+                    enter_cleared=True)
+    fast = run_episodes(make_planner(model, ga, **settings), ENV, specs, batch_envs=3, **kw)
+    ref_p = make_planner(model, ga, **settings)
+    ref_p.skip_unchanged = False
+    real = model.energy
+    monkeypatch.setattr(model, "energy", lambda *a, **k: real(*a, **k, all_copies=True))
+    ref = run_episodes(ref_p, ENV, specs, batch_envs=3, **kw)
+    assert [r.actions for r in fast] == [r.actions for r in ref]

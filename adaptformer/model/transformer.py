@@ -411,15 +411,37 @@ class EnergyTransformer(nn.Module):
         return expanded, mask, out
 
     def energy(self, batch: dict, entropy_weight: float = 0.0, entropy_measure: str = "gaussian",
-               static=None) -> torch.Tensor:
-        """E(tau) = sum over valid t of [-log pi(a_t | tau without step t) - w * H_t] -> (B,), one forward pass."""
-        B, T = batch["valid"].shape
-        expanded, mask, out = self.masked_forward(batch, static=static)  # B*T rows, row b*T + t masks step t
-        per_step = -self.action_log_prob(out, expanded["actions"])  # (B*T, T)
-        if entropy_weight:
-            per_step = per_step - entropy_weight * self.action_entropy(out, entropy_measure)
-        per_step = (per_step * mask).sum(1).reshape(B, T)  # (B, T) term of the masked step of each copy
-        return (per_step * batch["valid"]).sum(1)  # (B,)
+               static=None, all_copies: bool = False) -> torch.Tensor:
+        """E(tau) = sum over valid t of [-log pi(a_t | tau without step t) - w * H_t] -> (B,), one forward pass.
+
+        Only the copies that mask a valid step are run: a padding step adds nothing to the energy, so
+        a plan of L < T steps costs L rows, not T. Each row's numbers do not depend on which other
+        rows share the pass, so the result equals running all B*T copies (``all_copies=True``, the
+        reference the tests compare with) bit for bit.
+        """
+        valid = batch["valid"]  # (B, T)
+        B, T = valid.shape
+
+        def masked_terms(expanded, mask, out):  # -log pi - w H at the masked step of each copy -> (R,)
+            per_step = -self.action_log_prob(out, expanded["actions"])  # (R, T)
+            if entropy_weight:
+                per_step = per_step - entropy_weight * self.action_entropy(out, entropy_measure)
+            return (per_step * mask).sum(1)
+
+        if all_copies:  # every step's copy, padding included (rows b*T + t mask step t)
+            per_copy = masked_terms(*self.masked_forward(batch, static=static))  # (B*T,)
+        else:
+            rows = valid.reshape(B * T).nonzero()[:, 0]  # (R,) copies that mask a planned step
+            src = rows // T  # (R,) the sequence each copy is of
+            expanded = {k: v[src] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == B else v
+                        for k, v in batch.items()}
+            mask = F.one_hot(rows % T, T).bool()  # (R, T)
+            per_copy = torch.zeros(B * T, dtype=self.mask_step.dtype, device=valid.device)
+            if rows.numel():
+                condition = tuple(c[src] for c in self.condition(batch, static=static))
+                out = self.forward(expanded, mask, condition=condition)
+                per_copy.index_copy_(0, rows, masked_terms(expanded, mask, out))
+        return (per_copy.reshape(B, T) * valid).sum(1)  # (B,)
 
     # ---------------------------------------------------------------- context
     def encode_context(self, batch: dict) -> dict:

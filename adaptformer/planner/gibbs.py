@@ -508,6 +508,10 @@ class GibbsPlanner:
     plug-in's buffer; a float or a module with a ``lambda1`` buffer, read at every replan).
     """
 
+    # Score only the chains whose proposal changed something (the others keep their energy). The
+    # plans are the same either way; False scores every chain, as tests and benchmarks compare.
+    skip_unchanged = True
+
     def __init__(self, model, config: PlannerConfig | dict | None = None, goal_augmentation=None,
                  goal_source: str | None = None, lambda1=0.0, tokenizer=None):
         if isinstance(config, dict) or config is None:
@@ -531,9 +535,10 @@ class GibbsPlanner:
             raise ValueError("goal_source 'augmentation' needs the goal_augmentation plug-in")
         self.max_goals = int(getattr(mcfg, "max_goals", 4))
         self._ban = None  # avoid_noops: (B, A) step-0 actions excluded in the current replan
-        self._static = None  # during plan(): model.encode_static per row chunk (see _chunked)
+        self._cache_static = False  # during plan(): encode the map and mission once per replan
+        self._static = None  # model.encode_static of the current replan's chain rows (see _chunked)
         self.stats = {"plan_s": 0.0, "forward_s": 0.0, "energy_s": 0.0, "context_s": 0.0,
-                      "n_plans": 0, "n_forward_rows": 0, "n_energy_rows": 0}
+                      "n_plans": 0, "n_forward_rows": 0, "n_energy_rows": 0, "n_energy_skipped": 0}
         self._mission_cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     # ------------------------------------------------------------------ public API
@@ -622,11 +627,11 @@ class GibbsPlanner:
     @torch.no_grad()
     def plan(self, states: list[dict], memories: list[EpisodeMemory], oracle_goals=None) -> Plan:
         """Plan a window for each of N envs (one replan each); advances each memory's replan counter."""
-        self._static = {}
+        self._cache_static = True
         try:
             return self._plan(states, memories, oracle_goals)
         finally:
-            self._static = None
+            self._cache_static, self._static = False, None
 
     def _plan(self, states, memories, oracle_goals) -> Plan:
         t_start = self._now()
@@ -647,6 +652,10 @@ class GibbsPlanner:
         chain = torch.arange(S, device=dev).repeat(N)  # (B,) sample index s of each row
         for m in memories:
             m.replans += 1
+        # the map and the mission are the same in every pass of this replan: encode them once (each
+        # row's encoding does not depend on the rows beside it, so chunks and subsets slice it)
+        self._static = (self.model.encode_static(batch) if self._cache_static and hasattr(self.model, "encode_static")
+                        else None)
 
         self._ban = None
         if cfg.tracks_noops:
@@ -674,7 +683,18 @@ class GibbsPlanner:
             prop["actions"], prop["pos"], prop["direction"] = (
                 batch["actions"].clone(), batch["pos"].clone(), batch["direction"].clone())
             self._propose(prop, mask, keys, chain, it)
-            e_new = self._energy(prop, lam)  # (B,)
+            # a chain whose proposal resampled exactly what it had keeps its energy: scoring the
+            # same trajectory again would give the same number, and an equal energy never replaces
+            changed = ((prop["actions"] != batch["actions"]).any(1) | (prop["direction"] != batch["direction"]).any(1)
+                       | (prop["pos"] != batch["pos"]).flatten(1).any(1))  # (B,)
+            if bool(changed.all()) or not self.skip_unchanged:
+                e_new = self._energy(prop, lam)  # (B,)
+            else:
+                rows = changed.nonzero()[:, 0]
+                e_new = energy.clone()
+                if rows.numel():
+                    e_new[rows] = self._energy(prop, lam, rows)
+                self.stats["n_energy_skipped"] += B - int(rows.numel())
             better = e_new < energy  # (B,) keep the lower-energy trajectory
             for k in ("actions", "pos", "direction"):
                 sel = better.view(B, *([1] * (batch[k].dim() - 1)))
@@ -859,25 +879,27 @@ class GibbsPlanner:
         batch["direction"] = torch.where(state_mask, d, batch["direction"])
         return out
 
-    def _chunked(self, fn, batch, mask, rows_per_item):
+    def _chunked(self, fn, batch, mask, rows_per_item, rows=None):
         """fn(rows, mask, static) over row chunks of at most max_rows sequences; outputs concatenated
-        along dim 0. ``static`` is the chunk's ``model.encode_static``, computed the first time this
-        replan asks for those rows in chunks of that size (the map and the mission do not change
-        within a replan) and computed on exactly those rows, so the numbers equal a fresh encoding."""
+        along dim 0. ``rows``: only these rows of the batch (an index tensor). ``static`` is the chunk's
+        slice of this replan's ``model.encode_static`` (None outside ``plan()``: fn encodes)."""
         B = batch["valid"].shape[0]
+        static = self._static
+        if rows is not None:
+            batch = {k: v[rows] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == B else v
+                     for k, v in batch.items()}
+            mask = None if mask is None else mask[rows]
+            static = None if static is None else tuple(t[rows] for t in static)
+            B = int(rows.numel())
         step = B if not self.config.max_rows else max(1, self.config.max_rows // rows_per_item)
         outs = []
         for i in range(0, B, step):
-            part = batch if step >= B else {
+            whole = i == 0 and step >= B
+            part = batch if whole else {
                 k: v[i:i + step] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == B else v
                 for k, v in batch.items()}
-            static = None
-            if self._static is not None and hasattr(self.model, "encode_static"):
-                key = (i, min(step, B - i), B)
-                static = self._static.get(key)
-                if static is None:
-                    static = self._static[key] = self.model.encode_static(part)
-            outs.append(fn(part, mask if mask is None or step >= B else mask[i:i + step], static))
+            st = static if static is None or whole else tuple(t[i:i + step] for t in static)
+            outs.append(fn(part, mask if mask is None or whole else mask[i:i + step], st))
         if len(outs) == 1:
             return outs[0]
         if torch.is_tensor(outs[0]):
@@ -886,11 +908,13 @@ class GibbsPlanner:
         return type(first)(**{f.name: None if getattr(first, f.name) is None
                               else torch.cat([getattr(o, f.name) for o in outs], 0) for f in fields(first)})
 
-    def _energy(self, batch, lam) -> torch.Tensor:
+    def _energy(self, batch, lam, rows=None) -> torch.Tensor:
+        """Energy of each chain (B,), or of the chains ``rows`` only (len(rows),)."""
         t0 = self._now()
         T = batch["valid"].shape[1]
         measure = getattr(self._lambda1, "measure", "gaussian")  # the entropy plug-in's, when it is one
-        e = self._chunked(lambda b, _, st: self.model.energy(b, lam, measure, static=st), batch, None, T)  # (B,)
+        e = self._chunked(lambda b, _, st: self.model.energy(b, lam, measure, static=st), batch, None, T, rows)
         self.stats["energy_s"] += self._now() - t0
-        self.stats["n_energy_rows"] += batch["valid"].shape[0] * batch["valid"].shape[1]
+        valid = batch["valid"] if rows is None else batch["valid"][rows]
+        self.stats["n_energy_rows"] += int(valid.sum())  # model.energy runs one copy per planned step
         return e.double()
