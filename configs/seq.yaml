@@ -3,7 +3,7 @@
 # The dataset is generated on first use. Run: adaptformer fit --config configs/seq.yaml
 seed_everything: 0
 trainer:
-  max_epochs: 30               # the budget is in epochs: global_step counts both optimizers' steps
+  max_epochs: 10               # the budget is in epochs: global_step counts both optimizers' steps; 30 did no better (README)
   accelerator: auto
   devices: 1
   log_every_n_steps: 10

@@ -186,7 +186,7 @@ def test_table2_and_demos_outputs(fake):
                                                       "no_entropy": 0.38, "no_discriminator": 0.38}
     md = (tmp / "out" / "table2.md").read_text()
     assert "w/o action token + RTG" in md and "(paper 35 ± 3 %)" in md and "(paper 10 ± 2 %)" in md
-    assert "| 250 | 30 |" in md  # episodes, then the epoch budget: configs/seq.yaml's 30
+    assert "| 250 | 10 |" in md  # episodes, then the epoch budget: configs/seq.yaml's 10
     _run(tmp, "--table", "2", "--rows", "GoToSeqS5R2", "--methods", "no_gc", "--episodes", "2", "--seeds", "1",
          "--epochs", "3")
     md = (tmp / "out" / "table2.md").read_text()
