@@ -1,12 +1,19 @@
 """MultiRoomN2S4, Adaptformer: success over several trainings (training seeds), Table 1's settings.
 
-    python results/multiroom_seeds/summarize.py      # prints the table, writes summary.md beside it
+    python results/multiroom_seeds/summarize.py      # prints the tables, writes summary.md beside it
 
-Reads the MultiRoom Adaptformer row of results/table1.json (seed 0), results/table1_rerun/table1.json
-(seed 0 again, another run) and results/multiroom_seeds/seed*/table1.json (the seeds of this folder).
-Then replays each seed's evaluation runs (seed*/episodes.json, the evaluation's per-run results) to
-say where the failed runs stopped: the door (closed; the agent faced it or never did), the door
-opened but never passed, or the second room reached without the goal within the 40 steps.
+Two studies, one section each:
+
+* epochs50/seed*/: trained 50 epochs (configs/multiroom.yaml now; seed 0 is Table 1's row);
+* epochs300/: trained 300 epochs, the config before: seed 0 from Table 1 then
+  (epochs300/table1_seed0.json) and again (results/table1_rerun/table1.json, and epochs300/seed0/, a
+  third run not counted twice), seeds 1-6 in epochs300/seed*/.
+
+For each, the success of every training, the mean and spread, and where the failed runs stopped,
+from replaying each evaluation's runs (seed*/episodes.json): the door (closed; the agent faced it
+or never did), the door opened but never passed, or the second room reached without the goal within
+the 40 steps. Then the validation runs of one training (seed 2, 300 epochs) checkpointed every 50
+epochs (epoch_val/epoch*/results.json), the measurement the 50-epoch budget was picked on.
 """
 
 from __future__ import annotations
@@ -67,35 +74,64 @@ def stages(path: Path) -> dict:
     return out
 
 
-def main() -> int:
-    sources = [("0 (Table 1)", ROOT / "results/table1.json"), ("0 (second run)", ROOT / "results/table1_rerun/table1.json")]
-    # seed0/ is seed 0 trained a third time, with 1 thread as the second run: the same training
-    # again (same success), listed but not counted twice in the mean
-    sources += [(p.parent.name.removeprefix("seed") + (" (third run)" if p.parent.name == "seed0" else ""), p)
-                for p in sorted(HERE.glob("seed*/table1.json"))]
-    lines = ["| training seed | success % (150 runs) | stall rate | train s | eval s | checkpoint |", "|---|---|---|---|---|---|"]
+KEYS = ["success", "failed: door closed, never faced", "failed: door closed, faced",
+        "failed: door opened, never passed", "failed: in the second room, goal not reached"]
+
+
+def study(title: str, sources: list, folder: Path) -> list[str]:
+    """One section: success per training (sources: (name, table1.json, counted)), mean, failure stages."""
+    lines = [f"## {title}", "", "| training seed | success % (150 runs) | stall rate | train s | eval s | checkpoint |",
+             "|---|---|---|---|---|---|"]
     values = []
-    for name, path in sources:
+    for name, path, counted in sources:
         r = row(path)
         if r is None:
             continue
-        if "third run" not in name:
+        if counted:
             values.append(100 * r["success_mean"])
         lines.append(f"| {name} | {100 * r['success_mean']:.1f} | {r.get('stall_rate', float('nan')):.2f} | "
                      f"{r['train_seconds']:.0f} | {r['eval_seconds']:.0f} | {r['checkpoint_kind']} |")
     mean = statistics.mean(values)
     sd = statistics.stdev(values) if len(values) > 1 else 0.0
-    lines.append("")
-    lines.append(f"{len(values)} trainings (the third seed-0 run not counted): mean {mean:.1f} %, standard deviation {sd:.1f} points, "
-                 f"standard error of the mean {sd / len(values) ** 0.5:.1f} (paper 71 %)")
-    keys = ["success", "failed: door closed, never faced", "failed: door closed, faced",
-            "failed: door opened, never passed", "failed: in the second room, goal not reached"]
-    runs = [(p.parent.name.removeprefix("seed"), stages(p)) for p in sorted(HERE.glob("seed*/episodes.json"))]
+    not_counted = len(sources) - len(values)
+    lines += ["", f"{len(values)} trainings{f' ({not_counted} repeat not counted)' if not_counted else ''}: mean "
+              f"{mean:.1f} %, standard deviation {sd:.1f} points, standard error of the mean "
+              f"{sd / len(values) ** 0.5:.1f} (paper 71 %)"]
+    runs = [(p.parent.name.removeprefix("seed"), stages(p)) for p in sorted(folder.glob("seed*/episodes.json"))]
     if runs:
         lines += ["", "Where the 150 runs ended (replayed from each evaluation's actions):", "",
-                  "| training seed | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
-        lines += [f"| {name} | " + " | ".join(str(c.get(k, 0)) for k in keys) + " |" for name, c in runs]
-    text = "\n".join(lines) + "\n"
+                  "| training seed | " + " | ".join(KEYS) + " |", "|---" * (len(KEYS) + 1) + "|"]
+        lines += [f"| {name} | " + " | ".join(str(c.get(k, 0)) for k in KEYS) + " |" for name, c in runs]
+    return lines + [""]
+
+
+def epoch_curve(folder: Path) -> list[str]:
+    """Validation success of the checkpoints of one training, by epoch."""
+    found = sorted((int(p.parent.name.removeprefix("epoch")), p) for p in folder.glob("epoch*/results.json"))
+    if not found:
+        return []
+    lines = ["## Validation runs by training epoch (seed 2, one 300-epoch training)", "",
+             "| epochs trained | validation success % (60 runs) |", "|---|---|"]
+    for epoch, p in found:
+        summary = json.loads(p.read_text())["summaries"]["MultiRoomN2S4"]
+        lines.append(f"| {epoch} | {100 * summary['success_mean']:.1f} |")
+    return lines + [""]
+
+
+def main() -> int:
+    e50 = HERE / "epochs50"
+    lines = study("50 epochs (configs/multiroom.yaml; seed 0 is Table 1's row)",
+                  [(p.parent.name.removeprefix("seed"), p, True) for p in sorted(e50.glob("seed*/table1.json"))], e50)
+    e300 = HERE / "epochs300"
+    # epochs300/seed0 is seed 0 trained a third time, with 1 thread as the second run: the same
+    # training again (same success), listed but not counted twice in the mean
+    sources = [("0 (Table 1 then)", e300 / "table1_seed0.json", True),
+               ("0 (second run)", ROOT / "results/table1_rerun/table1.json", True)]
+    sources += [(p.parent.name.removeprefix("seed") + (" (third run)" if p.parent.name == "seed0" else ""), p,
+                 p.parent.name != "seed0") for p in sorted(e300.glob("seed*/table1.json"))]
+    lines += study("300 epochs (the config before)", sources, e300)
+    lines += epoch_curve(HERE / "epoch_val")
+    text = "\n".join(["# MultiRoomN2S4, Adaptformer over training seeds", "", *lines])
     print(text, end="")
     (HERE / "summary.md").write_text(text)
     return 0
