@@ -126,7 +126,8 @@ def main():
         with torch.no_grad():
             return self._plan(states, memories, oracle_goals)
 
-    def earlier(encodings_per_pass, torch_hash, all_copies):
+    def earlier(encodings_per_pass, torch_hash, all_copies, rows):
+        """A batched run of an earlier form; rows collects the energy rows it runs."""
         real = gibbs.GibbsPlanner.plan, gibbs.hash_uniform, model.energy
         if encodings_per_pass:
             gibbs.GibbsPlanner.plan = uncached
@@ -150,7 +151,7 @@ def main():
     for label, flags in (("all copies of every chain scored", (False, False, True)),
                          ("+ encodings per pass + torch hash (the first form)", (True, True, True))):
         rows = []
-        t_o, steps_o, p_o, res_o = earlier(*flags)
+        t_o, steps_o, p_o, res_o = earlier(*flags, rows)
         same_o = [r.actions for r in res_b] == [r.actions for r in res_o]
         print(f"batched, {label}: {steps_o / t_o:8.1f} env steps/s ({t_o:.1f} s, "
               f"{sum(rows)} energy rows vs {pb.stats['n_energy_rows']}); "

@@ -39,7 +39,11 @@ def main():
     ap.add_argument("--table", default="results/table1.json")
     ap.add_argument("--rerun", default="results/table1_rerun/table1.json")
     args = ap.parse_args()
-    rows = json.loads(Path(args.table).read_text())["rows"]
+    try:
+        rows = json.loads(Path(args.table).read_text())["rows"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SystemExit(f"budget: {args.table} is not a readable Table 1 ({type(e).__name__}: {e}); "
+                         "write it with `adaptformer benchmark --table 1` or pass --table PATH")
     rerun = {}
     if Path(args.rerun).exists():
         for r in json.loads(Path(args.rerun).read_text())["rows"]:

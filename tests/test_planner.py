@@ -666,6 +666,15 @@ def test_noop_scope_local_shares_noops_across_cells_with_the_same_cell_ahead(mod
         PlannerConfig.from_dict({"noop_scope": "global"})
 
 
+def reference_planner(model, ga, monkeypatch, **kw) -> GibbsPlanner:
+    """The planner that scores all T copies of every chain at every iteration (padding included)."""
+    planner = make_planner(model, ga, **kw)
+    planner.skip_unchanged = False
+    real = model.energy
+    monkeypatch.setattr(model, "energy", lambda *a, **k: real(*a, **k, all_copies=True))
+    return planner
+
+
 @pytest.mark.parametrize("kw", [dict(), dict(argmax=True, iterations=6), dict(max_rows=8, n_samples=3)])
 def test_plans_equal_the_planner_that_scores_every_copy_of_every_chain(model, ga, monkeypatch, kw):
     """Skipping the energy of unchanged proposals and of padding steps changes no plan, energy or
@@ -673,10 +682,7 @@ def test_plans_equal_the_planner_that_scores_every_copy_of_every_chain(model, ga
     states = [fake_state(1 + i % 5, 1 + (3 * i) % 5, i % 4) for i in range(6)]
     fast_p = make_planner(model, ga, **kw)
     fast = fast_p.plan(states, [EpisodeMemory(i) for i in range(6)])
-    ref_p = make_planner(model, ga, **kw)
-    ref_p.skip_unchanged = False
-    real = model.energy
-    monkeypatch.setattr(model, "energy", lambda *a, **k: real(*a, **k, all_copies=True))
+    ref_p = reference_planner(model, ga, monkeypatch, **kw)
     ref = ref_p.plan(states, [EpisodeMemory(i) for i in range(6)])
     assert torch.equal(fast.actions, ref.actions) and torch.equal(fast.pos, ref.pos)
     assert torch.equal(fast.energy, ref.energy) and torch.equal(fast.energy_trace, ref.energy_trace)
@@ -693,9 +699,5 @@ def test_rollouts_equal_the_planner_that_scores_every_copy(model, ga, monkeypatc
     settings = dict(warm_start=True, explore_noops=True, noop_scope="local", turns_last=True, turn_loops=True,
                     enter_cleared=True)
     fast = run_episodes(make_planner(model, ga, **settings), ENV, specs, batch_envs=3, **kw)
-    ref_p = make_planner(model, ga, **settings)
-    ref_p.skip_unchanged = False
-    real = model.energy
-    monkeypatch.setattr(model, "energy", lambda *a, **k: real(*a, **k, all_copies=True))
-    ref = run_episodes(ref_p, ENV, specs, batch_envs=3, **kw)
+    ref = run_episodes(reference_planner(model, ga, monkeypatch, **settings), ENV, specs, batch_envs=3, **kw)
     assert [r.actions for r in fast] == [r.actions for r in ref]

@@ -433,8 +433,7 @@ class EnergyTransformer(nn.Module):
         else:
             rows = valid.reshape(B * T).nonzero()[:, 0]  # (R,) copies that mask a planned step
             src = rows // T  # (R,) the sequence each copy is of
-            expanded = {k: v[src] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == B else v
-                        for k, v in batch.items()}
+            expanded = take_rows(batch, B, src)
             mask = F.one_hot(rows % T, T).bool()  # (R, T)
             per_copy = torch.zeros(B * T, dtype=self.mask_step.dtype, device=valid.device)
             if rows.numel():
@@ -467,6 +466,12 @@ class EnergyTransformer(nn.Module):
             "pos": batch["pos"][:, 0],  # (B, 2) agent cell at step 0
             "grid_shape": (int(W), int(H)),
         }
+
+
+def take_rows(batch: dict, n: int, index) -> dict:
+    """The rows ``index`` (an index tensor or a slice) of every per-row tensor of a batch of n rows;
+    other entries (scalars, tensors of another first size) are passed through."""
+    return {k: v[index] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == n else v for k, v in batch.items()}
 
 
 def _categorical_entropy(logits: torch.Tensor) -> torch.Tensor:

@@ -29,6 +29,7 @@ import torch
 import torch.nn.functional as F
 
 from adaptformer import FORWARD, N_ACTIONS, TURN_ACTIONS
+from adaptformer.model.transformer import take_rows
 
 # MiniGrid direction vectors: 0 = +x, 1 = +y, 2 = -x, 3 = -y.
 DIR_VEC = np.array([(1, 0), (0, 1), (-1, 0), (0, -1)], dtype=np.int64)
@@ -886,8 +887,7 @@ class GibbsPlanner:
         B = batch["valid"].shape[0]
         static = self._static
         if rows is not None:
-            batch = {k: v[rows] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == B else v
-                     for k, v in batch.items()}
+            batch = take_rows(batch, B, rows)
             mask = None if mask is None else mask[rows]
             static = None if static is None else tuple(t[rows] for t in static)
             B = int(rows.numel())
@@ -895,9 +895,7 @@ class GibbsPlanner:
         outs = []
         for i in range(0, B, step):
             whole = i == 0 and step >= B
-            part = batch if whole else {
-                k: v[i:i + step] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == B else v
-                for k, v in batch.items()}
+            part = batch if whole else take_rows(batch, B, slice(i, i + step))
             st = static if static is None or whole else tuple(t[i:i + step] for t in static)
             outs.append(fn(part, mask if mask is None or whole else mask[i:i + step], st))
         if len(outs) == 1:
