@@ -3,7 +3,7 @@
 # The dataset is generated on first use. Run: adaptformer fit --config configs/multiroom.yaml
 seed_everything: 0
 trainer:
-  max_epochs: 50                # one 100-step walk: 300 overfit it (mean over 8 seeds 45 %, 50 epochs 52 %; README)
+  max_epochs: 20                # one 100-step walk: picked on validation runs by epoch (results/multiroom_seeds/)
   accelerator: auto
   devices: 1
   log_every_n_steps: 10

@@ -2,18 +2,21 @@
 
     python results/multiroom_seeds/summarize.py      # prints the tables, writes summary.md beside it
 
-Two studies, one section each:
+One section per training budget:
 
-* epochs50/seed*/: trained 50 epochs (configs/multiroom.yaml now; seed 0 is Table 1's row);
-* epochs300/: trained 300 epochs, the config before: seed 0 from Table 1 then
+* epochsN/seed*/: trained N epochs with `--epochs N` (20, configs/multiroom.yaml now, and 50, the
+  config before; seed 0 of the config's budget is Table 1's row);
+* epochs300/: trained 300 epochs, an earlier config: seed 0 from Table 1 then
   (epochs300/table1_seed0.json) and again (results/table1_rerun/table1.json, and epochs300/seed0/, a
   third run not counted twice), seeds 1-6 in epochs300/seed*/.
 
 For each, the success of every training, the mean and spread, and where the failed runs stopped,
 from replaying each evaluation's runs (seed*/episodes.json): the door (closed; the agent faced it
 or never did), the door opened but never passed, or the second room reached without the goal within
-the 40 steps. Then the validation runs of one training (seed 2, 300 epochs) checkpointed every 50
-epochs (epoch_val/epoch*/results.json), the measurement the 50-epoch budget was picked on.
+the 40 steps. Then the validation runs by epoch: three 50-epoch trainings (seeds 0, 2, 4)
+checkpointed every 5 epochs (epoch_val50/seedS/epochN/results.json), what the 20 epochs were picked
+on, and one 300-epoch training (seed 2) checkpointed every 50 epochs (epoch_val/epoch*/results.json),
+what the 50 epochs were picked on.
 """
 
 from __future__ import annotations
@@ -24,6 +27,16 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
+
+
+def config_epochs() -> int:
+    """trainer.max_epochs of configs/multiroom.yaml, the budget Table 1's row uses."""
+    from omegaconf import OmegaConf
+
+    return int(OmegaConf.load(ROOT / "configs/multiroom.yaml").trainer.max_epochs)
+
+
+CONFIG_EPOCHS = config_epochs()
 
 
 def row(path: Path) -> dict | None:
@@ -118,10 +131,35 @@ def epoch_curve(folder: Path) -> list[str]:
     return lines + [""]
 
 
+def seed_curve(folder: Path) -> list[str]:
+    """Validation success by epoch for several trainings (folder/seedS/epochN/results.json), with the mean."""
+    found: dict[int, dict[int, float]] = {}
+    for p in folder.glob("seed*/epoch*/results.json"):
+        seed, epoch = int(p.parents[1].name.removeprefix("seed")), int(p.parent.name.removeprefix("epoch"))
+        found.setdefault(epoch, {})[seed] = 100 * json.loads(p.read_text())["summaries"]["MultiRoomN2S4"]["success_mean"]
+    if not found:
+        return []
+    seeds = sorted({s for by_seed in found.values() for s in by_seed})
+    lines = ["## Validation runs by training epoch (seeds " + ", ".join(map(str, seeds)) + ", 50-epoch trainings)", "",
+             "| epochs trained | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |",
+             "|---" * (len(seeds) + 2) + "|"]
+    for epoch in sorted(found):
+        by_seed = found[epoch]
+        cells = [f"{by_seed[s]:.1f}" if s in by_seed else "" for s in seeds]
+        mean = f"{statistics.mean(by_seed.values()):.1f}" if len(by_seed) == len(seeds) else ""
+        lines.append(f"| {epoch} | " + " | ".join(cells) + f" | {mean} |")
+    return lines + [""]
+
+
 def main() -> int:
-    e50 = HERE / "epochs50"
-    lines = study("50 epochs (configs/multiroom.yaml; seed 0 is Table 1's row)",
-                  [(p.parent.name.removeprefix("seed"), p, True) for p in sorted(e50.glob("seed*/table1.json"))], e50)
+    lines = []
+    # the budgets other than the 300 epochs of before, longest last: epochsN/seed*/table1.json
+    for folder in sorted((f for f in HERE.glob("epochs*") if f.name != "epochs300"),
+                         key=lambda f: int(f.name.removeprefix("epochs"))):
+        n = int(folder.name.removeprefix("epochs"))
+        title = f"{n} epochs" + (" (configs/multiroom.yaml; seed 0 is Table 1's row)" if n == CONFIG_EPOCHS else "")
+        lines += study(title, [(p.parent.name.removeprefix("seed"), p, True)
+                               for p in sorted(folder.glob("seed*/table1.json"))], folder)
     e300 = HERE / "epochs300"
     # epochs300/seed0 is seed 0 trained a third time, with 1 thread as the second run: the same
     # training again (same success), listed but not counted twice in the mean
@@ -129,7 +167,8 @@ def main() -> int:
                ("0 (second run)", ROOT / "results/table1_rerun/table1.json", True)]
     sources += [(p.parent.name.removeprefix("seed") + (" (third run)" if p.parent.name == "seed0" else ""), p,
                  p.parent.name != "seed0") for p in sorted(e300.glob("seed*/table1.json"))]
-    lines += study("300 epochs (the config before)", sources, e300)
+    lines += study("300 epochs (an earlier config)", sources, e300)
+    lines += seed_curve(HERE / "epoch_val50")
     lines += epoch_curve(HERE / "epoch_val")
     text = "\n".join(["# MultiRoomN2S4, Adaptformer over training seeds", "", *lines])
     print(text, end="")
