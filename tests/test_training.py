@@ -262,3 +262,24 @@ def test_shipped_checkpoint_callbacks_keep_the_last_epoch(data_root, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["best-epoch=0.ckpt", "last.ckpt"]
     assert epoch("last.ckpt") == 4
+
+
+def test_planner_callback_without_validation_batches_picks_the_checkpoint(data_root, tmp_path):
+    """With data.val_fraction 0 Lightning runs no validation loop: PlannerCallback rolls out at the end of
+    the training epoch, and a ModelCheckpoint monitoring val/success saves its best epoch from that."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    from adaptformer.training.planner_callback import PlannerCallback
+
+    dm = make_datamodule(data_root, val_fraction=0.0)
+    m = make_module(vocab_size=dm.vocab_size)
+    rollouts = PlannerCallback(env_ids=["GoToLocalS8N7G2"], n_maps=1, every_n_epochs=2, max_steps=4)
+    best = ModelCheckpoint(dirpath=tmp_path, monitor="val/success", mode="max", filename="best-{epoch}",
+                           every_n_epochs=2)
+    trainer = make_trainer(callbacks=[rollouts, best], max_epochs=4, limit_train_batches=1, enable_checkpointing=True)
+    trainer.fit(m, datamodule=dm)
+    assert sum(trainer.num_val_batches) == 0
+    assert rollouts.runs == 2  # epochs 2 and 4 (every_n_epochs=2), none at 1 and 3
+    assert "val/success" in trainer.callback_metrics
+    assert best.best_model_path and Path(best.best_model_path).name.startswith("best-epoch=")
+    assert torch.load(best.best_model_path, map_location="cpu", weights_only=True)["epoch"] in (1, 3)

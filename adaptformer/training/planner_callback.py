@@ -11,6 +11,10 @@ What it needs from the LightningModule (duck-typed):
 Maps are sharded across ranks (rank r takes maps r, r + world, ...); the means are torchmetrics
 ``MeanMetric`` (synced across processes) logged with ``sync_dist=True`` so ModelCheckpoint can
 monitor ``val/success``. It never runs in Lightning's sanity check.
+
+Where a fit has no validation batches (``data.val_fraction: 0``, as MultiRoom's one random walk),
+Lightning runs no validation loop; the rollouts then run at the end of the training epoch instead,
+before ModelCheckpoint (which saves there in that case) reads ``val/success``.
 """
 
 from __future__ import annotations
@@ -80,7 +84,20 @@ class PlannerCallback(L.Callback):
     def _metrics(self):
         return [self.success, self.episode_len, *self.per_env.values()]
 
+    @staticmethod
+    def _no_validation(trainer) -> bool:
+        """True when this fit runs no validation loop (no validation batches)."""
+        n = trainer.num_val_batches
+        return (sum(n) if isinstance(n, list) else n) == 0
+
+    def on_train_epoch_end(self, trainer, pl_module) -> None:
+        if self._no_validation(trainer):
+            self._rollouts(trainer, pl_module)
+
     def on_validation_epoch_end(self, trainer, pl_module) -> None:
+        self._rollouts(trainer, pl_module)
+
+    def _rollouts(self, trainer, pl_module) -> None:
         if trainer.sanity_checking or (trainer.current_epoch + 1) % self.every_n_epochs:
             return
         for m in self._metrics():
