@@ -283,3 +283,16 @@ def test_planner_callback_without_validation_batches_picks_the_checkpoint(data_r
     assert "val/success" in trainer.callback_metrics
     assert best.best_model_path and Path(best.best_model_path).name.startswith("best-epoch=")
     assert torch.load(best.best_model_path, map_location="cpu", weights_only=True)["epoch"] in (1, 3)
+
+
+def test_planner_callback_with_validation_rolls_out_once_an_epoch(data_root):
+    """With validation batches the rollouts run at validation end only: one round per epoch, not two."""
+    from adaptformer.training.planner_callback import PlannerCallback
+
+    dm = make_datamodule(data_root)
+    m = make_module(vocab_size=dm.vocab_size)
+    rollouts = PlannerCallback(env_ids=["GoToLocalS8N7G2"], n_maps=1, max_steps=4)
+    trainer = make_trainer(callbacks=[rollouts], max_epochs=2, limit_train_batches=1)
+    trainer.fit(m, datamodule=dm)
+    assert sum(trainer.num_val_batches) > 0
+    assert rollouts.runs == 2 and "val/success" in trainer.callback_metrics
