@@ -76,7 +76,6 @@ class PlannerCallback(L.Callback):
         self.episode_len = MeanMetric()
         self.per_env = {e: MeanMetric() for e in self.env_ids}
         self.runs = 0  # rollout rounds done (never counts the sanity check)
-        self._rolled_out_epoch: int | None = None
 
     def shard(self, rank: int, world: int) -> list[tuple[int, int, int]]:
         """(seed, start, map) of this rank: maps r, r + world, ..."""
@@ -87,13 +86,14 @@ class PlannerCallback(L.Callback):
 
     @staticmethod
     def _no_validation(trainer) -> bool:
-        """True when this fit runs no validation loop (no validation batches)."""
+        """True when this fit runs no validation loop (no validation batches). An epoch that ran validation
+        always had batches, so the rollouts never run at both hooks of one epoch."""
         n = trainer.num_val_batches
         return (sum(n) if isinstance(n, list) else n) == 0
 
     def on_train_epoch_end(self, trainer, pl_module) -> None:
-        # after this epoch's validation (when it had one) and before ModelCheckpoint's own hook
-        if self._no_validation(trainer) and self._rolled_out_epoch != trainer.current_epoch:
+        # before ModelCheckpoint's own hook, which saves here when there is no validation loop
+        if self._no_validation(trainer):
             self._rollouts(trainer, pl_module)
 
     def on_validation_epoch_end(self, trainer, pl_module) -> None:
@@ -102,7 +102,6 @@ class PlannerCallback(L.Callback):
     def _rollouts(self, trainer, pl_module) -> None:
         if trainer.sanity_checking or (trainer.current_epoch + 1) % self.every_n_epochs:
             return
-        self._rolled_out_epoch = trainer.current_epoch  # one rollout round per epoch
         for m in self._metrics():
             m.to(pl_module.device)
         planner = build_planner(pl_module, **self.planner_overrides)
