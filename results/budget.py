@@ -54,7 +54,7 @@ def main():
             key = (r["env"], r["method"], r["stochastic"])
             train_dir = r["checkpoint"].split("/checkpoints")[0]
             measured = (r["env"], r["method"]) in TWO_LANE
-            again = rerun.get(key) if not measured else None
+            again = rerun.get(key)
             if measured:
                 train, ev = r["train_seconds"], r["eval_seconds"]
             elif again is not None:

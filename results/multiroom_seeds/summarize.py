@@ -36,7 +36,9 @@ def config_epochs() -> int:
     return int(OmegaConf.load(ROOT / "configs/multiroom.yaml").trainer.max_epochs)
 
 
-CONFIG_EPOCHS = config_epochs()
+def val_success(path: Path) -> float:
+    """Success % of one `adaptformer test` evaluation (its results.json)."""
+    return 100 * json.loads(path.read_text())["summaries"]["MultiRoomN2S4"]["success_mean"]
 
 
 def row(path: Path) -> dict | None:
@@ -125,9 +127,7 @@ def epoch_curve(folder: Path) -> list[str]:
         return []
     lines = ["## Validation runs by training epoch (seed 2, one 300-epoch training)", "",
              "| epochs trained | validation success % (60 runs) |", "|---|---|"]
-    for epoch, p in found:
-        summary = json.loads(p.read_text())["summaries"]["MultiRoomN2S4"]
-        lines.append(f"| {epoch} | {100 * summary['success_mean']:.1f} |")
+    lines += [f"| {epoch} | {val_success(p):.1f} |" for epoch, p in found]
     return lines + [""]
 
 
@@ -136,7 +136,7 @@ def seed_curve(folder: Path) -> list[str]:
     found: dict[int, dict[int, float]] = {}
     for p in folder.glob("seed*/epoch*/results.json"):
         seed, epoch = int(p.parents[1].name.removeprefix("seed")), int(p.parent.name.removeprefix("epoch"))
-        found.setdefault(epoch, {})[seed] = 100 * json.loads(p.read_text())["summaries"]["MultiRoomN2S4"]["success_mean"]
+        found.setdefault(epoch, {})[seed] = val_success(p)
     if not found:
         return []
     seeds = sorted({s for by_seed in found.values() for s in by_seed})
@@ -152,12 +152,12 @@ def seed_curve(folder: Path) -> list[str]:
 
 
 def main() -> int:
-    lines = []
+    lines, config = [], config_epochs()
     # the budgets other than the 300 epochs of before, longest last: epochsN/seed*/table1.json
     for folder in sorted((f for f in HERE.glob("epochs*") if f.name != "epochs300"),
                          key=lambda f: int(f.name.removeprefix("epochs"))):
         n = int(folder.name.removeprefix("epochs"))
-        title = f"{n} epochs" + (" (configs/multiroom.yaml; seed 0 is Table 1's row)" if n == CONFIG_EPOCHS else "")
+        title = f"{n} epochs" + (" (configs/multiroom.yaml; seed 0 is Table 1's row)" if n == config else "")
         lines += study(title, [(p.parent.name.removeprefix("seed"), p, True)
                                for p in sorted(folder.glob("seed*/table1.json"))], folder)
     e300 = HERE / "epochs300"
