@@ -285,6 +285,29 @@ def test_planner_callback_without_validation_batches_picks_the_checkpoint(data_r
     assert torch.load(best.best_model_path, map_location="cpu", weights_only=True)["epoch"] in (1, 3)
 
 
+def test_planner_callback_start_epoch_skips_early_rounds_quietly(data_root, tmp_path):
+    """start_epoch=3: rounds at epochs 3 and 4 only; the monitoring ModelCheckpoint saves nothing before
+    them and does not warn about the missing val/success at epochs 1 and 2."""
+    import warnings
+
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    from adaptformer.training.planner_callback import PlannerCallback
+
+    dm = make_datamodule(data_root, val_fraction=0.0)
+    m = make_module(vocab_size=dm.vocab_size)
+    rollouts = PlannerCallback(env_ids=["GoToLocalS8N7G2"], n_maps=1, start_epoch=3, max_steps=4)
+    assert [e for e in range(6) if rollouts.due(e)] == [2, 3, 4, 5]
+    best = ModelCheckpoint(dirpath=tmp_path, monitor="val/success", mode="max", filename="best-{epoch}")
+    trainer = make_trainer(callbacks=[rollouts, best], max_epochs=4, limit_train_batches=1, enable_checkpointing=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        trainer.fit(m, datamodule=dm)
+    assert rollouts.runs == 2
+    assert not [w for w in caught if "could not find the monitored key" in str(w.message)]
+    assert torch.load(best.best_model_path, map_location="cpu", weights_only=True)["epoch"] in (2, 3)
+
+
 def test_planner_callback_with_validation_rolls_out_once_an_epoch(data_root):
     """With validation batches the rollouts run at validation end only: one round per epoch, not two."""
     from adaptformer.training.planner_callback import PlannerCallback

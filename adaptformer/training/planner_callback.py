@@ -12,12 +12,19 @@ Maps are sharded across ranks (rank r takes maps r, r + world, ...); the means a
 ``MeanMetric`` (synced across processes) logged with ``sync_dist=True`` so ModelCheckpoint can
 monitor ``val/success``. It never runs in Lightning's sanity check.
 
+``start_epoch`` skips the rounds of early epochs (rollouts are the slow part of a fit): a
+ModelCheckpoint monitoring ``val/success`` with the same ``every_n_epochs`` then finds no value at
+those epochs and saves nothing there (Lightning's "could not find the monitored key" warning for
+``val/success`` is silenced for them).
+
 Where a fit has no validation batches (``data.val_fraction: 0``, as MultiRoom's one random walk),
 Lightning runs no validation loop; the rollouts then run at the end of the training epoch instead,
 before ModelCheckpoint (which saves there in that case) reads ``val/success``.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import lightning as L
 import torch
@@ -52,6 +59,7 @@ class PlannerCallback(L.Callback):
         n_maps: held-out maps per env (seeds ``seed_base + m``); sharded across ranks.
         n_starts: start positions per map (0 = the level's own start).
         every_n_epochs: run on validation epochs whose (epoch + 1) is a multiple of this.
+        start_epoch: and whose (epoch + 1) is at least this (1: from the first epoch).
         batch_envs: episodes in flight per rank.
         stochastic: probability of the noisy-action wrapper (0 = deterministic envs).
         seed_base: first validation map seed; default VAL_SEED_BASE, disjoint from train and test.
@@ -61,13 +69,15 @@ class PlannerCallback(L.Callback):
 
     def __init__(self, env_ids: list[str] | str = ("GoToLocalS8N7G2",), n_maps: int = 10, n_starts: int = 1,
                  every_n_epochs: int = 1, batch_envs: int = 50, stochastic: float = 0.0,
-                 seed_base: int | None = None, max_steps: int | None = None, planner: dict | None = None):
+                 seed_base: int | None = None, max_steps: int | None = None, planner: dict | None = None,
+                 start_epoch: int = 1):
         super().__init__()
         from adaptformer.evaluation.protocol import VAL_SEED_BASE
 
         self.env_ids = [env_ids] if isinstance(env_ids, str) else list(env_ids)
         self.n_maps, self.n_starts = int(n_maps), int(n_starts)
         self.every_n_epochs = max(1, int(every_n_epochs))
+        self.start_epoch = max(1, int(start_epoch))
         self.batch_envs, self.stochastic = int(batch_envs), float(stochastic)
         self.seed_base = VAL_SEED_BASE if seed_base is None else int(seed_base)
         self.max_steps = max_steps
@@ -91,6 +101,15 @@ class PlannerCallback(L.Callback):
         n = trainer.num_val_batches
         return (sum(n) if isinstance(n, list) else n) == 0
 
+    def setup(self, trainer, pl_module, stage: str) -> None:
+        if self.start_epoch > self.every_n_epochs:  # the skipped epochs are expected to lack val/success
+            warnings.filterwarnings("ignore", message=r"`ModelCheckpoint\(monitor='val/success'\)` could not find")
+
+    def due(self, epoch: int) -> bool:
+        """Whether 0-based epoch gets a rollout round."""
+        n = epoch + 1
+        return n >= self.start_epoch and n % self.every_n_epochs == 0
+
     def on_train_epoch_end(self, trainer, pl_module) -> None:
         # before ModelCheckpoint's own hook, which saves here when there is no validation loop
         if self._no_validation(trainer):
@@ -100,7 +119,7 @@ class PlannerCallback(L.Callback):
         self._rollouts(trainer, pl_module)
 
     def _rollouts(self, trainer, pl_module) -> None:
-        if trainer.sanity_checking or (trainer.current_epoch + 1) % self.every_n_epochs:
+        if trainer.sanity_checking or not self.due(trainer.current_epoch):
             return
         for m in self._metrics():
             m.to(pl_module.device)
