@@ -224,6 +224,43 @@ def test_overlay_caps_validation_and_fixes_dirs(tmp_path, monkeypatch):
     assert bm.run_dir(tmp_path, spec, bm.Settings()) != bm.run_dir(tmp_path, spec, bm.Settings(epochs=1))
 
 
+def test_multiroom_validation_rollouts_use_each_methods_test_planner():
+    """MultiRoom's PlannerCallback has no planner overrides: it rolls out with the model's planner,
+    the row config's for Adaptformer and the overlay's own for LEAP (which replaces the whole dict)."""
+    proc = subprocess.run([sys.executable, "-m", "adaptformer.cli", "fit", "--config", "configs/multiroom.yaml",
+                           "--config", "configs/methods/leap.yaml", "--print_config"],
+                          capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    import yaml
+
+    printed = yaml.safe_load(proc.stdout)
+    row = yaml.safe_load((REPO / "configs" / "multiroom.yaml").read_text())
+    rollouts = next(c for c in row["trainer"]["callbacks"] if c["class_path"].endswith("PlannerCallback"))
+    assert "planner" not in rollouts["init_args"]
+    assert row["model"]["planner"]["n_samples"] == 16 and row["model"]["planner"]["warm_start"]
+    assert printed["model"]["planner"] == {"iterations": 10, "n_samples": 1, "argmax": True, "execute": "horizon"}
+
+
+def test_overlay_caps_the_first_rollout_epoch_on_the_schedule(tmp_path, monkeypatch):
+    """MultiRoom rolls out at epochs 20, 25, 30: a shorter budget still gets one round, at its last
+    epoch on the every_n schedule, so it still picks a checkpoint by val/success."""
+    monkeypatch.chdir(REPO)
+    spec = bm.TrainSpec("multiroom", "adaptformer")
+    row = bm.make_overlay(spec, tmp_path, epochs=None)["trainer"]["callbacks"][0]["init_args"]
+    assert (row["start_epoch"], row["every_n_epochs"]) == (20, 5)
+
+    def rollout_epochs(epochs):
+        args = bm.make_overlay(spec, tmp_path, epochs=epochs)["trainer"]["callbacks"][0]["init_args"]
+        every, start = args["every_n_epochs"], args.get("start_epoch", 1)
+        return [n for n in range(1, epochs + 1) if n >= start and n % every == 0]
+
+    assert rollout_epochs(30) == [20, 25, 30]
+    assert rollout_epochs(22) == [20]
+    assert rollout_epochs(12) == [10]
+    assert rollout_epochs(7) == [5]
+    assert rollout_epochs(3) == [3]
+
+
 def test_select_checkpoint_prefers_best(tmp_path):
     ck = tmp_path / "checkpoints"
     ck.mkdir()

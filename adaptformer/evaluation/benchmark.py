@@ -223,8 +223,8 @@ def run_dir(work: Path, spec: TrainSpec, settings: Settings) -> Path:
 
 def make_overlay(spec: TrainSpec, rdir: Path, epochs: int | None, val_maps: int | None = None) -> dict:
     """Trainer settings that put every output of the fit under rdir (callbacks copied from the row
-    config; validation and checkpoint every_n_epochs capped at the epoch budget so a short run still
-    validates and saves)."""
+    config; validation and checkpoint every_n_epochs, and the rollouts' start_epoch, capped at the epoch
+    budget so a short run still validates and saves)."""
     trainer = spec.load_row_config().get("trainer", {}) or {}
     max_epochs = epochs if epochs is not None else trainer.get("max_epochs")
     callbacks = []
@@ -233,6 +233,9 @@ def make_overlay(spec: TrainSpec, rdir: Path, epochs: int | None, val_maps: int 
         args = cb.setdefault("init_args", {})
         if max_epochs and args.get("every_n_epochs", 1) > max_epochs:
             args["every_n_epochs"] = int(max_epochs)
+        if max_epochs and args.get("start_epoch", 1) > max_epochs:  # the last epoch on the every_n schedule
+            every = int(args.get("every_n_epochs", 1))
+            args["start_epoch"] = int(max_epochs) - int(max_epochs) % every
         if val_maps is not None and cb.get("class_path", "").endswith("PlannerCallback"):
             args["n_maps"] = int(val_maps)
         if cb.get("class_path", "").endswith("ModelCheckpoint"):
