@@ -242,19 +242,25 @@ def test_multiroom_validation_rollouts_use_each_methods_test_planner():
 
 
 def test_overlay_caps_the_first_rollout_epoch_on_the_schedule(tmp_path, monkeypatch):
-    """MultiRoom rolls out at epochs 20, 25, 30: a shorter budget still gets one round, at its last
-    epoch on the every_n schedule, so it still picks a checkpoint by val/success."""
-    monkeypatch.chdir(REPO)
-    spec = bm.TrainSpec("multiroom", "adaptformer")
-    row = bm.make_overlay(spec, tmp_path, epochs=None)["trainer"]["callbacks"][0]["init_args"]
-    assert (row["start_epoch"], row["every_n_epochs"]) == (20, 5)
+    """A row config rolling out at epochs 20, 25, 30 (start_epoch 20, every 5): a shorter budget still
+    gets one round, at its last epoch on the every_n schedule, so it still picks a checkpoint."""
+    import yaml
+
+    (tmp_path / "rollouts.yaml").write_text(yaml.safe_dump({"trainer": {"max_epochs": 30, "callbacks": [
+        {"class_path": "adaptformer.training.planner_callback.PlannerCallback",
+         "init_args": {"env_ids": ["MultiRoomN2S4"], "every_n_epochs": 5, "start_epoch": 20}},
+        {"class_path": "lightning.pytorch.callbacks.ModelCheckpoint",
+         "init_args": {"monitor": "val/success", "mode": "max", "every_n_epochs": 5}}]}}))
+    monkeypatch.setattr(bm, "CONFIG_DIR", tmp_path)
+    spec = bm.TrainSpec("rollouts", "adaptformer")
 
     def rollout_epochs(epochs):
-        args = bm.make_overlay(spec, tmp_path, epochs=epochs)["trainer"]["callbacks"][0]["init_args"]
-        every, start = args["every_n_epochs"], args.get("start_epoch", 1)
-        return [n for n in range(1, epochs + 1) if n >= start and n % every == 0]
+        rollouts, best = (c["init_args"] for c in bm.make_overlay(spec, tmp_path, epochs=epochs)["trainer"]["callbacks"])
+        every, start = rollouts["every_n_epochs"], rollouts.get("start_epoch", 1)
+        assert best["every_n_epochs"] == every  # the checkpoint saves on the epochs that log val/success
+        return [n for n in range(1, (epochs or 30) + 1) if n >= start and n % every == 0]
 
-    assert rollout_epochs(30) == [20, 25, 30]
+    assert rollout_epochs(None) == rollout_epochs(30) == [20, 25, 30]
     assert rollout_epochs(22) == [20]
     assert rollout_epochs(12) == [10]
     assert rollout_epochs(7) == [5]

@@ -4,8 +4,11 @@
 
 One section per training budget:
 
-* epochsN/seed*/: trained N epochs with `--epochs N` (20, configs/multiroom.yaml now, and 50, the
-  config before; seed 0 of the config's budget is Table 1's row);
+* pickedN/seed*/: configs/multiroom.yaml now: trained N = 30 epochs, the checkpoint picked by the
+  validation runs logged at epochs 20, 25 and 30 (seed*/metrics.csv, the fit's CSV log); seed 0 is
+  Table 1's row;
+* epochsN/seed*/: trained N epochs with `--epochs N`, the last checkpoint (20 and 50, the configs
+  before);
 * epochs300/: trained 300 epochs, an earlier config: seed 0 from Table 1 then
   (epochs300/table1_seed0.json) and again (results/table1_rerun/table1.json, and epochs300/seed0/, a
   third run not counted twice), seeds 1-6 in epochs300/seed*/.
@@ -13,7 +16,8 @@ One section per training budget:
 For each, the success of every training, the mean and spread, and where the failed runs stopped,
 from replaying each evaluation's runs (seed*/episodes.json): the door (closed; the agent faced it
 or never did), the door opened but never passed, or the second room reached without the goal within
-the 40 steps. Then the validation runs by epoch: three 50-epoch trainings (seeds 0, 2, 4)
+the 40 steps. Then, per seed, the picked checkpoint's test success against the fixed 20 epochs
+(picked_vs_fixed). Then the validation runs by epoch: three 50-epoch trainings (seeds 0, 2, 4)
 checkpointed every 5 epochs (epoch_val50/seedS/epochN/results.json), what the 20 epochs were picked
 on, and one 300-epoch training (seed 2) checkpointed every 50 epochs (epoch_val/epoch*/results.json),
 what the 50 epochs were picked on.
@@ -93,10 +97,30 @@ KEYS = ["success", "failed: door closed, never faced", "failed: door closed, fac
         "failed: door opened, never passed", "failed: in the second room, goal not reached"]
 
 
+def logged_val(metrics: Path) -> dict[int, float]:
+    """Epoch (counted from 1) -> val/success % from a fit's CSV log (the PlannerCallback's rounds)."""
+    import csv
+
+    with open(metrics, newline="") as f:
+        return {int(r["epoch"]) + 1: 100 * float(r["val/success"]) for r in csv.DictReader(f) if r.get("val/success")}
+
+
+def checkpoint_name(r: dict) -> str:
+    """How the row's checkpoint was chosen: 'last', or 'best val/success, epoch N' (counted from 1)."""
+    name = Path(r.get("checkpoint") or "").stem
+    if name.startswith("best-epoch="):
+        return f"{r['checkpoint_kind']}, epoch {int(name.removeprefix('best-epoch=')) + 1}"
+    return r["checkpoint_kind"]
+
+
 def study(title: str, sources: list, folder: Path) -> list[str]:
-    """One section: success per training (sources: (name, table1.json, counted)), mean, failure stages."""
-    lines = [f"## {title}", "", "| training seed | success % (150 runs) | stall rate | train s | eval s | checkpoint |",
-             "|---|---|---|---|---|---|"]
+    """One section: success per training (sources: (name, table1.json, counted)), mean, failure stages;
+    with the validation rounds where the trainings logged them (seed*/metrics.csv)."""
+    val = {p.parent.name.removeprefix("seed"): logged_val(p) for p in sorted(folder.glob("seed*/metrics.csv"))}
+    epochs = sorted({e for v in val.values() for e in v})
+    head = "".join(f" validation % epoch {e} |" for e in epochs)
+    lines = [f"## {title}", "", f"| training seed |{head} success % (150 runs) | stall rate | train s | eval s | checkpoint |",
+             "|---" * (6 + len(epochs)) + "|"]
     values = []
     for name, path, counted in sources:
         r = row(path)
@@ -104,8 +128,9 @@ def study(title: str, sources: list, folder: Path) -> list[str]:
             continue
         if counted:
             values.append(100 * r["success_mean"])
-        lines.append(f"| {name} | {100 * r['success_mean']:.1f} | {r.get('stall_rate', float('nan')):.2f} | "
-                     f"{r['train_seconds']:.0f} | {r['eval_seconds']:.0f} | {r['checkpoint_kind']} |")
+        cells = "".join(f" {val[name][e]:.1f} |" if e in val.get(name, {}) else " |" for e in epochs)
+        lines.append(f"| {name} |{cells} {100 * r['success_mean']:.1f} | {r.get('stall_rate', float('nan')):.2f} | "
+                     f"{r['train_seconds']:.0f} | {r['eval_seconds']:.0f} | {checkpoint_name(r)} |")
     mean = statistics.mean(values)
     sd = statistics.stdev(values) if len(values) > 1 else 0.0
     not_counted = len(sources) - len(values)
@@ -151,15 +176,72 @@ def seed_curve(folder: Path) -> list[str]:
     return lines + [""]
 
 
+PICK_EPOCHS = (20, 25, 30)  # configs/multiroom.yaml: the PlannerCallback's rounds (start_epoch 20, every 5)
+
+
+def picked_vs_fixed() -> list[str]:
+    """Per training seed: the test success of the checkpoint picked by validation among epochs 20/25/30
+    against the fixed 20 epochs of the config before. A seed run with the config has picked30/seedS/;
+    for the others the pick is read off their validation curve (epoch_val50/seedS/epochN, the same
+    trainings) and tested as epoch_val50/seedS/testN/ (epoch 20: the epochs20/ row, the same weights)."""
+    fixed = {p.parent.name.removeprefix("seed"): 100 * row(p)["success_mean"]
+             for p in (HERE / "epochs20").glob("seed*/table1.json")}
+    lines = ["## Checkpoint picked by validation against a fixed 20 epochs, by training seed", "",
+             "| training seed | validation % at epochs " + "/".join(map(str, PICK_EPOCHS)) + " | picked epoch | "
+             "test % picked | test % 20 epochs | from |", "|---|---|---|---|---|---|"]
+    pairs = []
+    for seed in sorted(fixed, key=int):
+        run = HERE / "picked30" / f"seed{seed}"
+        if (run / "table1.json").exists():
+            val = logged_val(run / "metrics.csv")
+            r = row(run / "table1.json")
+            test, picked = 100 * r["success_mean"], checkpoint_name(r).rsplit(" ", 1)[-1]
+            source = f"picked30/seed{seed}"
+        else:
+            curve = HERE / "epoch_val50" / f"seed{seed}"
+            val = {e: val_success(curve / f"epoch{e}" / "results.json") for e in PICK_EPOCHS
+                   if (curve / f"epoch{e}" / "results.json").exists()}
+            if len(val) < len(PICK_EPOCHS):
+                continue
+            picked = str(max(PICK_EPOCHS, key=lambda e: (val[e], -e)))  # the earliest best, as ModelCheckpoint
+            tested = curve / f"test{picked}" / "results.json"
+            if picked == "20":
+                test = fixed[seed]
+            elif tested.exists():
+                test = val_success(tested)
+            else:
+                continue
+            source = f"epoch_val50/seed{seed}" + ("" if picked == "20" else f"/test{picked}")
+        pairs.append((test, fixed[seed]))
+        cells = "/".join(f"{val[e]:.1f}" for e in PICK_EPOCHS if e in val)
+        lines.append(f"| {seed} | {cells} | {picked} | {test:.1f} | {fixed[seed]:.1f} | {source} |")
+    if pairs:
+        gains = [a - b for a, b in pairs]
+        sd = statistics.stdev(gains) if len(gains) > 1 else 0.0
+        lines += ["", f"{len(pairs)} trainings: picked {statistics.mean(a for a, _ in pairs):.1f} %, fixed 20 epochs "
+                  f"{statistics.mean(b for _, b in pairs):.1f} %; paired gain {statistics.mean(gains):.1f} points "
+                  f"(standard error {sd / len(gains) ** 0.5:.1f}), {sum(g > 0 for g in gains)} gain, "
+                  f"{sum(g == 0 for g in gains)} equal (paper 71 %)"]
+    return lines + [""]
+
+
 def main() -> int:
     lines, config = [], config_epochs()
-    # the budgets other than the 300 epochs of before, longest last: epochsN/seed*/table1.json
+
+    def seeds(folder: Path) -> list:
+        return [(p.parent.name.removeprefix("seed"), p, True) for p in sorted(folder.glob("seed*/table1.json"))]
+
+    # the config: N epochs, checkpoint picked by validation rounds (pickedN/seed*/)
+    for folder in sorted(HERE.glob("picked*"), key=lambda f: int(f.name.removeprefix("picked"))):
+        n = int(folder.name.removeprefix("picked"))
+        title = f"{n} epochs, checkpoint picked by the validation runs" + (
+            " (configs/multiroom.yaml; seed 0 is Table 1's row)" if n == config else "")
+        lines += study(title, seeds(folder), folder)
+    lines += picked_vs_fixed()
+    # fixed budgets other than the 300 epochs of before, longest last: epochsN/seed*/table1.json
     for folder in sorted((f for f in HERE.glob("epochs*") if f.name != "epochs300"),
                          key=lambda f: int(f.name.removeprefix("epochs"))):
-        n = int(folder.name.removeprefix("epochs"))
-        title = f"{n} epochs" + (" (configs/multiroom.yaml; seed 0 is Table 1's row)" if n == config else "")
-        lines += study(title, [(p.parent.name.removeprefix("seed"), p, True)
-                               for p in sorted(folder.glob("seed*/table1.json"))], folder)
+        lines += study(f"{int(folder.name.removeprefix('epochs'))} epochs, last checkpoint", seeds(folder), folder)
     e300 = HERE / "epochs300"
     # epochs300/seed0 is seed 0 trained a third time, with 1 thread as the second run: the same
     # training again (same success), listed but not counted twice in the mean
