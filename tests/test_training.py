@@ -308,6 +308,23 @@ def test_planner_callback_start_epoch_skips_early_rounds_quietly(data_root, tmp_
     assert torch.load(best.best_model_path, map_location="cpu", weights_only=True)["epoch"] in (2, 3)
 
 
+def test_planner_callback_start_epoch_with_validation_loop_fails_in_one_line(data_root, tmp_path):
+    """With validation batches Lightning's ModelCheckpoint raises where val/success is missing: the
+    callback stops first, naming start_epoch and the fix."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    from adaptformer.training.planner_callback import PlannerCallback
+
+    dm = make_datamodule(data_root)
+    m = make_module(vocab_size=dm.vocab_size)
+    rollouts = PlannerCallback(env_ids=["GoToLocalS8N7G2"], n_maps=1, start_epoch=3, max_steps=4)
+    best = ModelCheckpoint(dirpath=tmp_path, monitor="val/success", mode="max")
+    trainer = make_trainer(callbacks=[rollouts, best], max_epochs=4, limit_train_batches=1, enable_checkpointing=True)
+    with pytest.raises(ValueError, match=r"start_epoch=3\) logs no val/success at epoch 1.*val_fraction: 0"):
+        trainer.fit(m, datamodule=dm)
+    assert rollouts.runs == 0 and not list(tmp_path.glob("*.ckpt"))
+
+
 def test_planner_callback_with_validation_rolls_out_once_an_epoch(data_root):
     """With validation batches the rollouts run at validation end only: one round per epoch, not two."""
     from adaptformer.training.planner_callback import PlannerCallback

@@ -15,7 +15,9 @@ monitor ``val/success``. It never runs in Lightning's sanity check.
 ``start_epoch`` skips the rounds of early epochs (rollouts are the slow part of a fit): a
 ModelCheckpoint monitoring ``val/success`` with the same ``every_n_epochs`` then finds no value at
 those epochs and saves nothing there (Lightning's "could not find the monitored key" warning for
-``val/success`` is silenced for them).
+``val/success`` is silenced for them). That holds in a fit without validation batches; with a
+validation loop Lightning's ModelCheckpoint fails where its monitor is missing, so there a
+``start_epoch`` above ``every_n_epochs`` stops the fit at the first skipped save with a one-line error.
 
 Where a fit has no validation batches (``data.val_fraction: 0``, as MultiRoom's one random walk),
 Lightning runs no validation loop; the rollouts then run at the end of the training epoch instead,
@@ -116,6 +118,15 @@ class PlannerCallback(L.Callback):
             self._rollouts(trainer, pl_module)
 
     def on_validation_epoch_end(self, trainer, pl_module) -> None:
+        n = trainer.current_epoch + 1
+        if not trainer.sanity_checking and n < self.start_epoch:
+            # with a validation loop, Lightning's ModelCheckpoint fails where its monitor is missing
+            for cb in trainer.checkpoint_callbacks:
+                if getattr(cb, "monitor", None) == "val/success" and n % max(1, getattr(cb, "_every_n_epochs", 1) or 1) == 0:
+                    raise ValueError(
+                        f"PlannerCallback(start_epoch={self.start_epoch}) logs no val/success at epoch {n}, where "
+                        "ModelCheckpoint(monitor='val/success') saves and, with a validation loop, fails; use "
+                        "start_epoch only in a fit without validation batches (data.val_fraction: 0), or drop it")
         self._rollouts(trainer, pl_module)
 
     def _rollouts(self, trainer, pl_module) -> None:
