@@ -254,11 +254,13 @@ def test_overlay_caps_the_first_rollout_epoch_on_the_schedule(tmp_path, monkeypa
     monkeypatch.setattr(bm, "CONFIG_DIR", tmp_path)
     spec = bm.TrainSpec("rollouts", "adaptformer")
 
+    from adaptformer.training.planner_callback import PlannerCallback
+
     def rollout_epochs(epochs):
         rollouts, best = (c["init_args"] for c in bm.make_overlay(spec, tmp_path, epochs=epochs)["trainer"]["callbacks"])
-        every, start = rollouts["every_n_epochs"], rollouts.get("start_epoch", 1)
-        assert best["every_n_epochs"] == every  # the checkpoint saves on the epochs that log val/success
-        return [n for n in range(1, (epochs or 30) + 1) if n >= start and n % every == 0]
+        assert best["every_n_epochs"] == rollouts["every_n_epochs"]  # the checkpoint saves on the epochs that log val/success
+        due = PlannerCallback(**rollouts).due
+        return [e + 1 for e in range(epochs or 30) if due(e)]
 
     assert rollout_epochs(None) == rollout_epochs(30) == [20, 25, 30]
     assert rollout_epochs(22) == [20]

@@ -118,16 +118,21 @@ class PlannerCallback(L.Callback):
             self._rollouts(trainer, pl_module)
 
     def on_validation_epoch_end(self, trainer, pl_module) -> None:
-        n = trainer.current_epoch + 1
-        if not trainer.sanity_checking and n < self.start_epoch:
-            # with a validation loop, Lightning's ModelCheckpoint fails where its monitor is missing
-            for cb in trainer.checkpoint_callbacks:
-                if getattr(cb, "monitor", None) == "val/success" and n % max(1, getattr(cb, "_every_n_epochs", 1) or 1) == 0:
-                    raise ValueError(
-                        f"PlannerCallback(start_epoch={self.start_epoch}) logs no val/success at epoch {n}, where "
-                        "ModelCheckpoint(monitor='val/success') saves and, with a validation loop, fails; use "
-                        "start_epoch only in a fit without validation batches (data.val_fraction: 0), or drop it")
+        self._check_skipped_save(trainer)
         self._rollouts(trainer, pl_module)
+
+    def _check_skipped_save(self, trainer) -> None:
+        """With a validation loop, Lightning's ModelCheckpoint fails where its monitor is missing: stop in
+        one line at an epoch before start_epoch where a checkpoint monitoring val/success saves."""
+        n = trainer.current_epoch + 1
+        if trainer.sanity_checking or n >= self.start_epoch:
+            return
+        for cb in trainer.checkpoint_callbacks:
+            if getattr(cb, "monitor", None) == "val/success" and n % (getattr(cb, "_every_n_epochs", 1) or 1) == 0:
+                raise ValueError(
+                    f"PlannerCallback(start_epoch={self.start_epoch}) logs no val/success at epoch {n}, where "
+                    "ModelCheckpoint(monitor='val/success') saves and, with a validation loop, fails; use "
+                    "start_epoch only in a fit without validation batches (data.val_fraction: 0), or drop it")
 
     def _rollouts(self, trainer, pl_module) -> None:
         if trainer.sanity_checking or not self.due(trainer.current_epoch):

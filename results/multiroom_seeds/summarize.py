@@ -33,11 +33,17 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
 
-def config_epochs() -> int:
-    """trainer.max_epochs of configs/multiroom.yaml, the budget Table 1's row uses."""
+def config_schedule() -> tuple[int, tuple[int, ...]]:
+    """configs/multiroom.yaml's trainer.max_epochs (the budget Table 1's row uses) and the epochs (counted
+    from 1) at which its PlannerCallback rolls out, the candidates of the checkpoint pick."""
     from omegaconf import OmegaConf
 
-    return int(OmegaConf.load(ROOT / "configs/multiroom.yaml").trainer.max_epochs)
+    from adaptformer.training.planner_callback import PlannerCallback
+
+    trainer = OmegaConf.to_container(OmegaConf.load(ROOT / "configs/multiroom.yaml").trainer)
+    args = next(c.get("init_args", {}) for c in trainer.get("callbacks", []) if c["class_path"].endswith("PlannerCallback"))
+    due = PlannerCallback(**args).due
+    return int(trainer["max_epochs"]), tuple(e + 1 for e in range(trainer["max_epochs"]) if due(e))
 
 
 def val_success(path: Path) -> float:
@@ -105,12 +111,16 @@ def logged_val(metrics: Path) -> dict[int, float]:
         return {int(r["epoch"]) + 1: 100 * float(r["val/success"]) for r in csv.DictReader(f) if r.get("val/success")}
 
 
-def checkpoint_name(r: dict) -> str:
-    """How the row's checkpoint was chosen: 'last', or 'best val/success, epoch N' (counted from 1)."""
+def picked_epoch(r: dict) -> int | None:
+    """Epoch (counted from 1) of the row's best-epoch=E checkpoint; None for last.ckpt."""
     name = Path(r.get("checkpoint") or "").stem
-    if name.startswith("best-epoch="):
-        return f"{r['checkpoint_kind']}, epoch {int(name.removeprefix('best-epoch=')) + 1}"
-    return r["checkpoint_kind"]
+    return int(name.removeprefix("best-epoch=")) + 1 if name.startswith("best-epoch=") else None
+
+
+def checkpoint_name(r: dict) -> str:
+    """How the row's checkpoint was chosen: 'last', or 'best val/success, epoch N'."""
+    epoch = picked_epoch(r)
+    return r["checkpoint_kind"] if epoch is None else f"{r['checkpoint_kind']}, epoch {epoch}"
 
 
 def study(title: str, sources: list, folder: Path) -> list[str]:
@@ -176,18 +186,15 @@ def seed_curve(folder: Path) -> list[str]:
     return lines + [""]
 
 
-PICK_EPOCHS = (20, 25, 30)  # configs/multiroom.yaml: the PlannerCallback's rounds (start_epoch 20, every 5)
-
-
-def picked_vs_fixed() -> list[str]:
-    """Per training seed: the test success of the checkpoint picked by validation among epochs 20/25/30
-    against the fixed 20 epochs of the config before. A seed run with the config has picked30/seedS/;
+def picked_vs_fixed(rounds: tuple[int, ...]) -> list[str]:
+    """Per training seed: the test success of the checkpoint picked by validation among the config's
+    rounds (epochs 20/25/30) against the fixed 20 epochs of the config before. A seed run with the config has picked30/seedS/;
     for the others the pick is read off their validation curve (epoch_val50/seedS/epochN, the same
     trainings) and tested as epoch_val50/seedS/testN/ (epoch 20: the epochs20/ row, the same weights)."""
     fixed = {p.parent.name.removeprefix("seed"): 100 * row(p)["success_mean"]
              for p in (HERE / "epochs20").glob("seed*/table1.json")}
     lines = ["## Checkpoint picked by validation against a fixed 20 epochs, by training seed", "",
-             "| training seed | validation % at epochs " + "/".join(map(str, PICK_EPOCHS)) + " | picked epoch | "
+             "| training seed | validation % at epochs " + "/".join(map(str, rounds)) + " | picked epoch | "
              "test % picked | test % 20 epochs | from |", "|---|---|---|---|---|---|"]
     pairs = []
     for seed in sorted(fixed, key=int):
@@ -195,25 +202,25 @@ def picked_vs_fixed() -> list[str]:
         if (run / "table1.json").exists():
             val = logged_val(run / "metrics.csv")
             r = row(run / "table1.json")
-            test, picked = 100 * r["success_mean"], checkpoint_name(r).rsplit(" ", 1)[-1]
+            test, picked = 100 * r["success_mean"], picked_epoch(r)
             source = f"picked30/seed{seed}"
         else:
             curve = HERE / "epoch_val50" / f"seed{seed}"
-            val = {e: val_success(curve / f"epoch{e}" / "results.json") for e in PICK_EPOCHS
+            val = {e: val_success(curve / f"epoch{e}" / "results.json") for e in rounds
                    if (curve / f"epoch{e}" / "results.json").exists()}
-            if len(val) < len(PICK_EPOCHS):
+            if len(val) < len(rounds):
                 continue
-            picked = str(max(PICK_EPOCHS, key=lambda e: (val[e], -e)))  # the earliest best, as ModelCheckpoint
+            picked = max(rounds, key=lambda e: (val[e], -e))  # the earliest best, as ModelCheckpoint
             tested = curve / f"test{picked}" / "results.json"
-            if picked == "20":
+            if picked == 20:
                 test = fixed[seed]
             elif tested.exists():
                 test = val_success(tested)
             else:
                 continue
-            source = f"epoch_val50/seed{seed}" + ("" if picked == "20" else f"/test{picked}")
+            source = f"epoch_val50/seed{seed}" + ("" if picked == 20 else f"/test{picked}")
         pairs.append((test, fixed[seed]))
-        cells = "/".join(f"{val[e]:.1f}" for e in PICK_EPOCHS if e in val)
+        cells = "/".join(f"{val[e]:.1f}" for e in rounds if e in val)
         lines.append(f"| {seed} | {cells} | {picked} | {test:.1f} | {fixed[seed]:.1f} | {source} |")
     if pairs:
         gains = [a - b for a, b in pairs]
@@ -226,7 +233,7 @@ def picked_vs_fixed() -> list[str]:
 
 
 def main() -> int:
-    lines, config = [], config_epochs()
+    lines, (config, rounds) = [], config_schedule()
 
     def seeds(folder: Path) -> list:
         return [(p.parent.name.removeprefix("seed"), p, True) for p in sorted(folder.glob("seed*/table1.json"))]
@@ -237,7 +244,7 @@ def main() -> int:
         title = f"{n} epochs, checkpoint picked by the validation runs" + (
             " (configs/multiroom.yaml; seed 0 is Table 1's row)" if n == config else "")
         lines += study(title, seeds(folder), folder)
-    lines += picked_vs_fixed()
+    lines += picked_vs_fixed(rounds)
     # fixed budgets other than the 300 epochs of before, longest last: epochsN/seed*/table1.json
     for folder in sorted((f for f in HERE.glob("epochs*") if f.name != "epochs300"),
                          key=lambda f: int(f.name.removeprefix("epochs"))):
