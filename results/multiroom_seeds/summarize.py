@@ -155,34 +155,26 @@ def study(title: str, sources: list, folder: Path) -> list[str]:
     return lines + [""]
 
 
-def epoch_curve(folder: Path) -> list[str]:
-    """Validation success of the checkpoints of one training, by epoch."""
-    found = sorted((int(p.parent.name.removeprefix("epoch")), p) for p in folder.glob("epoch*/results.json"))
+def val_curve(title: str, trainings: dict[str, Path]) -> list[str]:
+    """Validation success by epoch (folder/epochN/results.json) for each training, one column per
+    training, with the mean over trainings where every training has that epoch and there are several."""
+    found: dict[int, dict[str, float]] = {}
+    for label, folder in trainings.items():
+        for p in folder.glob("epoch*/results.json"):
+            found.setdefault(int(p.parent.name.removeprefix("epoch")), {})[label] = val_success(p)
     if not found:
         return []
-    lines = ["## Validation runs by training epoch (seed 2, one 300-epoch training)", "",
-             "| epochs trained | validation success % (60 runs) |", "|---|---|"]
-    lines += [f"| {epoch} | {val_success(p):.1f} |" for epoch, p in found]
-    return lines + [""]
-
-
-def seed_curve(folder: Path) -> list[str]:
-    """Validation success by epoch for several trainings (folder/seedS/epochN/results.json), with the mean."""
-    found: dict[int, dict[int, float]] = {}
-    for p in folder.glob("seed*/epoch*/results.json"):
-        seed, epoch = int(p.parents[1].name.removeprefix("seed")), int(p.parent.name.removeprefix("epoch"))
-        found.setdefault(epoch, {})[seed] = val_success(p)
-    if not found:
-        return []
-    seeds = sorted({s for by_seed in found.values() for s in by_seed})
-    lines = ["## Validation runs by training epoch (seeds " + ", ".join(map(str, seeds)) + ", 50-epoch trainings)", "",
-             "| epochs trained | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |",
-             "|---" * (len(seeds) + 2) + "|"]
+    labels = [label for label in trainings if any(label in by for by in found.values())]
+    several = len(labels) > 1
+    lines = [f"## Validation runs by training epoch ({title})", "",
+             "| epochs trained | " + " | ".join(labels) + (" | mean |" if several else " |"),
+             "|---" * (len(labels) + 1 + several) + "|"]
     for epoch in sorted(found):
-        by_seed = found[epoch]
-        cells = [f"{by_seed[s]:.1f}" if s in by_seed else "" for s in seeds]
-        mean = f"{statistics.mean(by_seed.values()):.1f}" if len(by_seed) == len(seeds) else ""
-        lines.append(f"| {epoch} | " + " | ".join(cells) + f" | {mean} |")
+        by = found[epoch]
+        cells = [f"{by[label]:.1f}" if label in by else "" for label in labels]
+        if several:
+            cells.append(f"{statistics.mean(by.values()):.1f}" if len(by) == len(labels) else "")
+        lines.append(f"| {epoch} | " + " | ".join(cells) + " |")
     return lines + [""]
 
 
@@ -257,8 +249,10 @@ def main() -> int:
     sources += [(p.parent.name.removeprefix("seed") + (" (third run)" if p.parent.name == "seed0" else ""), p,
                  p.parent.name != "seed0") for p in sorted(e300.glob("seed*/table1.json"))]
     lines += study("300 epochs (an earlier config)", sources, e300)
-    lines += seed_curve(HERE / "epoch_val50")
-    lines += epoch_curve(HERE / "epoch_val")
+    curves = {f"seed {int(f.name.removeprefix('seed'))}": f
+              for f in sorted((HERE / "epoch_val50").glob("seed*"), key=lambda f: int(f.name.removeprefix("seed")))}
+    lines += val_curve("seeds " + ", ".join(c.removeprefix("seed ") for c in curves) + ", 50-epoch trainings", curves)
+    lines += val_curve("seed 2, one 300-epoch training", {"validation success % (60 runs)": HERE / "epoch_val"})
     text = "\n".join(["# MultiRoomN2S4, Adaptformer over training seeds", "", *lines])
     print(text, end="")
     (HERE / "summary.md").write_text(text)
