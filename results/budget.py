@@ -1,28 +1,34 @@
-"""Estimate how long Table 1 takes on 2 CPU cores as two benchmark lanes, from the recorded wall times.
+"""How long Table 1 takes on 2 CPU cores as two benchmark lanes, from the recorded wall times.
 
-    python results/budget.py [--table results/table1.json] [--rerun results/table1_rerun/table1.json]
+    python results/budget.py [--table results/table1.json] [--rerun results/table1_rerun/table1.json ...]
+                             [--demos results/table1_rerun/demos.txt]
 
 Every row of `results/table1.json` records the wall time of its training and its evaluation, but
-they were recorded with two to five jobs sharing the cores. This script:
+many were recorded with three to five jobs sharing the cores. This script:
 
-* takes the two-lane measurements where there are some (`--rerun`: the Adaptformer maze and
-  KeyCorridor rows run again as two benchmark commands side by side; and the rows listed in
-  TWO_LANE, recorded with two or three jobs on the cores);
-* scales every other recorded time down by the 1.4-1.6x that the rerun measured between its
-  two-lane times and the records of the same rows (KeyCorridor ~67 -> 41 min, MultiRoom 24.7 ->
-  17.4 min);
-* divides LEAP and LEAP without GC evaluations recorded before the planner scored only changed
-  chains and planned steps by the speed-up `benchmarks/planner.py` measured for them (PLANNER_GAIN);
+* takes each row's time from a run made as two benchmark commands side by side on otherwise idle
+  cores, 1 thread each: the `--rerun` tables (`results/table1_rerun/`: every maze and KeyCorridor
+  command run again), or the row's own record for the rows listed in TWO_LANE (GoToLocal, GoToSeq,
+  MultiRoom, recorded with two or three jobs on the cores);
+* only for a row with neither, scales its record down by the 1.4-1.6x that the reruns measured
+  between their two-lane times and the records of the same rows (KeyCorridor ~67 -> 41 min), and
+  divides a LEAP or LEAP without GC evaluation recorded before the planner scored only changed
+  chains and planned steps by the speed-up `benchmarks/planner.py` measured (PLANNER_GAIN);
+* adds the generation of each training's demonstrations (`--demos`: the lines `adaptformer demos`
+  printed, each ending in its seconds) to the largest command of the config that uses them, the one
+  a fresh machine runs first;
 * packs each training with its evaluations (one benchmark command) onto two lanes, longest first.
 
-It prints the job times and the makespan for the low and the high scaling. An estimate, not a
-measurement: the lanes are assumed perfectly packed and the scaling uniform.
+It prints where each command's time came from, the job times and the makespan. Where no row needs
+scaling, the job times are all measured and only the packing is computed (the lanes assumed
+perfectly packed, one command after another).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 # rows whose recorded times were taken with two (at times three) jobs on the 2 cores, 1 thread each
@@ -32,47 +38,100 @@ TWO_LANE = {("GoToLocalS8N7G2", m) for m in ("adaptformer", "leap", "leap_no_gc"
 SCALE = (1.4, 1.6)  # records with more jobs on the cores vs the same rows run as two lanes
 # benchmarks/planner.py, this planner vs scoring every copy of every chain (maze checkpoints, 3 epochs)
 PLANNER_GAIN = {"leap": 1.55, "leap_no_gc": 1.27, "adaptformer": 1.0}
+# `adaptformer demos` prints "<root>/adaptformer/<Env>-<expert>-<episodes>-s<seed>-v0: ..., 123.4 s"
+DEMOS_LINE = re.compile(r"/([A-Za-z0-9]+-[a-z]+-\d+-s\d+)-v\d+: .*?([\d.]+) s\s*$")
+
+
+def read_rows(path: str, what: str) -> list[dict]:
+    try:
+        return json.loads(Path(path).read_text())["rows"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SystemExit(f"budget: {path} is not a readable Table 1 ({type(e).__name__}: {e}); "
+                         f"write it with `adaptformer benchmark --table 1` or pass {what} PATH")
+
+
+def dataset_of(train_config: str) -> str:
+    """The demonstration dataset a row config trains on, named as `adaptformer demos` names it."""
+    from omegaconf import OmegaConf
+
+    data = OmegaConf.load(train_config).data
+    return f"{data.env.split('-')[0]}-{data.get('expert', 'bot')}-{data.get('episodes', 500)}-s{data.get('seed', 0)}"
+
+
+def read_demos(path: str | None) -> dict[str, float]:
+    if not path or not Path(path).exists():
+        return {}
+    found = {}
+    for line in Path(path).read_text().splitlines():
+        m = DEMOS_LINE.search(line)
+        if m:
+            found[m.group(1)] = float(m.group(2))
+    return found
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--table", default="results/table1.json")
-    ap.add_argument("--rerun", default="results/table1_rerun/table1.json")
+    ap.add_argument("--rerun", nargs="*", default=["results/table1_rerun/table1.json"],
+                    help="tables of rows run again as two lanes (default results/table1_rerun/table1.json)")
+    ap.add_argument("--demos", default="results/table1_rerun/demos.txt",
+                    help="what `adaptformer demos` printed for each dataset (default results/table1_rerun/demos.txt)")
     args = ap.parse_args()
-    try:
-        rows = json.loads(Path(args.table).read_text())["rows"]
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise SystemExit(f"budget: {args.table} is not a readable Table 1 ({type(e).__name__}: {e}); "
-                         "write it with `adaptformer benchmark --table 1` or pass --table PATH")
+    rows = read_rows(args.table, "--table")
     rerun = {}
-    if Path(args.rerun).exists():
-        for r in json.loads(Path(args.rerun).read_text())["rows"]:
-            rerun[(r["env"], r["method"], r["stochastic"])] = r
-    for scale in SCALE:
+    for path in args.rerun:
+        if Path(path).exists():
+            for r in read_rows(path, "--rerun"):
+                rerun[(r["env"], r["method"], r["stochastic"])] = r
+    demos = read_demos(args.demos)
+    scaled = [r for r in rows if (r["env"], r["method"]) not in TWO_LANE
+              and (r["env"], r["method"], r["stochastic"]) not in rerun]
+    sources = {"two-lane record": 0, "two-lane rerun": 0, "scaled record": len(scaled)}
+    for r in rows:
+        if (r["env"], r["method"]) in TWO_LANE:
+            sources["two-lane record"] += 1
+        elif (r["env"], r["method"], r["stochastic"]) in rerun:
+            sources["two-lane rerun"] += 1
+    print(f"{len(rows)} rows: " + ", ".join(f"{n} from a {k}" for k, n in sources.items() if n))
+    if scaled:
+        print("scaled: " + ", ".join(f"{r['env']} {r['method']}" + (" stochastic" if r["stochastic"] else "")
+                                     for r in scaled))
+    for scale in SCALE if scaled else (1.0,):
         jobs: dict[str, dict] = {}
         for r in rows:
             key = (r["env"], r["method"], r["stochastic"])
-            train_dir = r["checkpoint"].split("/checkpoints")[0]
-            measured = (r["env"], r["method"]) in TWO_LANE
             again = rerun.get(key)
-            if measured:
+            if (r["env"], r["method"]) in TWO_LANE:
                 train, ev = r["train_seconds"], r["eval_seconds"]
             elif again is not None:
                 train, ev = again["train_seconds"], again["eval_seconds"]
             else:
                 train = r["train_seconds"] / scale
                 ev = r["eval_seconds"] / scale / PLANNER_GAIN[r["method"]]
-            job = jobs.setdefault(train_dir, {"train": train, "evals": [], "name": f"{r['env']} {r['method']}"})
-            job["train"] = min(job["train"], train)  # one training serves every row of its config
+            name = f"{r['env']} {r['method']}"
+            train_key = (r["train_config"], r["overlay"])  # one training serves every row of its config
+            job = jobs.setdefault(train_key, {"train": train, "evals": [], "name": name, "demos": 0.0,
+                                              "dataset": dataset_of(r["train_config"])})
+            job["train"] = min(job["train"], train)
             job["evals"].append(ev)
-        sizes = sorted(((j["train"] + sum(j["evals"])) / 60, j["name"]) for j in jobs.values())[::-1]
+        by_dataset: dict[str, list] = {}
+        for job in jobs.values():
+            by_dataset.setdefault(job["dataset"], []).append(job)
+        for dataset, users in by_dataset.items():
+            if dataset in demos:
+                max(users, key=lambda j: j["train"] + sum(j["evals"]))["demos"] = demos[dataset]
+        sizes = sorted(((j["demos"] + j["train"] + sum(j["evals"])) / 60, j["name"]) for j in jobs.values())[::-1]
         lanes = [0.0, 0.0]
         for minutes, _ in sizes:
             lanes[lanes.index(min(lanes))] += minutes
         train_h = sum(j["train"] for j in jobs.values()) / 3600
         eval_h = sum(sum(j["evals"]) for j in jobs.values()) / 3600
-        print(f"scaling {scale}x: {len(jobs)} trainings {train_h:.2f} h, {len(rows)} evaluations {eval_h:.2f} h of "
-              f"job time; two lanes, longest command first: {max(lanes) / 60:.2f} h "
+        demos_s = sum(j["demos"] for j in jobs.values())
+        head = f"scaling {scale}x: " if scaled else "measured: "
+        print(f"{head}{len(jobs)} trainings {train_h:.2f} h, {len(rows)} evaluations {eval_h:.2f} h"
+              + (f", demonstrations {demos_s:.0f} s ({len(demos)} datasets)" if demos else
+                 ", demonstrations not counted (no --demos file)")
+              + f" of job time; two lanes, longest command first: {max(lanes) / 60:.2f} h "
               f"(lanes {lanes[0] / 60:.2f} h and {lanes[1] / 60:.2f} h); largest command: "
               f"{sizes[0][1]} {sizes[0][0]:.0f} min")
 
