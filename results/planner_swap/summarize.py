@@ -1,0 +1,89 @@
+"""LEAP's checkpoints planned with Adaptformer's planner, beside both methods with their own planners.
+
+    python results/planner_swap/summarize.py      # writes results/planner_swap/table.md
+
+Reads the evaluations in this folder (each `results.json` / `table1.json` holds its command) and the
+Table 1 rows of `results/table1.json` (Table 1) and `results/table1_rerun/table1.json` (the second
+run, whose LEAP checkpoints are the ones tested here for the maze and KeyCorridor).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+ROWS = ("GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "KeyCorridorS3R3", "MultiRoomN2S4")
+
+
+def table_rows(path: Path) -> dict:
+    if not path.exists():
+        return {}
+    return {(r["env"], r["method"]): r for r in json.loads(path.read_text())["rows"] if not r["stochastic"]}
+
+
+def swapped(env: str) -> tuple[float, int] | None:
+    """Success % and episodes of LEAP's checkpoint with Adaptformer's planner on the test row."""
+    res = HERE / env / "results.json"
+    if res.exists():
+        s = json.loads(res.read_text())["summaries"][env]
+        return 100 * s["success_mean"], s["episodes"]
+    tab = HERE / env / "table1.json"
+    if tab.exists():
+        r = table_rows(tab).get((env, "leap"))
+        if r is not None:
+            return 100 * r["success_mean"], r["episodes"]
+    res = HERE / env / "af_planner_test" / "results.json"
+    if res.exists():
+        s = json.loads(res.read_text())["summaries"][env]
+        return 100 * s["success_mean"], s["episodes"]
+    return None
+
+
+def cell(rows: dict, env: str, method: str) -> str:
+    r = rows.get((env, method))
+    return f"{100 * r['success_mean']:.1f}" if r else "-"
+
+
+def main() -> int:
+    table, rerun = table_rows(ROOT / "results/table1.json"), table_rows(ROOT / "results/table1_rerun/table1.json")
+    lines = ["# LEAP planned with Adaptformer's planner (test rows, success %)", "",
+             "| row | LEAP, Adaptformer's planner | episodes | LEAP, own planner (second run / Table 1) | "
+             "Adaptformer, own planner (second run / Table 1) |", "|---|---|---|---|---|"]
+    for env in ROWS:
+        got = swapped(env)
+        if got is None:
+            continue
+        # the second run's MultiRoom row is of an earlier config (300 epochs), and it has no LEAP there
+        again = {} if env == "MultiRoomN2S4" else rerun
+        lines.append(f"| {env} | {got[0]:.1f} | {got[1]} | {cell(again, env, 'leap')} / {cell(table, env, 'leap')} | "
+                     f"{cell(again, env, 'adaptformer')} / {cell(table, env, 'adaptformer')} |")
+    mr, leap_row = HERE / "MultiRoomN2S4", ROOT / "results/multiroom_seeds/leap_row_planner"
+    # planner: (validation results.json, test results.json)
+    runs = [("LEAP's own planner (argmax, horizon open loop) + Table 1's Adaptformer flags, 16 chains",
+             leap_row / "val/results.json", leap_row / "test/results.json"),
+            ("Adaptformer's whole planner (sampled, first action executed) + the flags, 16 chains",
+             mr / "af_planner_val/results.json", mr / "af_planner_test/results.json"),
+            ("LEAP's own planner + warm_start, 16 chains", mr / "warm_start_val/results.json", None),
+            ("LEAP's own planner + explore_noops, noop_scope=local, 16 chains",
+             mr / "explore_noops_val/results.json", None)]
+
+    def success(path):
+        if path is None or not path.exists():
+            return "-"
+        return f"{100 * json.loads(path.read_text())['summaries']['MultiRoomN2S4']['success_mean']:.1f}"
+
+    found = [(name, success(v), success(t)) for name, v, t in runs if v.exists()]
+    if found:
+        lines += ["", "MultiRoomN2S4, LEAP's checkpoint (Table 1's LEAP training):", "",
+                  "| planner | validation % (60 runs) | test % (150 runs) |", "|---|---|---|"]
+        lines += [f"| {name} | {v} | {t} |" for name, v, t in found]
+    text = "\n".join(lines) + "\n"
+    print(text, end="")
+    (HERE / "table.md").write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
