@@ -79,6 +79,15 @@ def main() -> int:
         lines += ["", "MultiRoomN2S4, LEAP's checkpoint (Table 1's LEAP training):", "",
                   "| planner | validation % (60 runs) | test % (150 runs) |", "|---|---|---|"]
         lines += [f"| {name} | {v} | {t} |" for name, v, t in found]
+    af = HERE / "adaptformer_G2"
+    goals = [(name, af / sub / "results.json") for name, sub in
+             (("its own goal proposals (Table 1's setting)", "own_goals"),
+              ("the oracle goal (nearest remaining goal, no sub-goal)", "oracle_goal"))]
+    goals = [(name, json.loads(p.read_text())["summaries"]["GoToObjMazeS4G2"]) for name, p in goals if p.exists()]
+    if goals:
+        lines += ["", "GoToObjMazeS4G2, Adaptformer's maze checkpoint (the maze command retrained, best epoch 10) "
+                  "with its own planner and:", "", "| goals | success % (250 episodes) |", "|---|---|"]
+        lines += [f"| {name} | {100 * s['success_mean']:.1f} |" for name, s in goals]
     text = "\n".join(lines) + "\n"
     print(text, end="")
     (HERE / "table.md").write_text(text)
