@@ -14,7 +14,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-ROWS = ("GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "KeyCorridorS3R3", "MultiRoomN2S4")
+ROWS = ("GoToLocalS8N7G2", "GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "GoToSeqS5R2", "KeyCorridorS3R3",
+        "MultiRoomN2S4")
 
 
 def table_rows(path: Path) -> dict:
