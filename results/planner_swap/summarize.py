@@ -89,6 +89,26 @@ def main() -> int:
         lines += ["", "GoToObjMazeS4G2, Adaptformer's maze checkpoint (the maze command retrained, best epoch 10) "
                   "with its own planner and:", "", "| goals | success % (250 episodes) |", "|---|---|"]
         lines += [f"| {name} | {100 * s['success_mean']:.1f} |" for name, s in goals]
+    # variants of the Adaptformer model, trained like the row, on the first 20 G2 maps (100 episodes)
+    variants = [(name, af / sub / "table1.json") for name, sub in
+                (("`--override model.policy_head=categorical`", "categorical"),
+                 ("`--override model.use_subgoal=false`", "no_subgoal"))]
+    variants = [(name, table_rows(p).get(("GoToObjMazeS4G2", "adaptformer"))) for name, p in variants if p.exists()]
+    if any(r for _, r in variants):
+        first20 = {}
+        for name, sub in (("Adaptformer (the retrained maze checkpoint above)", "own_goals/results.json"),):
+            eps = json.loads((af / sub).read_text())["episodes"]["GoToObjMazeS4G2"]
+            seeds = sorted({e["seed"] for e in eps})[:20]
+            kept = [e for e in eps if e["seed"] in seeds]
+            first20[name] = 100 * sum(e["success"] for e in kept) / len(kept)
+        eps = json.loads((HERE / "GoToObjMazeS4G2/results.json").read_text())["episodes"]["GoToObjMazeS4G2"]
+        seeds = sorted({e["seed"] for e in eps})[:20]
+        kept = [e for e in eps if e["seed"] in seeds]
+        first20["LEAP, Adaptformer's planner"] = 100 * sum(e["success"] for e in kept) / len(kept)
+        lines += ["", "GoToObjMazeS4G2, the first 20 maps (100 episodes), Adaptformer's planner:", "",
+                  "| model | success % |", "|---|---|"]
+        lines += [f"| {name} | {v:.1f} |" for name, v in first20.items()]
+        lines += [f"| Adaptformer trained with {name} | {100 * r['success_mean']:.1f} |" for name, r in variants if r]
     text = "\n".join(lines) + "\n"
     print(text, end="")
     (HERE / "table.md").write_text(text)
