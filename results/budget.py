@@ -54,7 +54,11 @@ def dataset_of(train_config: str) -> str:
     """The demonstration dataset a row config trains on, named as `adaptformer demos` names it."""
     from omegaconf import OmegaConf
 
-    data = OmegaConf.load(train_config).data
+    try:
+        data = OmegaConf.load(train_config).data
+    except OSError as e:
+        raise SystemExit(f"budget: cannot read the row config {train_config} ({type(e).__name__}); "
+                         "run from the repository root, where the table's train_config paths point")
     return f"{data.env.split('-')[0]}-{data.get('expert', 'bot')}-{data.get('episodes', 500)}-s{data.get('seed', 0)}"
 
 
@@ -84,26 +88,28 @@ def main():
             for r in read_rows(path, "--rerun"):
                 rerun[(r["env"], r["method"], r["stochastic"])] = r
     demos = read_demos(args.demos)
-    scaled = [r for r in rows if (r["env"], r["method"]) not in TWO_LANE
-              and (r["env"], r["method"], r["stochastic"]) not in rerun]
-    sources = {"two-lane record": 0, "two-lane rerun": 0, "scaled record": len(scaled)}
-    for r in rows:
+
+    def source(r: dict) -> str:
         if (r["env"], r["method"]) in TWO_LANE:
-            sources["two-lane record"] += 1
-        elif (r["env"], r["method"], r["stochastic"]) in rerun:
-            sources["two-lane rerun"] += 1
-    print(f"{len(rows)} rows: " + ", ".join(f"{n} from a {k}" for k, n in sources.items() if n))
+            return "two-lane record"
+        return "two-lane rerun" if (r["env"], r["method"], r["stochastic"]) in rerun else "scaled record"
+
+    sources = {kind: [r for r in rows if source(r) == kind]
+               for kind in ("two-lane record", "two-lane rerun", "scaled record")}
+    scaled = sources["scaled record"]
+    print(f"{len(rows)} rows: " + ", ".join(f"{len(rs)} from a {k}" for k, rs in sources.items() if rs))
     if scaled:
         print("scaled: " + ", ".join(f"{r['env']} {r['method']}" + (" stochastic" if r["stochastic"] else "")
                                      for r in scaled))
+    datasets = {cfg: dataset_of(cfg) for cfg in {r["train_config"] for r in rows}}
     for scale in SCALE if scaled else (1.0,):
         jobs: dict[str, dict] = {}
         for r in rows:
-            key = (r["env"], r["method"], r["stochastic"])
-            again = rerun.get(key)
-            if (r["env"], r["method"]) in TWO_LANE:
+            kind = source(r)
+            if kind == "two-lane record":
                 train, ev = r["train_seconds"], r["eval_seconds"]
-            elif again is not None:
+            elif kind == "two-lane rerun":
+                again = rerun[(r["env"], r["method"], r["stochastic"])]
                 train, ev = again["train_seconds"], again["eval_seconds"]
             else:
                 train = r["train_seconds"] / scale
@@ -111,7 +117,7 @@ def main():
             name = f"{r['env']} {r['method']}"
             train_key = (r["train_config"], r["overlay"])  # one training serves every row of its config
             job = jobs.setdefault(train_key, {"train": train, "evals": [], "name": name, "demos": 0.0,
-                                              "dataset": dataset_of(r["train_config"])})
+                                              "dataset": datasets[r["train_config"]]})
             job["train"] = min(job["train"], train)
             job["evals"].append(ev)
         by_dataset: dict[str, list] = {}

@@ -24,22 +24,29 @@ def table_rows(path: Path) -> dict:
     return {(r["env"], r["method"]): r for r in json.loads(path.read_text())["rows"] if not r["stochastic"]}
 
 
+def summary(path: Path | None, env: str) -> dict | None:
+    """The env's summary in an `adaptformer test` results.json, or None where there is no such file."""
+    if path is None or not path.exists():
+        return None
+    return json.loads(path.read_text())["summaries"][env]
+
+
+def first_maps_success(path: Path, env: str, n_maps: int = 20) -> float:
+    """Success % over the episodes of the first n_maps map seeds of a results.json."""
+    eps = json.loads(path.read_text())["episodes"][env]
+    seeds = set(sorted({e["seed"] for e in eps})[:n_maps])
+    kept = [e for e in eps if e["seed"] in seeds]
+    return 100 * sum(e["success"] for e in kept) / len(kept)
+
+
 def swapped(env: str) -> tuple[float, int] | None:
     """Success % and episodes of LEAP's checkpoint with Adaptformer's planner on the test row."""
-    res = HERE / env / "results.json"
-    if res.exists():
-        s = json.loads(res.read_text())["summaries"][env]
-        return 100 * s["success_mean"], s["episodes"]
-    tab = HERE / env / "table1.json"
-    if tab.exists():
-        r = table_rows(tab).get((env, "leap"))
-        if r is not None:
-            return 100 * r["success_mean"], r["episodes"]
-    res = HERE / env / "af_planner_test" / "results.json"
-    if res.exists():
-        s = json.loads(res.read_text())["summaries"][env]
-        return 100 * s["success_mean"], s["episodes"]
-    return None
+    for path in (HERE / env / "results.json", HERE / env / "af_planner_test" / "results.json"):
+        s = summary(path, env)
+        if s is not None:
+            return 100 * s["success_mean"], s["episodes"]
+    r = table_rows(HERE / env / "table1.json").get((env, "leap"))
+    return (100 * r["success_mean"], r["episodes"]) if r is not None else None
 
 
 def cell(rows: dict, env: str, method: str) -> str:
@@ -71,9 +78,8 @@ def main() -> int:
              mr / "explore_noops_val/results.json", None)]
 
     def success(path):
-        if path is None or not path.exists():
-            return "-"
-        return f"{100 * json.loads(path.read_text())['summaries']['MultiRoomN2S4']['success_mean']:.1f}"
+        got = summary(path, "MultiRoomN2S4")
+        return "-" if got is None else f"{100 * got['success_mean']:.1f}"
 
     found = [(name, success(v), success(t)) for name, v, t in runs if v.exists()]
     if found:
@@ -84,7 +90,7 @@ def main() -> int:
     goals = [(name, af / sub / "results.json") for name, sub in
              (("its own goal proposals (Table 1's setting)", "own_goals"),
               ("the oracle goal (nearest remaining goal, no sub-goal)", "oracle_goal"))]
-    goals = [(name, json.loads(p.read_text())["summaries"]["GoToObjMazeS4G2"]) for name, p in goals if p.exists()]
+    goals = [(name, summary(p, "GoToObjMazeS4G2")) for name, p in goals if p.exists()]
     if goals:
         lines += ["", "GoToObjMazeS4G2, Adaptformer's maze checkpoint (the maze command retrained, best epoch 10) "
                   "with its own planner and:", "", "| goals | success % (250 episodes) |", "|---|---|"]
@@ -95,16 +101,10 @@ def main() -> int:
                  ("`--override model.use_subgoal=false`", "no_subgoal"))]
     variants = [(name, table_rows(p).get(("GoToObjMazeS4G2", "adaptformer"))) for name, p in variants if p.exists()]
     if any(r for _, r in variants):
-        first20 = {}
-        for name, sub in (("Adaptformer (the retrained maze checkpoint above)", "own_goals/results.json"),):
-            eps = json.loads((af / sub).read_text())["episodes"]["GoToObjMazeS4G2"]
-            seeds = sorted({e["seed"] for e in eps})[:20]
-            kept = [e for e in eps if e["seed"] in seeds]
-            first20[name] = 100 * sum(e["success"] for e in kept) / len(kept)
-        eps = json.loads((HERE / "GoToObjMazeS4G2/results.json").read_text())["episodes"]["GoToObjMazeS4G2"]
-        seeds = sorted({e["seed"] for e in eps})[:20]
-        kept = [e for e in eps if e["seed"] in seeds]
-        first20["LEAP, Adaptformer's planner"] = 100 * sum(e["success"] for e in kept) / len(kept)
+        first20 = {"Adaptformer (the retrained maze checkpoint above)":
+                   first_maps_success(af / "own_goals/results.json", "GoToObjMazeS4G2"),
+                   "LEAP, Adaptformer's planner": first_maps_success(HERE / "GoToObjMazeS4G2/results.json",
+                                                                     "GoToObjMazeS4G2")}
         lines += ["", "GoToObjMazeS4G2, the first 20 maps (100 episodes), Adaptformer's planner:", "",
                   "| model | success % |", "|---|---|"]
         lines += [f"| {name} | {v:.1f} |" for name, v in first20.items()]
