@@ -412,6 +412,20 @@ def test_make_planner_honours_a_goal_source_override():
     assert m.make_planner(goal_source="oracle").goal_source == "oracle"
 
 
+def test_a_model_trained_without_sub_goals_is_planned_without_them(model):
+    """use_subgoal: false hides the sub-goal token in training; the planner then drops the
+    augmentation's sub-goal proposal, so the model never sees a token it was not trained on."""
+    from conftest import make_module
+
+    props = FixedProposals([[3, 2], [5, 5]], [4, 4])
+    p = GibbsPlanner(model, PlannerConfig(horizon=4, n_samples=2, iterations=1, n_mask=1), goal_augmentation=props,
+                     use_subgoal=False)
+    plan = p.plan([fake_state(1, 2, 0)], [p.new_episode(0)])
+    assert plan.goals[0, :2].tolist() == [[3, 2], [5, 5]] and plan.subgoal[0].tolist() == [-1, -1]
+    assert make_module(use_subgoal=False).make_planner().use_subgoal is False
+    assert make_module().make_planner().use_subgoal is True
+
+
 def test_avoid_noops_records_failed_actions_and_never_proposes_them(model, ga):
     """An action after which the state did not change is never chosen again in that state; the
     other actions stay available, and a changed grid (a door opened) is not a no-op."""

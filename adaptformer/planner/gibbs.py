@@ -507,6 +507,8 @@ class GibbsPlanner:
     goal_augmentation: plug-in with ``propose(context, k) -> (goals (B, K, 2), subgoal (B, 2))``,
     needed for goal_source "augmentation". lambda1: entropy weight of the energy (the entropy
     plug-in's buffer; a float or a module with a ``lambda1`` buffer, read at every replan).
+    use_subgoal: False for a model trained without the sub-goal token (``use_subgoal: false``): the
+    augmentation's sub-goal proposal is dropped, so the model sees "no sub-goal" as in training.
     """
 
     # Score only the chains whose proposal changed something (the others keep their energy). The
@@ -514,7 +516,7 @@ class GibbsPlanner:
     skip_unchanged = True
 
     def __init__(self, model, config: PlannerConfig | dict | None = None, goal_augmentation=None,
-                 goal_source: str | None = None, lambda1=0.0, tokenizer=None):
+                 goal_source: str | None = None, lambda1=0.0, tokenizer=None, use_subgoal: bool = True):
         if isinstance(config, dict) or config is None:
             config = PlannerConfig.from_dict(config)
         if goal_source is not None and goal_source != config.goal_source:
@@ -523,6 +525,7 @@ class GibbsPlanner:
         self.model = model
         self.goal_augmentation = goal_augmentation
         self._lambda1 = lambda1
+        self.use_subgoal = bool(use_subgoal)
         if tokenizer is None:
             from adaptformer.data.tokenizer import MissionTokenizer
 
@@ -810,6 +813,8 @@ class GibbsPlanner:
             context = self.model.encode_context(ctx_batch)
             prop_goals, prop_sub = self.goal_augmentation.propose(context, self.config.n_goals)  # (N, K, 2), (N, 2)
             prop_goals, prop_sub = prop_goals.cpu().numpy(), prop_sub.cpu().numpy()
+            if not self.use_subgoal:  # the model was trained with the sub-goal token hidden
+                prop_sub = np.full_like(prop_sub, -1)
             for i, m in enumerate(memories):
                 # a proposal the agent is on / facing right now counts as reached before conditioning
                 m.goals, m.subgoal = prop_goals[i], prop_sub[i]

@@ -372,6 +372,7 @@ class AdaptformerModule(pl.LightningModule):
             goal_source=overrides.get("goal_source", self.goal_source) if self.config.use_goal_conditioning else "none",
             lambda1=self.plugin("entropy") or 0.0,
             tokenizer=self.tokenizer,
+            use_subgoal=self.hparams.get("use_subgoal", True),
         )
 
 
