@@ -37,6 +37,8 @@ def fake(monkeypatch, tmp_path):
 
     def evaluate(ckpt, env, stochastic, settings, out_dir, progress=True):
         calls["eval"].append((env, Path(ckpt).parent.parent.name, stochastic))
+        Path(out_dir).mkdir(parents=True, exist_ok=True)  # the episodes' folder, as evaluate writes it
+        (Path(out_dir) / "results.json").write_text(json.dumps({"planner": list(settings.planner)}))
         return {"episodes": 250, "groups": 50, "success_mean": 0.5 if not stochastic else 0.25, "success_std": 0.1,
                 "spl": 0.4, "stall_rate": 0.05, "mean_length_success": 20.0, "mean_optimal_success": 15.0,
                 "length_over_optimal": 1.3, "mean_length": 30.0, "success_episodes": 0.5, "goal_source": "oracle"}
@@ -342,6 +344,37 @@ def test_planner_settings_are_part_of_the_row_cache(fake):
     with pytest.raises(ValueError, match="goal_order"):  # a bad value too fails before any work
         _run(tmp, "--rows", "GoToObjMazeS4G2", "--planner", "goal_order=far")
     assert len(calls["eval"]) == 2 and len(calls["train"]) == 1
+
+
+def test_a_row_evaluated_with_other_settings_is_set_aside_and_comes_back(fake):
+    """Evaluating a cached row with other planner settings keeps the earlier row and its episodes
+    (rows/.../<key>@<tag>.json, eval/.../<key>@<tag>/) instead of overwriting them; asking for the
+    earlier settings again swaps it back without evaluating, and only the current one is tabled."""
+    calls, tmp = fake
+    work, key = tmp / "work", "GoToObjMazeS4G1__leap__det"
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    first = json.loads((work / "rows" / "1" / f"{key}.json").read_text())
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planner", "warm_start=true")
+    assert len(calls["eval"]) == 2
+    aside = work / "rows" / "1" / f"{key}@{bm.settings_tag(first['settings'])}.json"
+    assert json.loads(aside.read_text()) == first
+    eval_aside = work / "eval" / "1" / aside.stem
+    assert json.loads((eval_aside / "results.json").read_text()) == {"planner": []}
+    assert json.loads((work / "eval" / "1" / key / "results.json").read_text()) == {"planner": ["warm_start=true"]}
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    assert len(rows) == 1 and rows[0]["settings"]["planner"] == ["warm_start=true"]
+
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")  # the first settings again: cached
+    assert len(calls["eval"]) == 2
+    assert json.loads((work / "rows" / "1" / f"{key}.json").read_text()) == first
+    assert json.loads((work / "eval" / "1" / key / "results.json").read_text()) == {"planner": []}
+    assert not aside.exists() and not eval_aside.exists()
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    assert len(rows) == 1 and "planner" not in rows[0]["settings"]
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planner", "warm_start=true")
+    assert len(calls["eval"]) == 2  # and the second settings are still there
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--force")  # --force redoes in place
+    assert len(calls["eval"]) == 3 and len(list((work / "rows" / "1").glob(f"{key}@*.json"))) == 1
 
 
 def test_demos_equal_to_config_reuse_plain_training(tmp_path):

@@ -11,10 +11,14 @@ Work folder (``--work``, default runs/benchmark)::
     train/<config>__<method>[__demos<N>][__<settings hash>]/   checkpoints/, logs/, fit.log, overlay.yaml,
                                                               train.json (written when fit finished)
     rows/<table>/<env>__<method>__<det|stoch0.2>[__demos<N>].json   one finished (row, method, setting)
+    rows/<table>/<same>@<settings hash>.json, eval/<table>/<same>@<settings hash>/   the row as evaluated
+                                                              with other settings, set aside
 
 A row file is written atomically as soon as its evaluation ends; a rerun skips the rows whose file
 exists with the same settings, and skips training when train.json exists (an interrupted fit
-resumes from its last.ckpt). ``--force`` redoes both. Tables go to ``--out`` (default results/).
+resumes from its last.ckpt). Evaluating a row with other settings (``--episodes``, ``--planner``, ...)
+sets the row evaluated before aside instead of overwriting it; the tables merge each row's most recent
+evaluation, and asking for the earlier settings again brings that one back. ``--force`` redoes both. Tables go to ``--out`` (default results/).
 """
 
 from __future__ import annotations
@@ -408,11 +412,13 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
     for i, k in enumerate(order, 1):
         job = jobs[k]
         row_file = work / "rows" / job.table / f"{job.key}.json"
-        cached = None if force else _read_json(row_file)
-        if cached is not None and cached.get("settings") == settings.eval_settings():
+        cached = None if force else cached_row(work, job, settings.eval_settings())
+        if cached is not None:
             log(f"[benchmark {i}/{len(jobs)}] cached {job.key} ({row_file}) [{_elapsed(t0)}]")
             results[k] = cached
             continue
+        set_aside(work, job, settings.eval_settings())  # a row evaluated with other settings is kept
+        drop_aside(work, job, settings.eval_settings())  # (--force) an older copy of this one is redone
         rdir = run_dir(work, job.train, settings)
         info = trained.get(job.train)
         if info is None:
@@ -442,6 +448,70 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
             f"{_paper_note(entry)} [{_elapsed(t0)}]")
         results[k] = entry
     return [results[k] for k in range(len(jobs))]
+
+
+# ------------------------------------------------------------------ row cache
+def settings_tag(settings: dict) -> str:
+    """Short hash of a row's evaluation settings (names the copy of a row set aside)."""
+    return hashlib.sha1(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:8]
+
+
+def _row_paths(work: Path, job: Job, tag: str = "") -> tuple[Path, Path]:
+    name = f"{job.key}@{tag}" if tag else job.key
+    return Path(work) / "rows" / job.table / f"{name}.json", Path(work) / "eval" / job.table / name
+
+
+def _move(src: Path, dst: Path) -> None:
+    import shutil
+
+    if not src.exists():
+        return
+    if dst.is_dir():
+        shutil.rmtree(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    src.replace(dst)
+
+
+def set_aside(work: Path, job: Job, new: dict) -> None:
+    """Move the job's cached row and its episodes to ``<key>@<settings tag>`` (the tag of the settings
+    it was evaluated with) unless they are the ``new`` settings (--force redoes those in place), so
+    evaluating the row with other settings does not overwrite them. The
+    tables merge only ``<key>.json``, the row's most recent settings; asking for the set-aside settings
+    again brings that row back (cached_row)."""
+    row_file, eval_dir = _row_paths(work, job)
+    entry = _read_json(row_file)
+    if not isinstance(entry, dict) or entry.get("settings") == new:
+        return
+    tag = settings_tag(entry.get("settings"))
+    aside_file, aside_dir = _row_paths(work, job, tag)
+    _move(eval_dir, aside_dir)
+    _move(row_file, aside_file)  # last: an interrupted move leaves the row where it is found
+
+
+def drop_aside(work: Path, job: Job, settings: dict) -> None:
+    """Remove the copy of the job's row set aside with these settings (about to be evaluated anew)."""
+    import shutil
+
+    aside_file, aside_dir = _row_paths(work, job, settings_tag(settings))
+    aside_file.unlink(missing_ok=True)
+    shutil.rmtree(aside_dir, ignore_errors=True)
+
+
+def cached_row(work: Path, job: Job, want: dict) -> dict | None:
+    """The job's finished entry evaluated with settings ``want``: the current row, or one set aside
+    by an evaluation with other settings (swapped back in as the current row); None when neither."""
+    row_file, eval_dir = _row_paths(work, job)
+    entry = _read_json(row_file)
+    if isinstance(entry, dict) and entry.get("settings") == want:
+        return entry
+    aside_file, aside_dir = _row_paths(work, job, settings_tag(want))
+    aside = _read_json(aside_file)
+    if not (isinstance(aside, dict) and aside.get("settings") == want):
+        return None
+    set_aside(work, job, want)
+    _move(aside_dir, eval_dir)
+    _move(aside_file, row_file)
+    return aside
 
 
 # ------------------------------------------------------------------ --jobs N
@@ -587,7 +657,8 @@ def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | No
     and settings, and rerunning some rows never drops the others."""
     have = {_entry_id(e) for e in entries}
     merged = list(entries)
-    cached = [_read_json(f) for f in sorted((Path(work) / "rows" / table).glob("*.json"))]
+    files = sorted(f for f in (Path(work) / "rows" / table).glob("*.json") if "@" not in f.name)
+    cached = [_read_json(f) for f in files]  # <key>@<tag>.json: rows set aside (other settings)
     written = read_output_rows(table, Path(out)) if out is not None else []
     for e in cached + written:
         if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e):
