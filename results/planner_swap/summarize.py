@@ -98,7 +98,10 @@ def main() -> int:
     # variants of the Adaptformer model, trained like the row, on the first 20 G2 maps (100 episodes)
     variants = [(name, af / sub / "table1.json") for name, sub in
                 (("`--override model.policy_head=categorical`", "categorical"),
-                 ("`--override model.use_subgoal=false`", "no_subgoal"))]
+                 ("`--override model.use_subgoal=false`, planned with the augmentation's sub-goal token "
+                  "(before the planner dropped it for such a model)", "no_subgoal"),
+                 ("`--override model.use_subgoal=false`, planned without a sub-goal, as trained",
+                  "no_subgoal_fixed"))]
     variants = [(name, table_rows(p).get(("GoToObjMazeS4G2", "adaptformer"))) for name, p in variants if p.exists()]
     if any(r for _, r in variants):
         first20 = {"Adaptformer (the retrained maze checkpoint above)":
