@@ -336,3 +336,32 @@ def test_planner_callback_with_validation_rolls_out_once_an_epoch(data_root):
     trainer.fit(m, datamodule=dm)
     assert sum(trainer.num_val_batches) > 0
     assert rollouts.runs == 2 and "val/success" in trainer.callback_metrics
+
+
+def test_subgoal_dropout_hides_the_sub_goal_of_training_windows_only(data_root):
+    """subgoal_dropout 1 trains exactly as use_subgoal false; validation keeps every sub-goal; 0.5
+    hides some windows' sub-goals; a value outside [0, 1] is refused."""
+    batch = fixed_batch(make_datamodule(data_root))
+    assert (batch["subgoal"][:, 0] >= 0).all()
+    torch.manual_seed(0)
+    ref = make_module()
+    variants = {"none": make_module(use_subgoal=False), "all": make_module(subgoal_dropout=1.0),
+                "half": make_module(subgoal_dropout=0.5)}
+    for m in variants.values():
+        m.load_state_dict(ref.state_dict())
+
+    def nll(m, training, draws=False):
+        torch.manual_seed(1)
+        if draws:  # the dropout draws one number per window before the masks: the same masks follow
+            torch.rand(batch["subgoal"].shape[0])
+        with torch.no_grad():
+            return m._masked_losses(batch, training=training)["nll"]
+
+    assert torch.equal(nll(variants["all"], True), nll(variants["none"], True, draws=True))
+    assert not torch.equal(nll(variants["all"], True), nll(ref, True, draws=True))
+    assert torch.equal(nll(variants["all"], False), nll(ref, False))  # validation: sub-goals kept
+    half = nll(variants["half"], True)
+    assert not torch.equal(half, nll(ref, True, draws=True))
+    assert not torch.equal(half, nll(variants["none"], True, draws=True))
+    with pytest.raises(ValueError, match="subgoal_dropout"):
+        make_module(subgoal_dropout=1.5)

@@ -54,6 +54,7 @@ class AdaptformerModule(pl.LightningModule):
         use_action_rtg_tokens: bool = True,
         use_goal_conditioning: bool = True,
         use_subgoal: bool = True,
+        subgoal_dropout: float = 0.0,
         max_goals: int = 4,
         plugins: dict[str, Any] | None = None,
         goal_source: str = "augmentation",
@@ -80,6 +81,8 @@ class AdaptformerModule(pl.LightningModule):
             use_action_rtg_tokens: False is the paper's "without action token + RTG" ablation.
             use_goal_conditioning: False removes goal and sub-goal tokens (LEAP without GC, "w/o GC").
             use_subgoal: False hides the demonstrations' sub-goal token (LEAP conditions on the goal only).
+            subgoal_dropout: probability that a training window's sub-goal token is hidden, so the model
+                also learns to plan with none (the planner conditions on none once a proposal is reached).
             max_goals: K, the most goals conditioned on / proposed (more than seen in training).
             plugins: plug-in name -> init args, or false to switch it off. See `adaptformer plugins`.
             goal_source: where plans get goals: "augmentation" (Adaptformer), "oracle" (LEAP), "none".
@@ -95,6 +98,8 @@ class AdaptformerModule(pl.LightningModule):
         super().__init__()
         if goal_source not in ("augmentation", "oracle", "none"):
             raise ValueError(f"goal_source must be 'augmentation', 'oracle' or 'none', not {goal_source!r}")
+        if not 0.0 <= subgoal_dropout <= 1.0:
+            raise ValueError(f"subgoal_dropout is a probability in [0, 1], not {subgoal_dropout!r}")
         plugin_spec = dict(DEFAULT_PLUGINS if plugins is None else plugins)
         self.save_hyperparameters()
         self.automatic_optimization = False
@@ -162,6 +167,10 @@ class AdaptformerModule(pl.LightningModule):
         """Losses of Algorithm 1 on the masked copies of a batch of windows."""
         if not self.hparams.use_subgoal and "subgoal" in batch:
             batch = {**batch, "subgoal": torch.full_like(batch["subgoal"], -1)}
+        elif training and self.hparams.get("subgoal_dropout", 0.0) > 0 and "subgoal" in batch:
+            sub = batch["subgoal"]
+            hide = torch.rand(sub.shape[0], device=sub.device) < self.hparams.subgoal_dropout  # (B,)
+            batch = {**batch, "subgoal": torch.where(hide[:, None], torch.full_like(sub, -1), sub)}
         copies, mask, out = self.model.masked_forward(batch, copies=self.hparams.masked_copies)
         sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
         n = self._count(sel, training)
