@@ -72,7 +72,8 @@ def main() -> int:
             lines.append(f"| {env} | {'stochastic 0.2' if stochastic else 'deterministic'} | {pct(t1)} | "
                          f"**{pct(new)}** | {pct(leap)} | {'-' if swap is None else f'{swap:.1f}'} | {paper} | "
                          f"{stall} | {new['episodes']} | {times} |")
-    lines += ["", "Commands (train / eval: wall minutes of each, two 1-thread lanes on 2 cores):", ""]
+    lines += ["", "train / eval: wall minutes of the row's training (shared by the rows of its config) and of its "
+              "evaluation, run as one of two 1-thread lanes on 2 cores. Commands:", ""]
     seen = set()
     for r in ours.values():
         if r["command"] not in seen:
