@@ -70,7 +70,7 @@ def main() -> int:
             stall = f"{t1['stall_rate']:.2f} / {new['stall_rate']:.2f}" if t1 else f"- / {new['stall_rate']:.2f}"
             times = f"{new['train_seconds'] / 60:.0f} / {new['eval_seconds'] / 60:.1f} min"
             lines.append(f"| {env} | {'stochastic 0.2' if stochastic else 'deterministic'} | {pct(t1)} | "
-                         f"**{pct(new)}** | {pct(leap)} | {'-' if swap is None else f'{swap:.1f}'} | {paper} | "
+                         f"{pct(new)} | {pct(leap)} | {'-' if swap is None else f'{swap:.1f}'} | {paper} | "
                          f"{stall} | {new['episodes']} | {times} |")
     lines += ["", "train / eval: wall minutes of the row's training (shared by the rows of its config) and of its "
               "evaluation, run as one of two 1-thread lanes on 2 cores. Commands:", ""]
