@@ -17,7 +17,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT / "results" / "planner_swap"))
-from summarize import ROWS, summary, table_rows  # noqa: E402  (results/planner_swap/summarize.py)
+from summarize import ROWS, summary  # noqa: E402  (results/planner_swap/summarize.py)
 
 NOISY = ("GoToObjMazeS4G2", "GoToLocalS8N7G2")
 VARIANTS = (("no_subgoal", "without sub-goal (`model.use_subgoal=false`)"),
