@@ -18,7 +18,8 @@ A row file is written atomically as soon as its evaluation ends; a rerun skips t
 exists with the same settings, and skips training when train.json exists (an interrupted fit
 resumes from its last.ckpt). Evaluating a row with other settings (``--episodes``, ``--planner``, ...)
 sets the row evaluated before aside instead of overwriting it; the tables merge each row's most recent
-evaluation, and asking for the earlier settings again brings that one back. ``--force`` redoes both. Tables go to ``--out`` (default results/).
+evaluation, and asking for the earlier settings again brings that one back. ``--force`` redoes both.
+Tables go to ``--out`` (default results/).
 """
 
 from __future__ import annotations
@@ -411,7 +412,7 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
     results: dict[int, dict] = {}
     for i, k in enumerate(order, 1):
         job = jobs[k]
-        row_file = work / "rows" / job.table / f"{job.key}.json"
+        row_file, eval_dir = _row_paths(work, job)
         cached = None if force else cached_row(work, job, settings.eval_settings())
         if cached is not None:
             log(f"[benchmark {i}/{len(jobs)}] cached {job.key} ({row_file}) [{_elapsed(t0)}]")
@@ -439,7 +440,7 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
             f"{f' stochastic {p:g}' if p else ''} [{_elapsed(t0)}]")
         te = time.perf_counter()
         summary = evaluate_checkpoint(info["checkpoint"], job.env, p, settings,
-                                      out_dir=work / "eval" / job.table / job.key, progress=progress)
+                                      out_dir=eval_dir, progress=progress)
         entry = make_entry(job, summary, info, time.perf_counter() - te, settings,
                            entry_command(job, settings, work, out))
         atomic_write_text(row_file, json.dumps(entry, indent=2, default=_json_default) + "\n")
@@ -457,6 +458,7 @@ def settings_tag(settings: dict) -> str:
 
 
 def _row_paths(work: Path, job: Job, tag: str = "") -> tuple[Path, Path]:
+    """The job's row file and episodes folder under work (``<key>@<tag>``: a copy set aside)."""
     name = f"{job.key}@{tag}" if tag else job.key
     return Path(work) / "rows" / job.table / f"{name}.json", Path(work) / "eval" / job.table / name
 
@@ -475,9 +477,9 @@ def _move(src: Path, dst: Path) -> None:
 def set_aside(work: Path, job: Job, new: dict) -> None:
     """Move the job's cached row and its episodes to ``<key>@<settings tag>`` (the tag of the settings
     it was evaluated with) unless they are the ``new`` settings (--force redoes those in place), so
-    evaluating the row with other settings does not overwrite them. The
-    tables merge only ``<key>.json``, the row's most recent settings; asking for the set-aside settings
-    again brings that row back (cached_row)."""
+    evaluating the row with other settings does not overwrite them. The tables merge only
+    ``<key>.json``, the row's most recent settings; asking for the set-aside settings again brings
+    that row back (cached_row)."""
     row_file, eval_dir = _row_paths(work, job)
     entry = _read_json(row_file)
     if not isinstance(entry, dict) or entry.get("settings") == new:
@@ -599,7 +601,7 @@ def run_parallel(args: argparse.Namespace, groups, work: Path, settings: Setting
     entries = []
     for _, jobs in groups:
         for job in jobs:
-            e = _read_json(work / "rows" / job.table / f"{job.key}.json")
+            e = _read_json(_row_paths(work, job)[0])
             if isinstance(e, dict) and e.get("settings") == settings.eval_settings():
                 entries.append(e)
     return entries, failed

@@ -18,10 +18,23 @@ ROWS = ("GoToLocalS8N7G2", "GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMa
         "MultiRoomN2S4")
 
 
-def table_rows(path: Path) -> dict:
+def rows_of(path: Path) -> dict:
+    """(env, method, stochastic) -> row of a table1.json ({} where there is none)."""
     if not path.exists():
         return {}
-    return {(r["env"], r["method"]): r for r in json.loads(path.read_text())["rows"] if not r["stochastic"]}
+    return {(r["env"], r["method"], bool(r["stochastic"])): r for r in json.loads(path.read_text())["rows"]}
+
+
+def table_rows(path: Path) -> dict:
+    """(env, method) -> deterministic row of a table1.json."""
+    return {(env, method): r for (env, method, stochastic), r in rows_of(path).items() if not stochastic}
+
+
+def write_table(lines: list[str], path: Path) -> None:
+    """Print the markdown lines and write them to path."""
+    text = "\n".join(lines) + "\n"
+    print(text, end="")
+    path.write_text(text)
 
 
 def summary(path: Path | None, env: str) -> dict | None:
@@ -112,9 +125,7 @@ def main() -> int:
                   "| model | success % |", "|---|---|"]
         lines += [f"| {name} | {v:.1f} |" for name, v in first20.items()]
         lines += [f"| Adaptformer trained with {name} | {100 * r['success_mean']:.1f} |" for name, r in variants if r]
-    text = "\n".join(lines) + "\n"
-    print(text, end="")
-    (HERE / "table.md").write_text(text)
+    write_table(lines, HERE / "table.md")
     return 0
 
 

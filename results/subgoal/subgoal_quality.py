@@ -20,12 +20,14 @@ whose sub-goal is where the demonstration went (the window's last cell), always 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import sys
 from collections import deque
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "explore_noops"))
+from goal_accuracy import replan_episodes  # noqa: E402  (results/explore_noops/goal_accuracy.py)
 
 PASSABLE = {1, 3, 8, 10}  # empty, floor, goal square, the agent's own cell
 DOOR = 4
@@ -73,47 +75,24 @@ def main(argv=None) -> int:
                     metavar="KEY=VALUE", help="planner settings (default: Table 1's Adaptformer flags)")
     args = ap.parse_args(argv)
 
-    import torch
-
-    from adaptformer import envs
-    from adaptformer.evaluation.protocol import protocol_specs
-    from adaptformer.evaluation.rollout import episode_key
-    from adaptformer.evaluation.test_command import parse_planner_overrides
-    from adaptformer.training.checkpoint import load_module, resolve_checkpoint
-
-    torch.set_num_threads(1)
-    module = load_module(resolve_checkpoint(args.ckpt))
-    planner = module.make_planner(**parse_planner_overrides(args.planner))
-    specs = protocol_specs(args.env, n_maps=args.maps, n_starts=1)[: args.maps]
     counts = {"own": 0, "path": 0, "nearer": 0, "farther": 0}
-    replans = with_sub = successes = 0
-    for spec in specs:
-        env = envs.make_env(args.env)
-        with contextlib.redirect_stdout(io.StringIO()):
-            envs.reset_with_start(env, spec.seed, spec.start_index)
-        state, mem = envs.extract_state(env), planner.new_episode(episode_key(spec.seed, spec.start_index))
-        while True:
-            before = mem.replans
-            grid, pos = state["grid"], state["pos"]
-            action = int(planner.act([state], [mem])[0])
-            if mem.replans > before and mem.goals is not None:
-                goals = [g for g in mem.goals if g[0] >= 0]  # the tokens the replan conditioned on
-                replans += 1
-                sub = mem.subgoal
-                if goals and sub is not None and sub[0] >= 0:
-                    with_sub += 1
-                    counts[classify(grid, pos, goals[0], sub)] += 1
-            _, reward, term, trunc, _ = env.step(action)
-            state = envs.extract_state(env)
-            if term or trunc:
-                successes += int(reward > 0)
-                break
-        env.close()
+    seen = {"replans": 0, "with_sub": 0}
+
+    def on_replan(env, state, mem):
+        goals = [g for g in mem.goals if g[0] >= 0]  # the tokens the replan conditioned on
+        seen["replans"] += 1
+        sub = mem.subgoal
+        if goals and sub is not None and sub[0] >= 0:
+            seen["with_sub"] += 1
+            counts[classify(state["grid"], state["pos"], goals[0], sub)] += 1
+
+    planner, episodes, successes = replan_episodes(args.ckpt, args.env, args.maps, args.planner, on_replan)
+    replans, with_sub = seen["replans"], seen["with_sub"]
     if not with_sub:
         print(f"{args.env}: {replans} replans, none with a goal and a sub-goal (goal_source {planner.goal_source!r})")
         return 1
     share = {k: v / with_sub for k, v in counts.items()}
-    print(f"{args.env}: {len(specs)} episodes, {successes} successes, {replans} replans, {with_sub / replans:.1%} "
+    print(f"{args.env}: {episodes} episodes, {successes} successes, {replans} replans, {with_sub / replans:.1%} "
           f"with a sub-goal; of those the sub-goal is on a shortest path to the slot-0 goal in {share['path']:.1%}, "
           f"off it but nearer the goal than the agent in {share['nearer']:.1%}, the agent's own cell in "
           f"{share['own']:.1%}, farther or unreachable in {share['farther']:.1%}")

@@ -10,25 +10,17 @@ written by the benchmark commands in README.md, each row holding its own command
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT / "results" / "planner_swap"))
-from summarize import ROWS, summary  # noqa: E402  (results/planner_swap/summarize.py)
+from summarize import ROWS, rows_of, summary, write_table  # noqa: E402  (results/planner_swap/summarize.py)
 
 NOISY = ("GoToObjMazeS4G2", "GoToLocalS8N7G2")
 VARIANTS = (("no_subgoal", "without sub-goal (`model.use_subgoal=false`)"),
             ("dropout", "sub-goal dropout 0.5 (`model.subgoal_dropout=0.5`)"))
-
-
-def rows_of(path: Path) -> dict:
-    """(env, method, stochastic) -> row of a table1.json ({} where there is none)."""
-    if not path.exists():
-        return {}
-    return {(r["env"], r["method"], bool(r["stochastic"])): r for r in json.loads(path.read_text())["rows"]}
 
 
 def leap_swapped(env: str, stochastic: bool) -> float | None:
@@ -86,10 +78,8 @@ def main() -> int:
     for name, _ in VARIANTS:
         for r in variants[name].values():
             lines.append(f"- {name}, {r['env']}{' stochastic' if r['stochastic'] else ''}: `{r['command']}` "
-                             f"(train {r['train_seconds'] / 60:.0f} min, eval {r['eval_seconds'] / 60:.1f} min)")
-    text = "\n".join(lines) + "\n"
-    print(text, end="")
-    (HERE / "table.md").write_text(text)
+                         f"(train {r['train_seconds'] / 60:.0f} min, eval {r['eval_seconds'] / 60:.1f} min)")
+    write_table(lines, HERE / "table.md")
     return 0
 
 
