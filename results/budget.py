@@ -9,7 +9,8 @@ many were recorded with three to five jobs sharing the cores. This script:
 * takes each row's time from a run made as two benchmark commands side by side on otherwise idle
   cores, 1 thread each: the `--rerun` tables (`results/table1_rerun/`: every maze and KeyCorridor
   command run again), or the row's own record for the rows listed in TWO_LANE (GoToLocal, GoToSeq,
-  MultiRoom, recorded with two or three jobs on the cores);
+  MultiRoom, recorded with two or three jobs on the cores, and every Adaptformer row, trained and
+  evaluated with sub-goal dropout as two lanes);
 * only for a row with neither, scales its record down by the 1.4-1.6x that the reruns measured
   between their two-lane times and the records of the same rows (KeyCorridor ~67 -> 41 min), and
   divides a LEAP or LEAP without GC evaluation recorded before the planner scored only changed
@@ -34,7 +35,8 @@ from pathlib import Path
 # rows whose recorded times were taken with two (at times three) jobs on the 2 cores, 1 thread each
 TWO_LANE = {("GoToLocalS8N7G2", m) for m in ("adaptformer", "leap", "leap_no_gc")} | {
     ("GoToSeqS5R2", m) for m in ("adaptformer", "leap", "leap_no_gc")} | {
-    ("MultiRoomN2S4", m) for m in ("adaptformer", "leap", "leap_no_gc")}
+    ("MultiRoomN2S4", m) for m in ("adaptformer", "leap", "leap_no_gc")} | {
+    (env, "adaptformer") for env in ("GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "KeyCorridorS3R3")}
 SCALE = (1.4, 1.6)  # records with more jobs on the cores vs the same rows run as two lanes
 # benchmarks/planner.py, this planner vs scoring every copy of every chain (maze checkpoints, 3 epochs)
 PLANNER_GAIN = {"leap": 1.55, "leap_no_gc": 1.27, "adaptformer": 1.0}

@@ -344,7 +344,7 @@ def test_subgoal_dropout_hides_the_sub_goal_of_training_windows_only(data_root):
     batch = fixed_batch(make_datamodule(data_root))
     assert (batch["subgoal"][:, 0] >= 0).all()
     torch.manual_seed(0)
-    ref = make_module()
+    ref = make_module(subgoal_dropout=0.0)
     variants = {"none": make_module(use_subgoal=False), "all": make_module(subgoal_dropout=1.0),
                 "half": make_module(subgoal_dropout=0.5)}
     for m in variants.values():
@@ -365,3 +365,33 @@ def test_subgoal_dropout_hides_the_sub_goal_of_training_windows_only(data_root):
     assert not torch.equal(half, nll(variants["none"], True, draws=True))
     with pytest.raises(ValueError, match="subgoal_dropout"):
         make_module(subgoal_dropout=1.5)
+
+
+def test_subgoal_dropout_is_the_default_and_draws_nothing_without_goal_tokens(data_root):
+    """Adaptformer hides half the training windows' sub-goals by default; a model without goal
+    tokens (LEAP without GC, the "w/o GC" ablation) draws no dropout numbers, so it trains exactly as
+    with dropout 0, and so does a model with the sub-goal switched off (LEAP)."""
+    batch = fixed_batch(make_datamodule(data_root))
+    assert make_module().hparams.subgoal_dropout == 0.5
+    for kw in ({"use_goal_conditioning": False, "goal_source": "none"}, {"use_subgoal": False}):
+        torch.manual_seed(0)
+        plain = make_module(subgoal_dropout=0.0, **kw)
+        default = make_module(**kw)
+        default.load_state_dict(plain.state_dict())
+
+        def nll(m):
+            torch.manual_seed(1)
+            with torch.no_grad():
+                return m._masked_losses(batch, training=True)["nll"]
+
+        assert torch.equal(nll(default), nll(plain)), kw
+    torch.manual_seed(0)
+    plain, default = make_module(subgoal_dropout=0.0), make_module()
+    default.load_state_dict(plain.state_dict())
+    torch.manual_seed(1)
+    with torch.no_grad():
+        a = plain._masked_losses(batch, training=True)["nll"]
+    torch.manual_seed(1)
+    with torch.no_grad():
+        b = default._masked_losses(batch, training=True)["nll"]
+    assert not torch.equal(a, b)  # with goal tokens the default does hide sub-goals

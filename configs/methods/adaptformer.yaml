@@ -9,3 +9,4 @@ model:
   use_goal_conditioning: true
   goal_source: augmentation
   use_subgoal: true
+  subgoal_dropout: 0.5   # hide the sub-goal of half the training windows (0: the paper's method)
