@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -356,7 +357,7 @@ def test_a_row_evaluated_with_other_settings_is_set_aside_and_comes_back(fake):
     first = json.loads((work / "rows" / "1" / f"{key}.json").read_text())
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planner", "warm_start=true")
     assert len(calls["eval"]) == 2
-    aside = work / "rows" / "1" / f"{key}@{bm.settings_tag(first['settings'])}.json"
+    aside = work / "rows" / "1" / f"{key}@{bm.settings_tag(first['settings'])}-{first['configs']}.json"
     assert json.loads(aside.read_text()) == first
     eval_aside = work / "eval" / "1" / aside.stem
     assert json.loads((eval_aside / "results.json").read_text()) == {"planner": []}
@@ -375,6 +376,50 @@ def test_a_row_evaluated_with_other_settings_is_set_aside_and_comes_back(fake):
     assert len(calls["eval"]) == 2  # and the second settings are still there
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--force")  # --force redoes in place
     assert len(calls["eval"]) == 3 and len(list((work / "rows" / "1").glob(f"{key}@*.json"))) == 1
+
+
+def test_an_edited_config_trains_again_and_keeps_the_old_run_and_rows(fake, monkeypatch):
+    """A training and its rows are tied to the text of the row config and overlay: after an edit the
+    run folder is moved to train/<run>@<old digest>/, the row is set aside, both are made again;
+    restoring the text brings the earlier row back without evaluating. Runs and rows from before
+    digests were kept are reused as they are."""
+    calls, tmp = fake
+    cfg = tmp / "configs"
+    shutil.copytree(REPO / "configs", cfg)
+    monkeypatch.setattr(bm, "CONFIG_DIR", cfg)
+    work, key = tmp / "work", "GoToObjMazeS4G1__leap__det"
+    row, rdir = work / "rows" / "1" / f"{key}.json", work / "train" / "maze__leap"
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")  # unchanged: all cached
+    assert (len(calls["train"]), len(calls["eval"])) == (1, 1)
+    first, old = json.loads(row.read_text()), bm.TrainSpec("maze", "leap").digest()
+    assert first["configs"] == old == json.loads((rdir / "configs.json").read_text())["digest"]
+
+    overlay = cfg / "methods" / "leap.yaml"
+    text = overlay.read_text()
+    overlay.write_text(text.replace("iterations: 10", "iterations: 12"))
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    assert (len(calls["train"]), len(calls["eval"])) == (2, 2)
+    assert (work / "train" / f"maze__leap@{old}" / "checkpoints" / "last.ckpt").exists()
+    aside = work / "rows" / "1" / f"{key}@{bm.settings_tag(first['settings'])}-{old}.json"
+    assert json.loads(aside.read_text()) == first
+    assert json.loads(row.read_text())["configs"] == bm.TrainSpec("maze", "leap").digest() != old
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    assert len(rows) == 1 and rows[0]["configs"] != old
+
+    overlay.write_text(text)  # the earlier text again: its row comes back, nothing is run
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    assert (len(calls["train"]), len(calls["eval"])) == (2, 2)
+    assert json.loads(row.read_text()) == first
+
+    # a run folder and row from before digests were kept: reused after an edit
+    (rdir / "configs.json").unlink(missing_ok=True)
+    legacy = {k: v for k, v in first.items() if k != "configs"}
+    row.write_text(json.dumps(legacy))
+    assert (rdir / "train.json").exists()
+    overlay.write_text(text.replace("iterations: 10", "iterations: 14"))
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    assert (len(calls["train"]), len(calls["eval"])) == (2, 2)
 
 
 def test_demos_equal_to_config_reuse_plain_training(tmp_path):

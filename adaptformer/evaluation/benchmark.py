@@ -16,7 +16,9 @@ Work folder (``--work``, default runs/benchmark)::
 
 A row file is written atomically as soon as its evaluation ends; a rerun skips the rows whose file
 exists with the same settings, and skips training when train.json exists (an interrupted fit
-resumes from its last.ckpt). Evaluating a row with other settings (``--episodes``, ``--planner``, ...)
+resumes from its last.ckpt). Both are tied to the text of the row config and the overlay they were
+made from (``configs.json`` in the run folder, ``configs`` in a row): after an edit of either, the run
+folder is moved to ``train/<same>@<old digest>/``, its rows are set aside, and both are made again. Evaluating a row with other settings (``--episodes``, ``--planner``, ...)
 sets the row evaluated before aside instead of overwriting it; the tables merge each row's most recent
 evaluation, and asking for the earlier settings again brings that one back. ``--force`` redoes both.
 Tables go to ``--out`` (default results/).
@@ -93,6 +95,14 @@ class TrainSpec:
         import yaml
 
         return yaml.safe_load(self.row_config.read_text()) or {}
+
+    def digest(self) -> str:
+        """Short hash of the text of the row config and the overlay: a training, or a row evaluated
+        from one, made from other text is stale."""
+        h = hashlib.sha1()
+        for path in (self.row_config, self.overlay):
+            h.update(path.read_bytes() + b"\0")
+        return h.hexdigest()[:8]
 
 
 @dataclass(frozen=True)
@@ -324,6 +334,43 @@ def train(spec: TrainSpec, rdir: Path, settings: Settings, progress: bool = True
     return info
 
 
+def made_from(rdir: Path) -> str | None:
+    """The configs' digest a fit in rdir started from (None: none started, or one from before it was kept)."""
+    return (_read_json(Path(rdir) / "configs.json") or {}).get("digest")
+
+
+def reusable_training(rdir: Path, spec: TrainSpec, log=None) -> dict | None:
+    """train.json of rdir's finished training, or None where it must be trained (or resumed). A run
+    folder made from other text of the row config or overlay (its configs.json) is first moved to
+    ``<rdir>@<its digest>``, so the next fit starts afresh instead of reusing or resuming it; a folder
+    from before configs.json was written is taken as it is."""
+    made = made_from(rdir)
+    if made is not None and made != spec.digest():
+        aside, n = Path(rdir).with_name(f"{Path(rdir).name}@{made}"), 1
+        while aside.exists():  # an earlier copy made from the same text is kept too
+            n += 1
+            aside = Path(rdir).with_name(f"{Path(rdir).name}@{made}-{n}")
+        (log or _log)(f"[benchmark] {spec.row_config} or {spec.overlay} changed since {rdir} was trained: "
+                      f"moved it to {aside}, training again")
+        Path(rdir).replace(aside)
+        return None
+    info = _read_json(Path(rdir) / "train.json")
+    if info is None or not Path(info.get("checkpoint", "")).exists():
+        return None
+    if made is not None:
+        info["configs"] = made
+    return info
+
+
+def record_configs(rdir: Path, spec: TrainSpec) -> None:
+    """Write configs.json (the digest of the text a fit in rdir starts from) unless a resumed fit's is there."""
+    rdir = Path(rdir)
+    if not (rdir / "configs.json").exists():
+        rdir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(rdir / "configs.json", json.dumps(
+            {"digest": spec.digest(), "row_config": str(spec.row_config), "overlay": str(spec.overlay)}) + "\n")
+
+
 # ------------------------------------------------------------------ evaluation
 _MODULES: dict[str, object] = {}
 
@@ -413,24 +460,26 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
     for i, k in enumerate(order, 1):
         job = jobs[k]
         row_file, eval_dir = _row_paths(work, job)
-        cached = None if force else cached_row(work, job, settings.eval_settings())
+        digest = job.train.digest()
+        cached = None if force else cached_row(work, job, settings.eval_settings(), digest)
         if cached is not None:
             log(f"[benchmark {i}/{len(jobs)}] cached {job.key} ({row_file}) [{_elapsed(t0)}]")
             results[k] = cached
             continue
-        set_aside(work, job, settings.eval_settings())  # a row evaluated with other settings is kept
-        drop_aside(work, job, settings.eval_settings())  # (--force) an older copy of this one is redone
+        set_aside(work, job, settings.eval_settings(), digest)  # a row evaluated otherwise is kept
+        drop_aside(work, job, settings.eval_settings(), digest)  # (--force) an older copy of this one is redone
         rdir = run_dir(work, job.train, settings)
         info = trained.get(job.train)
         if info is None:
-            info = None if force else _read_json(rdir / "train.json")
-            if info is None or not Path(info.get("checkpoint", "")).exists():
+            info = None if force else reusable_training(rdir, job.train, log)
+            if info is None:
                 if force and rdir.exists():
                     _clear_run(rdir)
+                record_configs(rdir, job.train)
                 what = f"{job.train.config}.yaml + {job.train.overlay}" + (
                     f" ({job.train.demos} demos)" if job.train.demos else "")
                 log(f"[benchmark {i}/{len(jobs)}] training {what} -> {rdir} [{_elapsed(t0)}]")
-                info = train(job.train, rdir, settings, progress=progress)
+                info = {**train(job.train, rdir, settings, progress=progress), "configs": digest}
                 log(f"[benchmark {i}/{len(jobs)}] trained in {info['seconds']:.0f} s, using {info['checkpoint']} "
                     f"({info['checkpoint_kind']}) [{_elapsed(t0)}]")
                 info["fresh"] = True
@@ -457,6 +506,17 @@ def settings_tag(settings: dict) -> str:
     return hashlib.sha1(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:8]
 
 
+def _row_tag(settings, configs: str | None) -> str:
+    """The tag of a row set aside: its settings' hash, and the digest of the configs it was trained from."""
+    return f"{settings_tag(settings)}-{configs}" if configs else settings_tag(settings)
+
+
+def _is_row(entry, settings: dict, configs: str) -> bool:
+    """entry is a finished row with these settings, trained from configs of this digest (a row from
+    before rows recorded the digest is taken as it is)."""
+    return isinstance(entry, dict) and entry.get("settings") == settings and entry.get("configs", configs) == configs
+
+
 def _row_paths(work: Path, job: Job, tag: str = "") -> tuple[Path, Path]:
     """The job's row file and episodes folder under work (``<key>@<tag>``: a copy set aside)."""
     name = f"{job.key}@{tag}" if tag else job.key
@@ -474,43 +534,47 @@ def _move(src: Path, dst: Path) -> None:
     src.replace(dst)
 
 
-def set_aside(work: Path, job: Job, new: dict) -> None:
-    """Move the job's cached row and its episodes to ``<key>@<settings tag>`` (the tag of the settings
-    it was evaluated with) unless they are the ``new`` settings (--force redoes those in place), so
-    evaluating the row with other settings does not overwrite them. The tables merge only
+def set_aside(work: Path, job: Job, new: dict, configs: str) -> None:
+    """Move the job's cached row and its episodes to ``<key>@<tag>`` (the tag of the settings it was
+    evaluated with and the configs' digest it was trained from) unless they are the ``new`` settings
+    and digest (--force redoes those in place), so evaluating the row otherwise does not overwrite them. The tables merge only
     ``<key>.json``, the row's most recent settings; asking for the set-aside settings again brings
     that row back (cached_row)."""
     row_file, eval_dir = _row_paths(work, job)
     entry = _read_json(row_file)
-    if not isinstance(entry, dict) or entry.get("settings") == new:
+    if not isinstance(entry, dict) or _is_row(entry, new, configs):
         return
-    tag = settings_tag(entry.get("settings"))
+    tag = _row_tag(entry.get("settings"), entry.get("configs"))
     aside_file, aside_dir = _row_paths(work, job, tag)
     _move(eval_dir, aside_dir)
     _move(row_file, aside_file)  # last: an interrupted move leaves the row where it is found
 
 
-def drop_aside(work: Path, job: Job, settings: dict) -> None:
-    """Remove the copy of the job's row set aside with these settings (about to be evaluated anew)."""
+def drop_aside(work: Path, job: Job, settings: dict, configs: str) -> None:
+    """Remove the copy of the job's row set aside with these settings and configs (about to be evaluated anew)."""
     import shutil
 
-    aside_file, aside_dir = _row_paths(work, job, settings_tag(settings))
+    aside_file, aside_dir = _row_paths(work, job, _row_tag(settings, configs))
     aside_file.unlink(missing_ok=True)
     shutil.rmtree(aside_dir, ignore_errors=True)
 
 
-def cached_row(work: Path, job: Job, want: dict) -> dict | None:
-    """The job's finished entry evaluated with settings ``want``: the current row, or one set aside
-    by an evaluation with other settings (swapped back in as the current row); None when neither."""
+def cached_row(work: Path, job: Job, want: dict, configs: str) -> dict | None:
+    """The job's finished entry evaluated with settings ``want`` from a training of configs with this
+    digest: the current row, or one set aside by an evaluation with other settings or configs
+    (swapped back in as the current row); None when neither."""
     row_file, eval_dir = _row_paths(work, job)
     entry = _read_json(row_file)
-    if isinstance(entry, dict) and entry.get("settings") == want:
+    if _is_row(entry, want, configs):
         return entry
-    aside_file, aside_dir = _row_paths(work, job, settings_tag(want))
-    aside = _read_json(aside_file)
-    if not (isinstance(aside, dict) and aside.get("settings") == want):
+    for tag in (_row_tag(want, configs), _row_tag(want, None)):  # the second: set aside before digests
+        aside_file, aside_dir = _row_paths(work, job, tag)
+        aside = _read_json(aside_file)
+        if _is_row(aside, want, configs):
+            break
+    else:
         return None
-    set_aside(work, job, want)
+    set_aside(work, job, want, configs)
     _move(aside_dir, eval_dir)
     _move(aside_file, row_file)
     return aside
@@ -602,7 +666,7 @@ def run_parallel(args: argparse.Namespace, groups, work: Path, settings: Setting
     for _, jobs in groups:
         for job in jobs:
             e = _read_json(_row_paths(work, job)[0])
-            if isinstance(e, dict) and e.get("settings") == settings.eval_settings():
+            if _is_row(e, settings.eval_settings(), job.train.digest()):
                 entries.append(e)
     return entries, failed
 
@@ -676,7 +740,7 @@ def _clear_run(rdir: Path) -> None:
 
     for sub in ("checkpoints", "logs"):
         shutil.rmtree(rdir / sub, ignore_errors=True)
-    for f in ("train.json", "fit.log"):
+    for f in ("train.json", "fit.log", "configs.json"):
         (rdir / f).unlink(missing_ok=True)
 
 
@@ -727,6 +791,8 @@ def make_entry(job: Job, summary: dict, info: dict, eval_seconds: float, setting
         "protocol": protocol_used(job.env, settings),
         "settings": settings.eval_settings(),
     })
+    if info.get("configs"):
+        entry["configs"] = info["configs"]  # the digest of the configs' text it was trained from
     return entry
 
 

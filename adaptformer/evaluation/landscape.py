@@ -202,13 +202,17 @@ def landscape_main(args, settings, command: str) -> list[dict]:
     else:
         spec = bm.TrainSpec(bm.ROW_CONFIG[env_id], "adaptformer")
         rdir = bm.run_dir(Path(args.work), spec, settings)
-        info = None if args.force else bm._read_json(rdir / "train.json")
-        if args.dry_run:
-            print(f"train {spec.row_config} + {spec.overlay} -> {rdir}" + (" (cached)" if info else ""))
+        if args.dry_run:  # moves nothing: a run made from other configs is only reported
+            made = bm.made_from(rdir)
+            cached = (not args.force and (rdir / "train.json").exists()
+                      and made in (None, spec.digest()))
+            print(f"train {spec.row_config} + {spec.overlay} -> {rdir}" + (" (cached)" if cached else ""))
             print(f"draw {env_id} -> {Path(args.out) / 'energy_landscape.png'}")
             return []
-        if info is None or not Path(info.get("checkpoint", "")).exists():
+        info = None if args.force else bm.reusable_training(rdir, spec)
+        if info is None:
             print(f"[benchmark] training {spec.row_config} + {spec.overlay} -> {rdir}", flush=True)
+            bm.record_configs(rdir, spec)
             info = bm.train(spec, rdir, settings, progress=not args.no_progress)
         ckpt = info["checkpoint"]
     module = load_module(ckpt)
