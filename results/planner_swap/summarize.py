@@ -3,8 +3,10 @@
     python results/planner_swap/summarize.py      # writes results/planner_swap/table.md
 
 Reads the evaluations in this folder (each `results.json` / `table1.json` holds its command) and the
-Table 1 rows of `results/table1.json` (Table 1) and `results/table1_rerun/table1.json` (the second
-run, whose LEAP checkpoints are the ones tested here for the maze and KeyCorridor).
+Table 1 rows of `results/table1.json` (Table 1; its LEAP rows) and `results/table1_rerun/table1.json`
+(the second run, whose LEAP checkpoints are the ones tested here for the maze and KeyCorridor). The
+Adaptformer rows compared are those of the paper's method, trained before sub-goal dropout was the
+default: `results/subgoal/paper_method/table1.json` (Table 1's rows then) and the second run.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
+PAPER_METHOD = ROOT / "results" / "subgoal" / "paper_method" / "table1.json"  # Table 1's Adaptformer rows before
 ROWS = ("GoToLocalS8N7G2", "GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "GoToSeqS5R2", "KeyCorridorS3R3",
         "MultiRoomN2S4")
 
@@ -69,9 +72,10 @@ def cell(rows: dict, env: str, method: str) -> str:
 
 def main() -> int:
     table, rerun = table_rows(ROOT / "results/table1.json"), table_rows(ROOT / "results/table1_rerun/table1.json")
+    table.update(table_rows(PAPER_METHOD))  # Adaptformer: the paper's method, as the LEAP checkpoints were compared with
     lines = ["# LEAP planned with Adaptformer's planner (test rows, success %)", "",
              "| row | LEAP, Adaptformer's planner | episodes | LEAP, own planner (second run / Table 1) | "
-             "Adaptformer, own planner (second run / Table 1) |", "|---|---|---|---|---|"]
+             "Adaptformer without sub-goal dropout, own planner (second run / Table 1 then) |", "|---|---|---|---|---|"]
     for env in ROWS:
         got = swapped(env)
         if got is None:

@@ -4,8 +4,9 @@
 
 Reads the `table1.json` files under each variant folder here (`no_subgoal/<row>/`, `dropout/<row>/`,
 written by the benchmark commands in README.md, each row holding its own command),
-`results/table1.json` (Table 1) and the LEAP-with-Adaptformer's-planner rows of
-`results/planner_swap/`.
+`paper_method/table1.json` (Table 1's Adaptformer rows before sub-goal dropout became the default,
+the paper's method), `results/table1.json` (its LEAP rows) and the LEAP-with-Adaptformer's-planner
+rows of `results/planner_swap/`.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT / "results" / "planner_swap"))
-from summarize import ROWS, rows_of, summary, write_table  # noqa: E402  (results/planner_swap/summarize.py)
+from summarize import PAPER_METHOD, ROWS, rows_of, summary, write_table  # noqa: E402  (results/planner_swap/summarize.py)
 
 NOISY = ("GoToObjMazeS4G2", "GoToLocalS8N7G2")
 VARIANTS = (("no_subgoal", "without sub-goal (`model.use_subgoal=false`)"),
@@ -41,6 +42,7 @@ def pct(r) -> str:
 
 def main() -> int:
     table = rows_of(ROOT / "results" / "table1.json")
+    table.update(rows_of(PAPER_METHOD))  # Adaptformer: the paper's method (Table 1 before the dropout default)
     variants = {}
     for name, _ in VARIANTS:
         variants[name] = {}
@@ -50,7 +52,7 @@ def main() -> int:
     lines = ["# Adaptformer's sub-goal token: hidden, or dropped from half the training windows", "",
              "Written by `python results/subgoal/summarize.py`. Success %, each with the planner named; the "
              "Adaptformer variants with Table 1's protocol, planner flags and episodes; stall rates in brackets.", "",
-             f"| row | setting | Adaptformer, Table 1 | {heads} | LEAP, own planner (Table 1) | "
+             f"| row | setting | Adaptformer, paper's method (Table 1 then) | {heads} | LEAP, own planner (Table 1) | "
              "LEAP, Adaptformer's planner | paper Adaptformer | episodes |",
              "|---|---|---|" + "---|" * len(VARIANTS) + "---|---|---|---|"]
 
