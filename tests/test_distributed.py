@@ -24,11 +24,12 @@ def _fit(run, data_root, devices, batch_size, strategy):
                   "init_args": {"env_ids": ["GoToLocalS8N7G2"], "n_maps": 4, "batch_envs": 4,
                                 "planner": {"iterations": 1, "n_samples": 1}}}
     # No random draws in the losses, so both runs see the same computation: all H masked copies (not a random
-    # subset), a categorical head (no reparameterised logit samples), no discriminator (Gumbel samples).
+    # subset), a categorical head (no reparameterised logit samples), no discriminator (Gumbel samples), no
+    # sub-goal dropout (one draw per window).
     # Each rank's global RNG is seeded alike, so random draws would differ between 1x16 and 2x8 by design.
     cfg = tiny_config(run, data_root, callbacks=[planner_cb, checkpoint_callback(run / "ckpt")],
                       plugins={"goal_augmentation": {}, "discriminator": False, "entropy": {"beta": 1.0}},
-                      model={"masked_copies": None, "policy_head": "categorical"},
+                      model={"masked_copies": None, "policy_head": "categorical", "subgoal_dropout": 0.0},
                       data={"batch_size": batch_size},
                       trainer={"devices": devices, "strategy": strategy, "limit_train_batches": 2,
                                "limit_val_batches": 1})
