@@ -18,8 +18,8 @@ A row file is written atomically as soon as its evaluation ends; a rerun skips t
 exists with the same settings, and skips training when train.json exists (an interrupted fit
 resumes from its last.ckpt). Both are tied to the text of the row config and the overlay they were
 made from (``configs.json`` in the run folder, ``configs`` in a row): after an edit of either, the run
-folder is moved to ``train/<same>@<old digest>/``, its rows are set aside, and both are made again. Evaluating a row with other settings (``--episodes``, ``--planner``, ...)
-sets the row evaluated before aside instead of overwriting it; the tables merge each row's most recent
+folder is moved to ``train/<same>@<old digest>/``, its rows are set aside, and both are made again.
+Evaluating a row with other settings (``--episodes``, ``--planner``, ...) sets the row evaluated before aside instead of overwriting it; the tables merge each row's most recent
 evaluation, and asking for the earlier settings again brings that one back. ``--force`` redoes both.
 Tables go to ``--out`` (default results/).
 """
@@ -537,9 +537,9 @@ def _move(src: Path, dst: Path) -> None:
 def set_aside(work: Path, job: Job, new: dict, configs: str) -> None:
     """Move the job's cached row and its episodes to ``<key>@<tag>`` (the tag of the settings it was
     evaluated with and the configs' digest it was trained from) unless they are the ``new`` settings
-    and digest (--force redoes those in place), so evaluating the row otherwise does not overwrite them. The tables merge only
-    ``<key>.json``, the row's most recent settings; asking for the set-aside settings again brings
-    that row back (cached_row)."""
+    and digest (--force redoes those in place), so evaluating the row otherwise does not overwrite
+    them. The tables merge only ``<key>.json``, the row's most recent settings; asking for the
+    set-aside settings again brings that row back (cached_row)."""
     row_file, eval_dir = _row_paths(work, job)
     entry = _read_json(row_file)
     if not isinstance(entry, dict) or _is_row(entry, new, configs):
