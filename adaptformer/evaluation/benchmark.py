@@ -11,16 +11,19 @@ Work folder (``--work``, default runs/benchmark)::
     train/<config>__<method>[__demos<N>][__<settings hash>]/   checkpoints/, logs/, fit.log, overlay.yaml,
                                                               train.json (written when fit finished)
     rows/<table>/<env>__<method>__<det|stoch0.2>[__demos<N>].json   one finished (row, method, setting)
-    rows/<table>/<same>@<settings hash>.json, eval/<table>/<same>@<settings hash>/   the row as evaluated
-                                                              with other settings, set aside
+    rows/<table>/<same>@<settings hash>[-<configs digest>].json, eval/<table>/<same>@<same tag>/
+                                                              the row as evaluated with other settings
+                                                              or from other configs, set aside
+    train/<same run>@<configs digest>/                        a training made from other configs text
 
 A row file is written atomically as soon as its evaluation ends; a rerun skips the rows whose file
 exists with the same settings, and skips training when train.json exists (an interrupted fit
 resumes from its last.ckpt). Both are tied to the text of the row config and the overlay they were
 made from (``configs.json`` in the run folder, ``configs`` in a row): after an edit of either, the run
 folder is moved to ``train/<same>@<old digest>/``, its rows are set aside, and both are made again.
-Evaluating a row with other settings (``--episodes``, ``--planner``, ...) sets the row evaluated before aside instead of overwriting it; the tables merge each row's most recent
-evaluation, and asking for the earlier settings again brings that one back. ``--force`` redoes both.
+Evaluating a row with other settings (``--episodes``, ``--planner``, ...) sets the row evaluated
+before aside instead of overwriting it; the tables merge each row's most recent evaluation, and
+asking for the earlier settings again brings that one back. ``--force`` redoes both.
 Tables go to ``--out`` (default results/).
 """
 
