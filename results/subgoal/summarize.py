@@ -3,7 +3,7 @@
     python results/subgoal/summarize.py      # writes results/subgoal/table.md
 
 Reads the `table1.json` files under each variant folder here (`no_subgoal/<row>/`, `dropout/<row>/`,
-`dropout_seed1/maze/`,
+`dropout_seed1/maze/`, `dropout_seed<S>/MultiRoomN2S4/`,
 written by the benchmark commands in README.md, each row holding its own command),
 `paper_method/table1.json` (Table 1's Adaptformer rows before sub-goal dropout became the default,
 the paper's method), `results/table1.json` (its LEAP rows) and the LEAP-with-Adaptformer's-planner
@@ -23,7 +23,8 @@ from summarize import PAPER_METHOD, ROWS, rows_of, summary, write_table  # noqa:
 NOISY = ("GoToObjMazeS4G2", "GoToLocalS8N7G2")
 VARIANTS = (("no_subgoal", "without sub-goal (`model.use_subgoal=false`)"),
             ("dropout", "sub-goal dropout 0.5 (`model.subgoal_dropout=0.5`)"),
-            ("dropout_seed1", "sub-goal dropout 0.5, training seed 1 (`seed_everything=1`)"))
+            ("dropout_seed1", "sub-goal dropout 0.5, training seed 1 (`seed_everything=1`)"),
+            ("dropout_seed2", "sub-goal dropout 0.5, training seed 2 (`seed_everything=2`)"))
 
 
 def leap_swapped(env: str, stochastic: bool) -> float | None:
