@@ -53,15 +53,20 @@ def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan)
     return planner, len(specs), successes
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def replan_args(argv, doc: str, planner: list[str], planner_help: str) -> argparse.Namespace:
+    """The command line of a replan diagnostic: CKPT ENV [--maps N] [--planner KEY=VALUE ...]."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("ckpt")
     ap.add_argument("env")
     ap.add_argument("--maps", type=int, default=10)
-    ap.add_argument("--planner", action="append", default=["warm_start=true", "explore_noops=true",
-                                                            "noop_scope=local"], metavar="KEY=VALUE",
-                    help="planner settings (default: warm_start, explore_noops, noop_scope=local; Table 1's Adaptformer rows add turns_last, turn_loops and enter_cleared)")
-    args = ap.parse_args(argv)
+    ap.add_argument("--planner", action="append", default=planner, metavar="KEY=VALUE", help=planner_help)
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = replan_args(argv, __doc__, ["warm_start=true", "explore_noops=true", "noop_scope=local"],
+                       "planner settings (default: warm_start, explore_noops, noop_scope=local; Table 1's "
+                       "Adaptformer rows add turns_last, turn_loops and enter_cleared)")
 
     from adaptformer import envs
 

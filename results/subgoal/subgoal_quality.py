@@ -1,6 +1,6 @@
 """Where a checkpoint's sub-goal proposals lie, relative to the goal the planner conditions on.
 
-    python results/no_subgoal/subgoal_quality.py CKPT ENV [--maps 10] [--planner KEY=VALUE ...]
+    python results/subgoal/subgoal_quality.py CKPT ENV [--maps 10] [--planner KEY=VALUE ...]
 
 Runs the first --maps test maps (start 0) one at a time with the checkpoint's planner and, at every
 replan that conditions on a goal and a sub-goal, measures cell distances on the map (BFS over
@@ -19,7 +19,6 @@ whose sub-goal is where the demonstration went (the window's last cell), always 
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections import deque
 from pathlib import Path
@@ -27,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "explore_noops"))
-from goal_accuracy import replan_episodes  # noqa: E402  (results/explore_noops/goal_accuracy.py)
+from goal_accuracy import replan_args, replan_episodes  # noqa: E402  (results/explore_noops/goal_accuracy.py)
 
 PASSABLE = {1, 3, 8, 10}  # empty, floor, goal square, the agent's own cell
 DOOR = 4
@@ -65,15 +64,9 @@ def classify(grid: np.ndarray, agent, goal, sub) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("ckpt")
-    ap.add_argument("env")
-    ap.add_argument("--maps", type=int, default=10)
-    ap.add_argument("--planner", action="append", default=["warm_start=true", "explore_noops=true",
-                                                            "noop_scope=local", "turns_last=true",
-                                                            "turn_loops=true", "enter_cleared=true"],
-                    metavar="KEY=VALUE", help="planner settings (default: Table 1's Adaptformer flags)")
-    args = ap.parse_args(argv)
+    args = replan_args(argv, __doc__, ["warm_start=true", "explore_noops=true", "noop_scope=local", "turns_last=true",
+                                       "turn_loops=true", "enter_cleared=true"],
+                       "planner settings (default: Table 1's Adaptformer flags)")
 
     counts = {"own": 0, "path": 0, "nearer": 0, "farther": 0}
     seen = {"replans": 0, "with_sub": 0}
