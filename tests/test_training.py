@@ -373,25 +373,19 @@ def test_subgoal_dropout_is_the_default_and_draws_nothing_without_goal_tokens(da
     with dropout 0, and so does a model with the sub-goal switched off (LEAP)."""
     batch = fixed_batch(make_datamodule(data_root))
     assert make_module().hparams.subgoal_dropout == 0.5
-    for kw in ({"use_goal_conditioning": False, "goal_source": "none"}, {"use_subgoal": False}):
-        torch.manual_seed(0)
-        plain = make_module(subgoal_dropout=0.0, **kw)
-        default = make_module(**kw)
-        default.load_state_dict(plain.state_dict())
 
-        def nll(m):
+    def nlls(**kw):
+        """Training NLL of the same weights and masks with dropout 0 and with the default."""
+        torch.manual_seed(0)
+        plain, default = make_module(subgoal_dropout=0.0, **kw), make_module(**kw)
+        default.load_state_dict(plain.state_dict())
+        out = []
+        for m in (plain, default):
             torch.manual_seed(1)
             with torch.no_grad():
-                return m._masked_losses(batch, training=True)["nll"]
+                out.append(m._masked_losses(batch, training=True)["nll"])
+        return out
 
-        assert torch.equal(nll(default), nll(plain)), kw
-    torch.manual_seed(0)
-    plain, default = make_module(subgoal_dropout=0.0), make_module()
-    default.load_state_dict(plain.state_dict())
-    torch.manual_seed(1)
-    with torch.no_grad():
-        a = plain._masked_losses(batch, training=True)["nll"]
-    torch.manual_seed(1)
-    with torch.no_grad():
-        b = default._masked_losses(batch, training=True)["nll"]
-    assert not torch.equal(a, b)  # with goal tokens the default does hide sub-goals
+    for kw in ({"use_goal_conditioning": False, "goal_source": "none"}, {"use_subgoal": False}):
+        assert torch.equal(*nlls(**kw)), kw
+    assert not torch.equal(*nlls())  # with goal tokens the default does hide sub-goals

@@ -104,7 +104,11 @@ class TrainSpec:
         from one, made from other text is stale."""
         h = hashlib.sha1()
         for path in (self.row_config, self.overlay):
-            h.update(path.read_bytes() + b"\0")
+            try:
+                h.update(path.read_bytes() + b"\0")
+            except OSError as e:
+                raise BenchmarkError(f"cannot read {path} ({type(e).__name__}): run adaptformer benchmark from "
+                                     "the repository root, where configs/ is") from None
         return h.hexdigest()[:8]
 
 
@@ -342,13 +346,19 @@ def made_from(rdir: Path) -> str | None:
     return (_read_json(Path(rdir) / "configs.json") or {}).get("digest")
 
 
+def stale_digest(rdir: Path, spec: TrainSpec) -> str | None:
+    """The digest rdir's fit started from where it is not that of spec's configs now, else None."""
+    made = made_from(rdir)
+    return made if made is not None and made != spec.digest() else None
+
+
 def reusable_training(rdir: Path, spec: TrainSpec, log=None) -> dict | None:
     """train.json of rdir's finished training, or None where it must be trained (or resumed). A run
     folder made from other text of the row config or overlay (its configs.json) is first moved to
     ``<rdir>@<its digest>``, so the next fit starts afresh instead of reusing or resuming it; a folder
     from before configs.json was written is taken as it is."""
-    made = made_from(rdir)
-    if made is not None and made != spec.digest():
+    made = stale_digest(rdir, spec)
+    if made is not None:
         aside, n = Path(rdir).with_name(f"{Path(rdir).name}@{made}"), 1
         while aside.exists():  # an earlier copy made from the same text is kept too
             n += 1
@@ -360,6 +370,7 @@ def reusable_training(rdir: Path, spec: TrainSpec, log=None) -> dict | None:
     info = _read_json(Path(rdir) / "train.json")
     if info is None or not Path(info.get("checkpoint", "")).exists():
         return None
+    made = made_from(rdir)
     if made is not None:
         info["configs"] = made
     return info

@@ -203,9 +203,7 @@ def landscape_main(args, settings, command: str) -> list[dict]:
         spec = bm.TrainSpec(bm.ROW_CONFIG[env_id], "adaptformer")
         rdir = bm.run_dir(Path(args.work), spec, settings)
         if args.dry_run:  # moves nothing: a run made from other configs is only reported
-            made = bm.made_from(rdir)
-            cached = (not args.force and (rdir / "train.json").exists()
-                      and made in (None, spec.digest()))
+            cached = not args.force and (rdir / "train.json").exists() and bm.stale_digest(rdir, spec) is None
             print(f"train {spec.row_config} + {spec.overlay} -> {rdir}" + (" (cached)" if cached else ""))
             print(f"draw {env_id} -> {Path(args.out) / 'energy_landscape.png'}")
             return []

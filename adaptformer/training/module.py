@@ -83,7 +83,8 @@ class AdaptformerModule(pl.LightningModule):
             use_subgoal: False hides the demonstrations' sub-goal token (LEAP conditions on the goal only).
             subgoal_dropout: probability that a training window's sub-goal token is hidden, so the model
                 also learns to plan with none (the planner conditions on none once a proposal is reached);
-                0 is the paper's method (the token always on), 0.5 measured better on every Table 1 row.
+                0 is the paper's method (the token always on); 0.5 measured 8 to 14 points higher on the
+                maze rows and KeyCorridor of Table 1 and level on the others.
             max_goals: K, the most goals conditioned on / proposed (more than seen in training).
             plugins: plug-in name -> init args, or false to switch it off. See `adaptformer plugins`.
             goal_source: where plans get goals: "augmentation" (Adaptformer), "oracle" (LEAP), "none".
