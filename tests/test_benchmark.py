@@ -378,27 +378,52 @@ def test_a_row_evaluated_with_other_settings_is_set_aside_and_comes_back(fake):
     assert len(calls["eval"]) == 3 and len(list((work / "rows" / "1").glob(f"{key}@*.json"))) == 1
 
 
-def test_an_edited_config_trains_again_and_keeps_the_old_run_and_rows(fake, monkeypatch):
+def _dry(tmp, capsys, *args):
+    """The --dry-run lines of a run, and the files under work before and after it (it moves nothing)."""
+    before = sorted(p.relative_to(tmp) for p in (tmp / "work").rglob("*"))
+    capsys.readouterr()
+    _run(tmp, *args, "--dry-run")
+    lines = capsys.readouterr().out.splitlines()
+    assert sorted(p.relative_to(tmp) for p in (tmp / "work").rglob("*")) == before
+    return lines
+
+
+def test_an_edited_config_trains_again_and_keeps_the_old_run_and_rows(fake, monkeypatch, capsys):
     """A training and its rows are tied to the text of the row config and overlay: after an edit the
     run folder is moved to train/<run>@<old digest>/, the row is set aside, both are made again;
     restoring the text brings the earlier row back without evaluating. Runs and rows from before
-    digests were kept are reused as they are."""
+    digests were kept are reused as they are. --dry-run says which of these a run would do."""
     calls, tmp = fake
+    args = ("--rows", "GoToObjMazeS4G1", "--methods", "leap")
     cfg = tmp / "configs"
     shutil.copytree(REPO / "configs", cfg)
     monkeypatch.setattr(bm, "CONFIG_DIR", cfg)
     work, key = tmp / "work", "GoToObjMazeS4G1__leap__det"
     row, rdir = work / "rows" / "1" / f"{key}.json", work / "train" / "maze__leap"
-    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
-    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")  # unchanged: all cached
+    train_line, eval_line, total = _dry(tmp, capsys, *args)
+    assert train_line.endswith(str(rdir)) and eval_line.endswith(f"{key}.json")
+    assert total.startswith("1 trainings (1 to run), 1 evaluations (1 to run)")
+    _run(tmp, *args)
+    _run(tmp, *args)  # unchanged: all cached
     assert (len(calls["train"]), len(calls["eval"])) == (1, 1)
+    train_line, eval_line, total = _dry(tmp, capsys, *args)
+    assert train_line.endswith("(not needed: its rows are cached)")
+    assert eval_line.endswith(f"{key}.json (cached)") and total.startswith("1 trainings (0 to run), 1 evaluations (0 to run)")
+    assert "(--force: trained again)" in _dry(tmp, capsys, *args, "--force")[0]
+    # another planner setting: the training is reused, the row evaluated again
+    train_line, eval_line, total = _dry(tmp, capsys, *args, "--planner", "warm_start=true")
+    assert train_line.endswith(f"(cached: {rdir / 'checkpoints' / 'last.ckpt'})") and eval_line.endswith(f"{key}.json")
+    assert total.startswith("1 trainings (0 to run), 1 evaluations (1 to run)")
     first, old = json.loads(row.read_text()), bm.TrainSpec("maze", "leap").digest()
     assert first["configs"] == old == json.loads((rdir / "configs.json").read_text())["digest"]
 
     overlay = cfg / "methods" / "leap.yaml"
     text = overlay.read_text()
     overlay.write_text(text.replace("iterations: 10", "iterations: 12"))
-    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    train_line, eval_line, total = _dry(tmp, capsys, *args)
+    assert train_line.endswith(f"(configs changed since it was trained: moved to maze__leap@{old}, trained again)")
+    assert eval_line.endswith(f"{key}.json") and total.startswith("1 trainings (1 to run), 1 evaluations (1 to run)")
+    _run(tmp, *args)
     assert (len(calls["train"]), len(calls["eval"])) == (2, 2)
     assert (work / "train" / f"maze__leap@{old}" / "checkpoints" / "last.ckpt").exists()
     aside = work / "rows" / "1" / f"{key}@{bm.settings_tag(first['settings'])}-{old}.json"
@@ -408,7 +433,9 @@ def test_an_edited_config_trains_again_and_keeps_the_old_run_and_rows(fake, monk
     assert len(rows) == 1 and rows[0]["configs"] != old
 
     overlay.write_text(text)  # the earlier text again: its row comes back, nothing is run
-    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    tag = f"{bm.settings_tag(first['settings'])}-{old}"
+    assert _dry(tmp, capsys, *args)[1].endswith(f"(cached as {key}@{tag}.json: brought back)")
+    _run(tmp, *args)
     assert (len(calls["train"]), len(calls["eval"])) == (2, 2)
     assert json.loads(row.read_text()) == first
 

@@ -352,6 +352,23 @@ def stale_digest(rdir: Path, spec: TrainSpec) -> str | None:
     return made if made is not None and made != spec.digest() else None
 
 
+def training_plan(rdir: Path, spec: TrainSpec, force: bool = False) -> str:
+    """What a run would do with rdir's training, in words, for --dry-run (moves and writes nothing):
+    "" (train it), or a note in brackets: reused, resumed, or made from other configs."""
+    rdir = Path(rdir)
+    if force:
+        return " (--force: trained again)" if rdir.exists() else ""
+    made = stale_digest(rdir, spec)
+    if made is not None:
+        return f" (configs changed since it was trained: moved to {rdir.name}@{made}, trained again)"
+    info = _read_json(rdir / "train.json")
+    if isinstance(info, dict) and Path(info.get("checkpoint", "")).exists():
+        return f" (cached: {info['checkpoint']})"
+    if (rdir / "checkpoints" / "last.ckpt").exists():
+        return " (resumes from checkpoints/last.ckpt)"
+    return ""
+
+
 def reusable_training(rdir: Path, spec: TrainSpec, log=None) -> dict | None:
     """train.json of rdir's finished training, or None where it must be trained (or resumed). A run
     folder made from other text of the row config or overlay (its configs.json) is first moved to
@@ -573,25 +590,31 @@ def drop_aside(work: Path, job: Job, settings: dict, configs: str) -> None:
     shutil.rmtree(aside_dir, ignore_errors=True)
 
 
+def find_row(work: Path, job: Job, want: dict, configs: str) -> tuple[dict | None, str | None]:
+    """The job's finished entry evaluated with settings ``want`` from a training of configs with this
+    digest, and the tag it is kept under ("": the current row; else a copy set aside), or (None, None).
+    Moves nothing."""
+    # the last tag: a row set aside before rows recorded the configs' digest
+    for tag in ("", _row_tag(want, configs), _row_tag(want, None)):
+        entry = _read_json(_row_paths(work, job, tag)[0])
+        if _is_row(entry, want, configs):
+            return entry, tag
+    return None, None
+
+
 def cached_row(work: Path, job: Job, want: dict, configs: str) -> dict | None:
     """The job's finished entry evaluated with settings ``want`` from a training of configs with this
     digest: the current row, or one set aside by an evaluation with other settings or configs
     (swapped back in as the current row); None when neither."""
-    row_file, eval_dir = _row_paths(work, job)
-    entry = _read_json(row_file)
-    if _is_row(entry, want, configs):
+    entry, tag = find_row(work, job, want, configs)
+    if not tag:
         return entry
-    for tag in (_row_tag(want, configs), _row_tag(want, None)):  # the second: set aside before digests
-        aside_file, aside_dir = _row_paths(work, job, tag)
-        aside = _read_json(aside_file)
-        if _is_row(aside, want, configs):
-            break
-    else:
-        return None
+    row_file, eval_dir = _row_paths(work, job)
+    aside_file, aside_dir = _row_paths(work, job, tag)
     set_aside(work, job, want, configs)
     _move(aside_dir, eval_dir)
     _move(aside_file, row_file)
-    return aside
+    return entry
 
 
 # ------------------------------------------------------------------ --jobs N
@@ -1125,16 +1148,24 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
         return landscape_main(args, settings, command)
     jobs = plan_jobs(args.table, args.rows, args.methods, args.demos)
     read_output_rows(args.table, Path(args.out))  # an unreadable table there fails now, not after the runs
-    if args.dry_run:
-        seen = set()
-        for j in jobs:
-            rdir = run_dir(Path(args.work), j.train, settings)
-            if j.train not in seen:
-                seen.add(j.train)
-                print(f"train {j.train.row_config} + {j.train.overlay}"
-                      f"{f' (demos {j.train.demos})' if j.train.demos else ''} -> {rdir}")
-            print(f"  evaluate {j.key} -> {Path(args.work) / 'rows' / j.table / (j.key + '.json')}")
-        print(f"{len(seen)} trainings, {len(jobs)} evaluations; outputs under {args.out}")
+    if args.dry_run:  # moves and writes nothing: says what a run would reuse
+        groups, n_train, n_eval = training_groups(jobs), 0, 0
+        for spec, group in groups:  # in the order run_jobs runs them
+            found = [(None, None) if args.force else find_row(Path(args.work), j, settings.eval_settings(),
+                                                              spec.digest()) for j in group]
+            todo = sum(entry is None for entry, _ in found)
+            rdir = run_dir(Path(args.work), spec, settings)
+            plan = training_plan(rdir, spec, args.force) if todo else " (not needed: its rows are cached)"
+            n_train += bool(todo) and not plan.startswith(" (cached")
+            n_eval += todo
+            print(f"train {spec.row_config} + {spec.overlay}"
+                  f"{f' (demos {spec.demos})' if spec.demos else ''} -> {rdir}{plan}")
+            for j, (entry, tag) in zip(group, found):
+                note = "" if entry is None else (
+                    " (cached)" if not tag else f" (cached as {j.key}@{tag}.json: brought back)")
+                print(f"  evaluate {j.key} -> {Path(args.work) / 'rows' / j.table / (j.key + '.json')}{note}")
+        print(f"{len(groups)} trainings ({n_train} to run), {len(jobs)} evaluations ({n_eval} to run); "
+              f"outputs under {args.out}")
         return []
     groups, failed = training_groups(jobs), []
     if args.jobs > 1 and len(groups) > 1:
