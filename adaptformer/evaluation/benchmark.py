@@ -309,7 +309,7 @@ def train(spec: TrainSpec, rdir: Path, settings: Settings, progress: bool = True
     if spec.demos:
         args += ["--data.episodes", str(spec.demos)]
     args += _override_args(settings.overrides)
-    last = rdir / "checkpoints" / "last.ckpt"
+    last = resume_checkpoint(rdir)
     resumed = last.exists()
     if resumed:
         args += ["--ckpt_path", str(last)]
@@ -352,21 +352,32 @@ def stale_digest(rdir: Path, spec: TrainSpec) -> str | None:
     return made if made is not None and made != spec.digest() else None
 
 
-def training_plan(rdir: Path, spec: TrainSpec, force: bool = False) -> str:
-    """What a run would do with rdir's training, in words, for --dry-run (moves and writes nothing):
-    "" (train it), or a note in brackets: reused, resumed, or made from other configs."""
+def resume_checkpoint(rdir: Path) -> Path:
+    """The checkpoint an interrupted fit in rdir resumes from (train resumes when it exists)."""
+    return Path(rdir) / "checkpoints" / "last.ckpt"
+
+
+def finished_training(rdir: Path) -> dict | None:
+    """train.json of rdir where it names a checkpoint that exists, else None."""
+    info = _read_json(Path(rdir) / "train.json")
+    return None if info is None or not Path(info.get("checkpoint", "")).exists() else info
+
+
+def training_plan(rdir: Path, spec: TrainSpec, force: bool = False) -> tuple[bool, str]:
+    """What a run would do with rdir's training, for --dry-run (moves and writes nothing): whether it
+    trains, and a note: "" (a new training), or in brackets reused, resumed, or made from other configs."""
     rdir = Path(rdir)
     if force:
-        return " (--force: trained again)" if rdir.exists() else ""
+        return True, " (--force: trained again)" if rdir.exists() else ""
     made = stale_digest(rdir, spec)
     if made is not None:
-        return f" (configs changed since it was trained: moved to {rdir.name}@{made}, trained again)"
-    info = _read_json(rdir / "train.json")
-    if isinstance(info, dict) and Path(info.get("checkpoint", "")).exists():
-        return f" (cached: {info['checkpoint']})"
-    if (rdir / "checkpoints" / "last.ckpt").exists():
-        return " (resumes from checkpoints/last.ckpt)"
-    return ""
+        return True, f" (configs changed since it was trained: moved to {rdir.name}@{made}, trained again)"
+    info = finished_training(rdir)
+    if info is not None:
+        return False, f" (cached: {info['checkpoint']})"
+    if resume_checkpoint(rdir).exists():
+        return True, f" (resumes from {resume_checkpoint(rdir).relative_to(rdir)})"
+    return True, ""
 
 
 def reusable_training(rdir: Path, spec: TrainSpec, log=None) -> dict | None:
@@ -384,8 +395,8 @@ def reusable_training(rdir: Path, spec: TrainSpec, log=None) -> dict | None:
                       f"moved it to {aside}, training again")
         Path(rdir).replace(aside)
         return None
-    info = _read_json(Path(rdir) / "train.json")
-    if info is None or not Path(info.get("checkpoint", "")).exists():
+    info = finished_training(rdir)
+    if info is None:
         return None
     made = made_from(rdir)
     if made is not None:
@@ -1150,20 +1161,22 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
     read_output_rows(args.table, Path(args.out))  # an unreadable table there fails now, not after the runs
     if args.dry_run:  # moves and writes nothing: says what a run would reuse
         groups, n_train, n_eval = training_groups(jobs), 0, 0
+        work, want = Path(args.work), settings.eval_settings()
         for spec, group in groups:  # in the order run_jobs runs them
-            found = [(None, None) if args.force else find_row(Path(args.work), j, settings.eval_settings(),
-                                                              spec.digest()) for j in group]
+            digest = spec.digest()
+            found = [(None, None) if args.force else find_row(work, j, want, digest) for j in group]
             todo = sum(entry is None for entry, _ in found)
-            rdir = run_dir(Path(args.work), spec, settings)
-            plan = training_plan(rdir, spec, args.force) if todo else " (not needed: its rows are cached)"
-            n_train += bool(todo) and not plan.startswith(" (cached")
+            rdir = run_dir(work, spec, settings)
+            trains, plan = training_plan(rdir, spec, args.force) if todo else (
+                False, " (not needed: its rows are cached)")
+            n_train += trains
             n_eval += todo
             print(f"train {spec.row_config} + {spec.overlay}"
                   f"{f' (demos {spec.demos})' if spec.demos else ''} -> {rdir}{plan}")
             for j, (entry, tag) in zip(group, found):
                 note = "" if entry is None else (
                     " (cached)" if not tag else f" (cached as {j.key}@{tag}.json: brought back)")
-                print(f"  evaluate {j.key} -> {Path(args.work) / 'rows' / j.table / (j.key + '.json')}{note}")
+                print(f"  evaluate {j.key} -> {_row_paths(work, j)[0]}{note}")
         print(f"{len(groups)} trainings ({n_train} to run), {len(jobs)} evaluations ({n_eval} to run); "
               f"outputs under {args.out}")
         return []

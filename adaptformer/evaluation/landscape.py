@@ -203,7 +203,7 @@ def landscape_main(args, settings, command: str) -> list[dict]:
         spec = bm.TrainSpec(bm.ROW_CONFIG[env_id], "adaptformer")
         rdir = bm.run_dir(Path(args.work), spec, settings)
         if args.dry_run:  # moves nothing: a run made from other configs is only reported
-            print(f"train {spec.row_config} + {spec.overlay} -> {rdir}{bm.training_plan(rdir, spec, args.force)}")
+            print(f"train {spec.row_config} + {spec.overlay} -> {rdir}{bm.training_plan(rdir, spec, args.force)[1]}")
             print(f"draw {env_id} -> {Path(args.out) / 'energy_landscape.png'}")
             return []
         info = None if args.force else bm.reusable_training(rdir, spec)
