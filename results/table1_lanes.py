@@ -1,0 +1,145 @@
+"""Run the whole of Table 1 from scratch as two lanes on 2 CPU cores, and time it.
+
+    python results/table1_lanes.py --work runs/table1_lanes --out results/table1_lanes [--lanes 2] [--dry-run]
+
+The README's Table 1 commands, one training each (one method of one row config, with the rows
+that training serves), run as `--lanes` subprocesses side by side, 1 thread each. A lane takes the
+next command, longest first (EXPECTED_MIN, the two-lane minutes of `results/budget.py`), when its
+last one ends. Every command trains from nothing and generates its demonstrations on first use:
+the dataset root is `<work>/data`, empty on a first run. Every command shares `--work`, so the
+table each one writes to `--out` holds every row finished so far; a final cached command writes
+the complete table once all have ended. A rerun with the same `--work` reuses what is finished
+(the benchmark's cache), so an interrupted run resumes.
+
+Writes `<out>/table1.{md,json}` (the benchmark's table) and `<out>/lanes.{md,json}`: each
+command, its lane, start and end, and the wall time of the whole table. Logs: `<work>/logs/`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+PLANNER = ["--planner", "warm_start=true", "--planner", "explore_noops=true", "--planner", "noop_scope=local",
+           "--planner", "turns_last=true", "--planner", "turn_loops=true", "--planner", "enter_cleared=true"]
+MAZE = ["GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1"]
+# (rows, method, flags, expected minutes as one of two lanes: training plus its evaluations)
+COMMANDS = [
+    (MAZE, "adaptformer", ["--episodes", "50", *PLANNER], 47),
+    (MAZE, "leap", ["--episodes", "50"], 37),
+    (["KeyCorridorS3R3"], "adaptformer", ["--episodes", "50", "--epochs", "10", *PLANNER], 33),
+    (MAZE, "leap_no_gc", ["--episodes", "50"], 27),
+    (["KeyCorridorS3R3"], "leap", ["--episodes", "50", "--epochs", "10"], 27),
+    (["MultiRoomN2S4"], "adaptformer", ["--episodes", "150", "--starts", "1", *PLANNER,
+                                        "--planner", "n_samples=16"], 21),
+    (["KeyCorridorS3R3"], "leap_no_gc", ["--episodes", "50", "--epochs", "10"], 19),
+    (["GoToSeqS5R2"], "adaptformer", ["--episodes", "50", "--epochs", "10", *PLANNER], 15),
+    (["GoToSeqS5R2"], "leap", ["--episodes", "50", "--epochs", "10"], 10),
+    (["GoToSeqS5R2"], "leap_no_gc", ["--episodes", "50", "--epochs", "10"], 8),
+    (["GoToLocalS8N7G2"], "adaptformer", ["--episodes", "50", "--epochs", "10", *PLANNER], 5),
+    (["GoToLocalS8N7G2"], "leap", ["--episodes", "50", "--epochs", "10"], 4),
+    (["GoToLocalS8N7G2"], "leap_no_gc", ["--episodes", "50", "--epochs", "10"], 4),
+    (["MultiRoomN2S4"], "leap", ["--episodes", "150", "--starts", "1"], 3),
+    (["MultiRoomN2S4"], "leap_no_gc", ["--episodes", "150", "--starts", "1"], 2),
+]
+EXPECTED_MIN = {f"{rows[0]} {method}": minutes for rows, method, _, minutes in COMMANDS}
+
+
+def command(rows, method, flags, work: Path, out: Path) -> list[str]:
+    extra = ["--override", "model.subgoal_dropout=0.5"] if method == "adaptformer" else []
+    return ["adaptformer", "benchmark", "--table", "1", "--rows", *rows, "--methods", method, *flags, *extra,
+            "--work", str(work), "--out", str(out), "--no-progress"]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--work", default="runs/table1_lanes", help="benchmark work folder (default runs/table1_lanes)")
+    ap.add_argument("--out", default="results/table1_lanes", help="tables and lane record (default results/table1_lanes)")
+    ap.add_argument("--lanes", type=int, default=2, help="commands run side by side (default 2)")
+    ap.add_argument("--dry-run", action="store_true", help="print the commands in lane order, run nothing")
+    args = ap.parse_args()
+    if args.lanes < 1:
+        raise SystemExit(f"table1_lanes: --lanes must be >= 1, got {args.lanes}")
+    work, out = Path(args.work), Path(args.out)
+    queue = sorted(COMMANDS, key=lambda c: -c[3])
+    if args.dry_run:
+        for rows, method, flags, minutes in queue:
+            print(f"~{minutes:>2} min  {shlex.join(command(rows, method, flags, work, out))}")
+        print(f"{len(queue)} commands, {sum(c[3] for c in queue)} min of expected job time on {args.lanes} lanes")
+        return
+    (work / "logs").mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, OMP_NUM_THREADS="1", ADAPTFORMER_DATA=str((work / "data").resolve()))
+    running: dict[int, tuple] = {}  # lane -> (Popen, record)
+    records: list[dict] = []
+    t0 = time.time()
+
+    def start(lane: int) -> None:
+        rows, method, flags, minutes = queue.pop(0)
+        name = f"{rows[0]} {method}"
+        log = work / "logs" / f"{rows[0]}__{method}.log"
+        cmd = command(rows, method, flags, work, out)
+        rec = {"name": name, "lane": lane, "command": shlex.join(cmd), "log": str(log), "expected_min": minutes,
+               "start_s": round(time.time() - t0, 1)}
+        print(f"[{_clock(time.time() - t0)}] lane {lane}: {name} (~{minutes} min)", flush=True)
+        running[lane] = (subprocess.Popen(cmd, env=env, stdout=log.open("w"), stderr=subprocess.STDOUT), rec)
+
+    try:
+        for lane in range(min(args.lanes, len(queue))):
+            start(lane)
+        while running:
+            time.sleep(5)
+            for lane, (proc, rec) in list(running.items()):
+                if proc.poll() is None:
+                    continue
+                rec.update(end_s=round(time.time() - t0, 1), rc=proc.returncode)
+                rec["minutes"] = round((rec["end_s"] - rec["start_s"]) / 60, 1)
+                records.append(rec)
+                del running[lane]
+                status = "done" if proc.returncode == 0 else f"FAILED (exit {proc.returncode}, see {rec['log']})"
+                print(f"[{_clock(time.time() - t0)}] lane {lane}: {rec['name']} {status} in {rec['minutes']} min",
+                      flush=True)
+                if queue:
+                    start(lane)
+    except KeyboardInterrupt:
+        for proc, _ in running.values():
+            proc.terminate()
+        for proc, _ in running.values():
+            proc.wait()
+        raise SystemExit("table1_lanes: interrupted; rerun the same command to resume from what is finished")
+    wall = time.time() - t0
+    failed = [r for r in records if r["rc"] != 0]
+    if not failed:  # every row is cached under work now: one cached command writes the whole table
+        rows, method, flags, _ = COMMANDS[-1]
+        subprocess.run(command(rows, method, flags, work, out), env=env, check=True, stdout=subprocess.DEVNULL)
+    summary = {"wall_seconds": round(wall), "lanes": args.lanes, "commands": sorted(records, key=lambda r: r["start_s"])}
+    (out / "lanes.json").write_text(json.dumps(summary, indent=1) + "\n")
+    lines = [f"# Table 1 as {args.lanes} lanes: {wall / 3600:.2f} h wall time", "",
+             f"`python {' '.join(sys.argv)}`; every command 1 thread, demonstrations generated on first use.", "",
+             "| lane | command | start | end | minutes | expected |", "|---|---|---|---|---|---|"]
+    for r in summary["commands"]:
+        lines.append(f"| {r['lane']} | {r['name']}{'' if r['rc'] == 0 else ' (failed)'} | {_clock(r['start_s'])} | "
+                     f"{_clock(r['end_s'])} | {r['minutes']} | {r['expected_min']} |")
+    per_lane = {}
+    for r in records:
+        per_lane[r["lane"]] = per_lane.get(r["lane"], 0.0) + r["minutes"]
+    lines += ["", "Busy minutes per lane: " + ", ".join(f"lane {k} {v:.0f}" for k, v in sorted(per_lane.items()))]
+    (out / "lanes.md").write_text("\n".join(lines) + "\n")
+    print(f"table1_lanes: {len(records)} commands in {wall / 3600:.2f} h; {out}/table1.md, {out}/lanes.md")
+    if failed:
+        raise SystemExit(f"table1_lanes: {len(failed)} command(s) failed: " + ", ".join(r["name"] for r in failed))
+
+
+def _clock(seconds: float) -> str:
+    s = int(seconds)
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+if __name__ == "__main__":
+    main()
