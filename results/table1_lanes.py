@@ -1,18 +1,20 @@
 """Run the whole of Table 1 from scratch as two lanes on 2 CPU cores, and time it.
 
-    python results/table1_lanes.py --work runs/table1_lanes --out results/table1_lanes [--lanes 2] [--dry-run]
+    python results/table1_lanes.py [--work runs/table1_lanes] [--out results/table1_lanes] [--lanes 2]
+                                   [--compare results/table1.json] [--dry-run | --report]
 
-The README's Table 1 commands, one training each (one method of one row config, with the rows
-that training serves), run as `--lanes` subprocesses side by side, 1 thread each. A lane takes the
-next command, longest first (EXPECTED_MIN, the two-lane minutes of `results/budget.py`), when its
-last one ends. Every command trains from nothing and generates its demonstrations on first use:
-the dataset root is `<work>/data`, empty on a first run. Every command shares `--work`, so the
-table each one writes to `--out` holds every row finished so far; a final cached command writes
-the complete table once all have ended. A rerun with the same `--work` reuses what is finished
-(the benchmark's cache), so an interrupted run resumes.
+The README's Table 1 commands, one training each (one method of one row config, with the rows that
+training serves), run as `--lanes` subprocesses side by side, 1 thread each. When a lane's command
+ends it takes the next, longest first (the expected minutes in COMMANDS: the two-lane times that
+`results/budget.py` reads). With an empty `--work` every command trains from nothing and generates
+its demonstrations on first use (the dataset root is `<work>/data`). Every command shares `--work`,
+so the table each one writes to `--out` holds every row finished so far; a final cached command
+writes the complete table once all have ended. A rerun with the same `--work` reuses what is
+finished (the benchmark's cache), so an interrupted run resumes.
 
-Writes `<out>/table1.{md,json}` (the benchmark's table) and `<out>/lanes.{md,json}`: each
-command, its lane, start and end, and the wall time of the whole table. Logs: `<work>/logs/`.
+Writes `<out>/table1.{md,json}` (the benchmark's table) and `<out>/lanes.{md,json}`: each command,
+its lane, start, end and minutes, the wall time of the whole table, and each row beside the same row
+of `--compare` and the paper. `--report` rewrites lanes.md from what is there. Logs: `<work>/logs/`.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ COMMANDS = [
     (["MultiRoomN2S4"], "leap", ["--episodes", "150", "--starts", "1"], 3),
     (["MultiRoomN2S4"], "leap_no_gc", ["--episodes", "150", "--starts", "1"], 2),
 ]
-EXPECTED_MIN = {f"{rows[0]} {method}": minutes for rows, method, _, minutes in COMMANDS}
+POLL_S = 5.0  # how often the lanes are checked for a finished command
 
 
 def command(rows, method, flags, work: Path, out: Path) -> list[str]:
@@ -63,10 +65,23 @@ def main():
     ap.add_argument("--out", default="results/table1_lanes", help="tables and lane record (default results/table1_lanes)")
     ap.add_argument("--lanes", type=int, default=2, help="commands run side by side (default 2)")
     ap.add_argument("--dry-run", action="store_true", help="print the commands in lane order, run nothing")
+    ap.add_argument("--compare", default="results/table1.json",
+                    help="table whose rows lanes.md lists beside this run's (default results/table1.json)")
+    ap.add_argument("--report", action="store_true", help="rewrite <out>/lanes.md from <out>/lanes.json and "
+                    "<out>/table1.json, run nothing")
     args = ap.parse_args()
     if args.lanes < 1:
         raise SystemExit(f"table1_lanes: --lanes must be >= 1, got {args.lanes}")
     work, out = Path(args.work), Path(args.out)
+    if args.report:
+        try:
+            summary = json.loads((out / "lanes.json").read_text())
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"table1_lanes: cannot read {out / 'lanes.json'} ({type(e).__name__}); "
+                             "run the table first (without --report)")
+        write_report(out, summary, Path(args.compare))
+        print(f"table1_lanes: wrote {out / 'lanes.md'}")
+        return
     queue = sorted(COMMANDS, key=lambda c: -c[3])
     if args.dry_run:
         for rows, method, flags, minutes in queue:
@@ -94,7 +109,7 @@ def main():
         for lane in range(min(args.lanes, len(queue))):
             start(lane)
         while running:
-            time.sleep(5)
+            time.sleep(POLL_S)
             for lane, (proc, rec) in list(running.items()):
                 if proc.poll() is None:
                     continue
@@ -118,22 +133,52 @@ def main():
     if not failed:  # every row is cached under work now: one cached command writes the whole table
         rows, method, flags, _ = COMMANDS[-1]
         subprocess.run(command(rows, method, flags, work, out), env=env, check=True, stdout=subprocess.DEVNULL)
-    summary = {"wall_seconds": round(wall), "lanes": args.lanes, "commands": sorted(records, key=lambda r: r["start_s"])}
+    summary = {"wall_seconds": round(wall), "lanes": args.lanes, "argv": sys.argv[1:],
+               "commands": sorted(records, key=lambda r: r["start_s"])}
     (out / "lanes.json").write_text(json.dumps(summary, indent=1) + "\n")
-    lines = [f"# Table 1 as {args.lanes} lanes: {wall / 3600:.2f} h wall time", "",
-             f"`python {' '.join(sys.argv)}`; every command 1 thread, demonstrations generated on first use.", "",
-             "| lane | command | start | end | minutes | expected |", "|---|---|---|---|---|---|"]
-    for r in summary["commands"]:
-        lines.append(f"| {r['lane']} | {r['name']}{'' if r['rc'] == 0 else ' (failed)'} | {_clock(r['start_s'])} | "
-                     f"{_clock(r['end_s'])} | {r['minutes']} | {r['expected_min']} |")
-    per_lane = {}
-    for r in records:
-        per_lane[r["lane"]] = per_lane.get(r["lane"], 0.0) + r["minutes"]
-    lines += ["", "Busy minutes per lane: " + ", ".join(f"lane {k} {v:.0f}" for k, v in sorted(per_lane.items()))]
-    (out / "lanes.md").write_text("\n".join(lines) + "\n")
+    write_report(out, summary, Path(args.compare))
     print(f"table1_lanes: {len(records)} commands in {wall / 3600:.2f} h; {out}/table1.md, {out}/lanes.md")
     if failed:
         raise SystemExit(f"table1_lanes: {len(failed)} command(s) failed: " + ", ".join(r["name"] for r in failed))
+
+
+def _rows(path: Path) -> dict:
+    try:
+        return {(r["env"], r["method"], r["stochastic"]): r for r in json.loads(path.read_text())["rows"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def write_report(out: Path, summary: dict, compare: Path) -> None:
+    """lanes.md: the wall time, each command's lane and minutes, and each row of this run beside the
+    same row of `compare` and the paper's number."""
+    records, lanes = summary["commands"], summary["lanes"]
+    wall = summary["wall_seconds"]
+    lines = [f"# Table 1 as {lanes} lanes: {wall / 3600:.2f} h wall time", "",
+             f"`python results/table1_lanes.py {shlex.join(summary.get('argv', []))}`: every command 1 thread, "
+             "trained from nothing, demonstrations generated on first use.", "",
+             "| lane | command | start | end | minutes | expected |", "|---|---|---|---|---|---|"]
+    for r in records:
+        lines.append(f"| {r['lane']} | {r['name']}{'' if r['rc'] == 0 else ' (failed)'} | {_clock(r['start_s'])} | "
+                     f"{_clock(r['end_s'])} | {r['minutes']} | {r['expected_min']} |")
+    per_lane: dict[int, float] = {}
+    for r in records:
+        per_lane[r["lane"]] = per_lane.get(r["lane"], 0.0) + r["minutes"]
+    lines += ["", "Busy minutes per lane: " + ", ".join(f"lane {k} {v:.0f}" for k, v in sorted(per_lane.items()))]
+    ours, ref = _rows(out / "table1.json"), _rows(compare)
+    if ours:
+        lines += ["", f"Success (%) of this run beside `{compare}` and the paper:", "",
+                  "| env | setting | method | this run | SPL | stall | " + f"{compare.name} | paper | train min | eval min |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for key, r in ours.items():
+            before = ref.get(key)
+            pct = lambda v: "—" if v is None else f"{100 * v:.1f}"  # noqa: E731
+            lines.append(
+                f"| {r['env']} | {'stochastic' if r['stochastic'] else 'deterministic'} | {r['method']} | "
+                f"{pct(r['success_mean'])} ± {100 * r['success_std']:.0f} | {r.get('spl', 0):.2f} | "
+                f"{r.get('stall_rate', 0):.2f} | {pct(before and before['success_mean'])} | {pct(r.get('paper'))} | "
+                f"{r['train_seconds'] / 60:.1f} | {r['eval_seconds'] / 60:.1f} |")
+    (out / "lanes.md").write_text("\n".join(lines) + "\n")
 
 
 def _clock(seconds: float) -> str:
