@@ -100,7 +100,8 @@ def main():
         name = f"{rows[0]} {method}"
         log = work / "logs" / f"{rows[0]}__{method}.log"
         cmd = command(rows, method, flags, work, out)
-        rec = {"name": name, "lane": lane, "command": shlex.join(cmd), "log": str(log), "expected_min": minutes,
+        rec = {"order": len(COMMANDS) - len(queue), "name": name, "lane": lane, "command": shlex.join(cmd),
+               "log": str(log), "expected_min": minutes,
                "start_s": round(time.time() - t0, 1)}
         print(f"[{_clock(time.time() - t0)}] lane {lane}: {name} (~{minutes} min)", flush=True)
         running[lane] = (subprocess.Popen(cmd, env=env, stdout=log.open("w"), stderr=subprocess.STDOUT), rec)
@@ -134,7 +135,7 @@ def main():
         rows, method, flags, _ = COMMANDS[-1]
         subprocess.run(command(rows, method, flags, work, out), env=env, check=True, stdout=subprocess.DEVNULL)
     summary = {"wall_seconds": round(wall), "lanes": args.lanes, "argv": sys.argv[1:],
-               "commands": sorted(records, key=lambda r: r["start_s"])}
+               "commands": sorted(records, key=lambda r: r["order"])}
     (out / "lanes.json").write_text(json.dumps(summary, indent=1) + "\n")
     write_report(out, summary, Path(args.compare))
     print(f"table1_lanes: {len(records)} commands in {wall / 3600:.2f} h; {out}/table1.md, {out}/lanes.md")

@@ -72,7 +72,8 @@ def test_lanes_run_every_command_longest_first_and_report(lanes, monkeypatch, tm
     assert len(records) == 15 and len(list(ran.iterdir())) == 15
     assert {r["lane"] for r in records} == {0, 1}
     assert [r["rc"] != 0 for r in records].count(True) == 1
-    expected = [r["expected_min"] for r in records]  # by start time: longest first
+    assert [r["order"] for r in records] == list(range(1, 16))  # in the order they started
+    expected = [r["expected_min"] for r in records]  # longest first
     assert expected == sorted(expected, reverse=True)
     for lane in (0, 1):  # a lane runs one command at a time
         mine = [r for r in records if r["lane"] == lane]
