@@ -156,7 +156,7 @@ def write_report(out: Path, summary: dict, compare: Path) -> None:
     records, lanes = summary["commands"], summary["lanes"]
     wall = summary["wall_seconds"]
     lines = [f"# Table 1 as {lanes} lanes: {wall / 3600:.2f} h wall time", "",
-             f"`python results/table1_lanes.py {shlex.join(summary.get('argv', []))}`: every command 1 thread, "
+             f"`{shlex.join(['python', 'results/table1_lanes.py', *summary.get('argv', [])])}`: every command 1 thread, "
              "trained from nothing, demonstrations generated on first use.", "",
              "| lane | command | start | end | minutes | expected |", "|---|---|---|---|---|---|"]
     for r in records:
