@@ -23,6 +23,7 @@ import argparse
 import json
 import os
 import shlex
+import signal
 import subprocess
 import sys
 import time
@@ -72,14 +73,15 @@ def main():
     args = ap.parse_args()
     if args.lanes < 1:
         raise SystemExit(f"table1_lanes: --lanes must be >= 1, got {args.lanes}")
-    work, out = Path(args.work), Path(args.out)
+    work, out, compare = Path(args.work), Path(args.out), Path(args.compare)
+    _rows(compare)  # an unreadable --compare fails now, not after the run
     if args.report:
         try:
             summary = json.loads((out / "lanes.json").read_text())
         except (OSError, ValueError) as e:
             raise SystemExit(f"table1_lanes: cannot read {out / 'lanes.json'} ({type(e).__name__}); "
                              "run the table first (without --report)")
-        write_report(out, summary, Path(args.compare))
+        write_report(out, summary, compare)
         print(f"table1_lanes: wrote {out / 'lanes.md'}")
         return
     queue = sorted(COMMANDS, key=lambda c: -c[3])
@@ -104,8 +106,10 @@ def main():
                "log": str(log), "expected_min": minutes,
                "start_s": round(time.time() - t0, 1)}
         print(f"[{_clock(time.time() - t0)}] lane {lane}: {name} (~{minutes} min)", flush=True)
-        running[lane] = (subprocess.Popen(cmd, env=env, stdout=log.open("w"), stderr=subprocess.STDOUT), rec)
+        with log.open("w") as fh:  # the child keeps its own handle
+            running[lane] = (subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT), rec)
 
+    signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM stops the lanes as Ctrl-C does
     try:
         for lane in range(min(args.lanes, len(queue))):
             start(lane)
@@ -137,17 +141,25 @@ def main():
     summary = {"wall_seconds": round(wall), "lanes": args.lanes, "argv": sys.argv[1:],
                "commands": sorted(records, key=lambda r: r["order"])}
     (out / "lanes.json").write_text(json.dumps(summary, indent=1) + "\n")
-    write_report(out, summary, Path(args.compare))
+    write_report(out, summary, compare)
     print(f"table1_lanes: {len(records)} commands in {wall / 3600:.2f} h; {out}/table1.md, {out}/lanes.md")
     if failed:
         raise SystemExit(f"table1_lanes: {len(failed)} command(s) failed: " + ", ".join(r["name"] for r in failed))
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def _rows(path: Path) -> dict:
+    """The rows of a Table 1 json by (env, method, stochastic); {} where the file is missing."""
+    if not path.exists():
+        return {}
     try:
         return {(r["env"], r["method"], r["stochastic"]): r for r in json.loads(path.read_text())["rows"]}
-    except (OSError, ValueError, KeyError, TypeError):
-        return {}
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SystemExit(f"table1_lanes: {path} is not a readable Table 1 ({type(e).__name__}: {e}); "
+                         "restore it (git checkout -- results/table1.json) or pass another --compare") from None
 
 
 def write_report(out: Path, summary: dict, compare: Path) -> None:
@@ -167,13 +179,15 @@ def write_report(out: Path, summary: dict, compare: Path) -> None:
         per_lane[r["lane"]] = per_lane.get(r["lane"], 0.0) + r["minutes"]
     lines += ["", "Busy minutes per lane: " + ", ".join(f"lane {k} {v:.0f}" for k, v in sorted(per_lane.items()))]
     ours, ref = _rows(out / "table1.json"), _rows(compare)
+    def pct(v):
+        return "—" if v is None else f"{100 * v:.1f}"
+
     if ours:
         lines += ["", f"Success (%) of this run beside `{compare}` and the paper:", "",
                   "| env | setting | method | this run | SPL | stall | " + f"{compare.name} | paper | train min | eval min |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for key, r in ours.items():
             before = ref.get(key)
-            pct = lambda v: "—" if v is None else f"{100 * v:.1f}"  # noqa: E731
             lines.append(
                 f"| {r['env']} | {'stochastic' if r['stochastic'] else 'deterministic'} | {r['method']} | "
                 f"{pct(r['success_mean'])} ± {100 * r['success_std']:.0f} | {r.get('spl', 0):.2f} | "

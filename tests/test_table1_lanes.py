@@ -51,7 +51,7 @@ def test_the_commands_are_the_readmes(lanes):
     assert len(ours) == 15  # 5 row configs x 3 methods: one training each
 
 
-def test_lanes_run_every_command_longest_first_and_report(lanes, monkeypatch, tmp_path, capsys):
+def test_lanes_run_every_command_longest_first_and_report(lanes, monkeypatch, tmp_path):
     ran = tmp_path / "ran"
     ran.mkdir()
 
@@ -96,3 +96,14 @@ def test_report_without_a_run_says_what_to_do(lanes, monkeypatch, tmp_path):
     monkeypatch.setattr(sys, "argv", ["table1_lanes.py", "--out", str(tmp_path), "--report"])
     with pytest.raises(SystemExit, match="cannot read .*lanes.json .*run the table first"):
         lanes.main()
+
+
+def test_an_unreadable_compare_table_fails_before_anything_runs(lanes, monkeypatch, tmp_path):
+    bad = tmp_path / "table1.json"
+    bad.write_text("{not json")
+    monkeypatch.setattr(lanes, "command", lambda *a: pytest.fail("nothing may run"))
+    monkeypatch.setattr(sys, "argv", ["table1_lanes.py", "--work", str(tmp_path / "work"), "--out",
+                                      str(tmp_path / "out"), "--compare", str(bad)])
+    with pytest.raises(SystemExit, match="is not a readable Table 1 .*pass another --compare"):
+        lanes.main()
+    assert not (tmp_path / "work").exists() and not (tmp_path / "out").exists()
