@@ -9,3 +9,5 @@ PAD_ACTION = 6
 ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle")
 TURN_ACTIONS = (0, 1)  # left, right
 FORWARD = 2
+# MiniGrid direction vectors (x, y): 0 = +x (right), 1 = +y (down), 2 = -x, 3 = -y.
+DIR_VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))

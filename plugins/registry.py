@@ -1,4 +1,8 @@
-"""Short names for plug-ins: register, list with wildcards, build from a YAML-style spec."""
+"""Short names for plug-ins: register, list with wildcards, build from a YAML-style spec.
+
+Two registries: ``PLUGINS`` (training plug-ins, ``nn.Module``s of the LightningModule) and
+``PLANNER_PLUGINS`` (behaviours of the planner beyond Algorithm 2, ``plugins.planner``).
+"""
 
 from __future__ import annotations
 
@@ -24,20 +28,21 @@ class UnknownPluginError(KeyError, ValueError):
 
 
 class Registry:
-    """Maps short names to Plugin classes."""
+    """Maps short names to plug-in classes (subclasses of ``base``); ``kind`` names them in messages."""
 
-    def __init__(self):
-        self._classes: dict[str, type[Plugin]] = {}
+    def __init__(self, base: type = Plugin, kind: str = "plug-in"):
+        self._classes: dict[str, type] = {}
+        self.base, self.kind = base, kind
 
     def register(self, name: str):
-        def decorator(cls: type[Plugin]) -> type[Plugin]:
-            if not (isinstance(cls, type) and issubclass(cls, Plugin)):
-                raise TypeError(f"@register_plugin({name!r}) needs a Plugin subclass, got {cls!r}")
+        def decorator(cls: type) -> type:
+            if not (isinstance(cls, type) and issubclass(cls, self.base)):
+                raise TypeError(f"registering {self.kind} {name!r} needs a {self.base.__name__} subclass, got {cls!r}")
             old = self._classes.get(name)
             # re-registering the same class (a module reloaded) is fine; a different one is a clash
             if old is not None and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
                 raise ValueError(
-                    f"plug-in name {name!r} is already registered by {old.__module__}.{old.__qualname__}"
+                    f"{self.kind} name {name!r} is already registered by {old.__module__}.{old.__qualname__}"
                 )
             cls.name = name
             if not cls.description:
@@ -47,22 +52,22 @@ class Registry:
 
         return decorator
 
-    def get(self, name: str) -> type[Plugin]:
+    def get(self, name: str) -> type:
         if name not in self._classes:
             known = ", ".join(sorted(self._classes)) or "(none)"
-            raise UnknownPluginError(f"unknown plug-in {name!r}; registered plug-ins: {known}")
+            raise UnknownPluginError(f"unknown {self.kind} {name!r}; registered {self.kind}s: {known}")
         return self._classes[name]
 
     def list(self, pattern: str = "*") -> list[tuple[str, str]]:
         return [(n, self._classes[n].description) for n in sorted(self._classes) if fnmatch.fnmatch(n, pattern)]
 
-    def build(self, spec: Mapping | None, defaults: Mapping | None = None) -> dict[str, Plugin]:
+    def build(self, spec: Mapping | None, defaults: Mapping | None = None) -> dict:
         """spec: name -> init args (a mapping, True for defaults, False/None to switch it off).
 
         `defaults` (e.g. d_model, grid_size, horizon from the model config) fill init arguments
         that a plug-in accepts and the spec leaves out.
         """
-        plugins: dict[str, Plugin] = {}
+        plugins: dict = {}
         for name, args in (spec or {}).items():
             cls = self.get(name)
             if args is False or args is None:
@@ -70,12 +75,12 @@ class Registry:
             if args is True:
                 args = {}
             if not isinstance(args, Mapping):
-                raise ValueError(f"plug-in {name!r}: expected a mapping of init args, true, false or null, got {args!r}")
+                raise ValueError(f"{self.kind} {name!r}: expected a mapping of init args, true, false or null, got {args!r}")
             params = inspect.signature(cls.__init__).parameters
             accepted = [p for p in params if p != "self"]
             unknown = sorted(set(args) - set(accepted))
             if unknown:
-                raise ValueError(f"plug-in {name!r} has no argument(s) {unknown}; it accepts {accepted}")
+                raise ValueError(f"{self.kind} {name!r} has no argument(s) {unknown}; it accepts {accepted}")
             kwargs = {k: v for k, v in (defaults or {}).items() if k in params}
             kwargs.update(args)
             plugins[name] = cls(**kwargs)

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from adaptformer import PAD_ACTION
+from adaptformer import DIR_VEC, PAD_ACTION
 
 from .tokenizer import MissionTokenizer
 
@@ -37,9 +37,6 @@ def episode_rtg(n_actions: int, success: bool) -> np.ndarray:
     return np.cumsum(step_rewards(n_actions, success)[::-1])[::-1].astype(np.float32)
 
 
-DIR_VEC = np.array([(1, 0), (0, 1), (-1, 0), (0, -1)])  # MiniGrid directions: +x, +y, -x, -y
-
-
 def reached_first(goals: np.ndarray, pos: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Goals (T+1, G, 2) reordered so that, at each step, the goal the demonstration reaches next comes first.
 
@@ -54,7 +51,7 @@ def reached_first(goals: np.ndarray, pos: np.ndarray, direction: np.ndarray) -> 
     for t in range(n - 1, -1, -1):
         if t < n - 1 and not np.array_equal(goals[t], goals[t + 1]):
             change = t + 1
-        front = pos[change] + DIR_VEC[int(direction[change]) % 4]
+        front = pos[change] + np.asarray(DIR_VEC[int(direction[change]) % 4])
         g = goals[t]
         ok = g[:, 0] >= 0
         if ok.sum() < 2:

@@ -429,7 +429,7 @@ def evaluate_checkpoint(ckpt: str, env: str, stochastic: float, settings: Settin
         _MODULES[ckpt] = load_module(ckpt)
     module = _MODULES[ckpt]
     check_env_fits(module, env)
-    from adaptformer.evaluation.test_command import parse_planner_overrides
+    from adaptformer.planner.config import parse_overrides as parse_planner_overrides
 
     planner = module.make_planner(seed=0, **parse_planner_overrides(list(settings.planner)))
     summaries = evaluate(planner, [env], stochastic=stochastic, out_dir=out_dir, n_maps=settings.episodes,
@@ -1145,12 +1145,9 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
                         overrides=tuple(parse_overrides(args.override)), batch_envs=args.batch_envs,
                         val_maps=args.val_maps, planner=tuple(args.planner))
     if settings.planner:
-        from adaptformer.evaluation.test_command import parse_planner_overrides
+        from adaptformer.planner.config import parse_overrides as parse_planner_overrides
 
-        from adaptformer.planner import PlannerConfig
-
-        # a bad key or value fails here, before any training
-        PlannerConfig.from_dict(parse_planner_overrides(list(settings.planner)))
+        parse_planner_overrides(list(settings.planner))  # a bad key or value fails here, before any training
     command = "adaptformer benchmark " + shlex.join(argv) if argv else "adaptformer benchmark"
     command = command.strip()
     if args.table == "landscape":

@@ -18,7 +18,7 @@ import numpy as np
 
 from adaptformer import envs as envs_mod
 from adaptformer.evaluation.metrics import stalling_actions, wasted_turns
-from adaptformer.planner.gibbs import same_state
+from adaptformer.envs.cells import same_state
 
 _OPTIMAL_CACHE: dict[tuple, int | None] = {}
 
@@ -131,9 +131,9 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
             for sid, sl, a in zip(order, live, acts):
                 _, r, term, trunc, info = sl.env.step(int(a))
                 new = envs_mod.extract_state(sl.env)
+                # the record keeps what the noisy wrapper executed; the planner learns only what it
+                # observes (the next state), as a real agent does
                 sl.actions.append(int(info.get("executed_action", a)))
-                if "executed_action" in info:
-                    sl.memory.executed(info["executed_action"])  # avoid_noops: judge the executed action
                 sl.noops.append(same_state(sl.state, new))
                 sl.state = new
                 sl.reward += float(r)

@@ -40,7 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--execute", choices=("first", "horizon"), default=None,
                    help="execute the first planned action or the whole horizon before replanning")
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
-                   help="any PlannerConfig field, e.g. --planner goal_order=nearest (repeatable)")
+                   help="any PlannerConfig field, e.g. --planner iterations=2 or --planner "
+                        "plugins.noop_explore={scope: local} (repeatable)")
     p.add_argument("--threads", type=int, default=None,
                    help="torch CPU threads per process (default: torch's own; with --devices > 1 on CPU, cores / devices)")
     p.add_argument("--devices", type=int, default=1,
@@ -97,6 +98,7 @@ def test_main(argv: list[str]) -> dict:
     from adaptformer.envs import EVAL_SEED_BASE, short_name
     from adaptformer.evaluation.protocol import VAL_SEED_BASE, evaluate
     from adaptformer.evaluation.report import markdown_table
+    from adaptformer.planner.config import parse_overrides
     from adaptformer.training.checkpoint import load_module, resolve_checkpoint
 
     if args.threads:
@@ -107,7 +109,7 @@ def test_main(argv: list[str]) -> dict:
     for env_id in env_ids:
         check_env_fits(module, env_id)
 
-    overrides = {"seed": args.seed, **parse_planner_overrides(args.planner)}
+    overrides = {"seed": args.seed, **parse_overrides(args.planner)}
     for key, value in (("iterations", args.iterations), ("n_samples", args.samples), ("execute", args.execute)):
         if value is not None:
             overrides[key] = value
@@ -154,21 +156,3 @@ def launch_fabric(args):
     fabric = Fabric(accelerator=args.accelerator, devices=args.devices, num_nodes=args.num_nodes, strategy="ddp")
     fabric.launch()
     return fabric
-
-
-def parse_planner_overrides(items: list[str]) -> dict:
-    """["goal_order=nearest", "iterations=2"] -> {"goal_order": "nearest", "iterations": 2} (YAML values)."""
-    import yaml
-
-    from adaptformer.planner import PlannerConfig
-
-    known = set(PlannerConfig.__dataclass_fields__)
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--planner takes KEY=VALUE (e.g. goal_order=nearest), got {item!r}")
-        if key not in known:
-            raise ValueError(f"--planner: unknown planner key {key!r}; known keys: {', '.join(sorted(known))}")
-        out[key] = yaml.safe_load(value)
-    return out

@@ -11,15 +11,13 @@ import torch.nn as nn
 import torch.nn.functional as F
 from torch.nn.utils.rnn import pack_padded_sequence
 
-from adaptformer import N_ACTIONS, PAD_ACTION
+from adaptformer import DIR_VEC, N_ACTIONS, PAD_ACTION
 
 # Keeps sigma^2 of the Gaussian logits in [e^-5, e^2]: a wider range lets the entropy bonus
 # (or the NLL) push log-variance to where the softmax saturates and gradients vanish.
 LOGVAR_MIN, LOGVAR_MAX = -5.0, 2.0
 N_DIRECTIONS = 4
 ENTROPY_MEASURES = ("gaussian", "policy")  # what the entropy constraint bounds (see action_entropy)
-# MiniGrid direction vectors: 0 = +x (right), 1 = +y (down), 2 = -x, 3 = -y.
-DIR_VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))
 
 
 @dataclass

@@ -374,9 +374,9 @@ class AdaptformerModule(pl.LightningModule):
     # ------------------------------------------------------------------ planning
     def make_planner(self, **overrides):
         """The Gibbs planner over this module's model and plug-ins (used by validation and `test`)."""
-        from adaptformer.planner import GibbsPlanner, PlannerConfig
+        from adaptformer.planner import GibbsPlanner, PlannerConfig, apply_overrides
 
-        cfg = {"horizon": self.config.horizon, **self.planner_config, **overrides}
+        cfg = apply_overrides({"horizon": self.config.horizon, **self.planner_config}, overrides)
         return GibbsPlanner(
             model=self.model,
             config=PlannerConfig.from_dict(cfg),

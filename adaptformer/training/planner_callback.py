@@ -39,10 +39,10 @@ def build_planner(pl_module, **overrides):
     """The module's planner: ``make_planner`` if it has one, else built from its attributes."""
     if hasattr(pl_module, "make_planner"):
         return pl_module.make_planner(**overrides)
-    from adaptformer.planner import GibbsPlanner, PlannerConfig
+    from adaptformer.planner import GibbsPlanner, PlannerConfig, apply_overrides
 
     plugins = getattr(pl_module, "plugins", {}) or {}
-    cfg = {**dict(getattr(pl_module, "planner_config", None) or {}), **overrides}
+    cfg = apply_overrides(getattr(pl_module, "planner_config", None), overrides)
     return GibbsPlanner(
         model=pl_module.model,
         config=PlannerConfig.from_dict(cfg),

@@ -1,0 +1,130 @@
+"""Planner settings: Algorithm 2's own (horizon, K, |I|, S, ...), the two options beyond its text
+(``energy``, ``accept``), and the planner plug-ins by name (``plugins``)."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from adaptformer.planner.goals import GOAL_SOURCES
+
+ENERGIES = ("per_step", "window")
+ACCEPTS = ("lower", "always")
+# flags of the planner before its plug-ins -> the plug-in that replaces each (PlannerConfig.from_dict)
+LEGACY_FLAGS = {"warm_start": "warm_start", "avoid_noops": "avoid_noops", "explore_noops": "noop_explore",
+                "noop_scope": "avoid_noops / noop_explore (scope)", "turns_last": "noop_explore (turns_last)",
+                "turn_loops": "noop_explore (turn_loops)", "loop_scope": "noop_explore (turn_loops: cell)",
+                "enter_cleared": "noop_explore (enter_cleared)", "goal_order": "nearest_goal",
+                "reach": "reach (rule)"}
+
+
+@dataclass
+class PlannerConfig:
+    horizon: int = 8  # T: steps per window; at most the model's trained horizon (time embedding)
+    iterations: int = 10  # K: Gibbs iterations per replan (K=0/10/20 measured 65/69/74 % success)
+    n_mask: int = 2  # |I|: steps resampled per iteration; small, so each proposal is a local move
+    n_samples: int = 4  # S: chains per env, all in one pass; the energy picks the one executed
+    execute: str = "first"  # "first": execute a_0 and replan every step; "horizon": the plan open loop (LEAP)
+    argmax: bool = False  # False: sample (the paper's stochastic policy); True: greedy (LEAP)
+    temperature: float = 1.0  # of the sampled actions and states; 1 = the model's own distribution
+    goal_source: str = "augmentation"  # "augmentation" (no oracle), "oracle" (LEAP), "none" (LEAP w/o GC)
+    n_goals: int = 4  # K of goal_augmentation.propose: more than training shows, so multi-goal missions fit
+    # "per_step": E as the method section's pseudo-likelihood, one masked copy per planned step (T passes
+    # per chain); "window": Algorithm 2's line 3, the NLL at I of the very pass that proposed (no pass more)
+    energy: str = "per_step"
+    # "lower": keep a proposal only if its energy is lower (scores every iteration); "always": Algorithm
+    # 2's update, every proposal taken and the energy evaluated once, to pick the chain
+    accept: str = "lower"
+    # "model": the steps-to-go predicted at s_0 sizes each plan (return-to-go R_t = 1 - (L - 1 - t)), as
+    # demonstration windows end where the mission ends; "horizon": every plan spans the horizon
+    plan_length: str = "model"
+    target_return: float | None = None  # plan_length "horizon": R_0 (rtg_t = R_0 + t, capped at 1); None: 2 - T
+    seed: int = 0  # of the counter-based random streams; with the episode key it fixes every draw
+    # most sequences per model call (the per-step energy counts its T copies); on a 2-core CPU the
+    # per-sequence cost is lowest near 200 rows (benchmarks/planner.py); None = one call
+    max_rows: int | None = 256
+    timing: bool = False  # accumulate model-call wall time in GibbsPlanner.stats (syncs CUDA)
+    plugins: dict = field(default_factory=dict)  # planner plug-in name -> its arguments (plugins.planner)
+
+    def __post_init__(self):
+        for name, value, valid in (("goal_source", self.goal_source, GOAL_SOURCES), ("energy", self.energy, ENERGIES),
+                                   ("accept", self.accept, ACCEPTS), ("execute", self.execute, ("first", "horizon")),
+                                   ("plan_length", self.plan_length, ("model", "horizon"))):
+            if value not in valid:
+                raise ValueError(f"planner {name} must be one of {valid}, got {value!r}")
+        for name in ("argmax", "timing"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"planner {name} must be true or false, got {getattr(self, name)!r}")
+        if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
+            raise ValueError("planner horizon, n_samples, n_mask must be >= 1 and iterations >= 0")
+        if isinstance(self.plugins, (list, tuple)):
+            self.plugins = {name: {} for name in self.plugins}
+        self.plugins = dict(self.plugins or {})
+        build_plugins(self.plugins)  # unknown names and arguments fail here, before any work
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "PlannerConfig":
+        d = dict(d or {})
+        for key in d:
+            _check_key(key)
+        return cls(**d)
+
+
+def _check_key(key: str) -> None:
+    """One line for a key that is no PlannerConfig field (naming the plug-in for a flag of old)."""
+    known = sorted(f.name for f in fields(PlannerConfig))
+    if key in LEGACY_FLAGS:
+        plugin = LEGACY_FLAGS[key]
+        raise ValueError(f"planner key {key!r} is now the planner plug-in {plugin}: set it under "
+                         f"model.planner.plugins, e.g. --planner plugins.{plugin.split()[0]}={{}} "
+                         "(`adaptformer plugins` lists them)")
+    if key not in known:
+        raise ValueError(f"unknown planner key {key!r}; known keys: {', '.join(known)}")
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """["iterations=2", "plugins.noop_explore.scope=local"] -> {"iterations": 2, "plugins.noop_explore.scope":
+    "local"} (YAML values; dotted keys reach inside a field, see apply_overrides), checked."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--planner takes KEY=VALUE (e.g. iterations=2 or plugins.warm_start={{}}), got {item!r}")
+        _check_key(key.split(".")[0])
+        try:
+            out[key] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ValueError(f"--planner {key}: {value!r} is not a YAML value (quote text, use {{}} for none)") from None
+    PlannerConfig.from_dict(apply_overrides({}, out))  # bad values fail here, before any work
+    return out
+
+
+def build_plugins(spec: dict) -> list:
+    """Planner plug-in instances of a spec {name: args}, in its order; one line for a bad name or pair."""
+    from plugins.planner import PLANNER_PLUGINS
+
+    built = PLANNER_PLUGINS.build(spec)
+    for name, plugin in built.items():
+        clash = [c for c in getattr(plugin, "conflicts", ()) if c in built]
+        if clash:
+            raise ValueError(f"planner plug-ins {name} and {clash[0]} both track no-ops: use one of them")
+    return list(built.values())
+
+
+def apply_overrides(config: dict | None, overrides: dict | None) -> dict:
+    """A planner config dict with overrides applied: a key replaces its value; a dotted key
+    (``plugins.noop_explore.scope``) sets one entry inside it, adding the levels it names."""
+    out = copy.deepcopy(dict(config or {}))
+    for key, value in (overrides or {}).items():
+        *path, last = str(key).split(".")
+        node = out
+        for part in path:
+            if not isinstance(node.get(part), dict):
+                node[part] = {}
+            node = node[part]
+        node[last] = copy.deepcopy(value)
+    return out
