@@ -19,7 +19,7 @@ commands:
   benchmark reproduce the paper:      adaptformer benchmark --table 1|2|demos|landscape [--rows ROW ...]
   demos     generate demonstrations:    adaptformer demos --env GoToObjMazeS4 --episodes 500 --expert bot
   envs      list the environment suite
-  plugins   list the registered plug-ins [PATTERN]
+  plugins   list the registered plug-ins, training and planner [PATTERN]
 
 Run `adaptformer <command> --help` for the options of one command.
 """
@@ -105,14 +105,19 @@ def _lightning_cli(argv: list[str]) -> None:
 
 def _plugins(argv: list[str]) -> None:
     import plugins
+    from plugins.planner import PLANNER_PLUGINS
 
     pattern = argv[0] if argv else "*"
-    rows = plugins.list_plugins(pattern)
+    rows = [("training", n, d) for n, d in plugins.list_plugins(pattern)]
+    rows += [("planner", n, d) for n, d in PLANNER_PLUGINS.list(pattern)]
     if not rows:
         raise CLIError(f"no plug-in matches {pattern!r}; run `adaptformer plugins` to list them all")
-    width = max(len(name) for name, _ in rows)
-    for name, description in rows:
-        print(f"{name:<{width}}  {description}")
+    width = max(len(name) for _, name, _ in rows)
+    print(f"{'kind':<8}  {'name':<{width}}  description")
+    for kind, name, description in rows:
+        print(f"{kind:<8}  {name:<{width}}  {description}")
+    print("training plug-ins: model.plugins in a config; planner plug-ins (beyond the paper's Algorithm 2): "
+          "model.planner.plugins, or --planner plugins.NAME={} in test and benchmark")
 
 
 def _envs(argv: list[str]) -> None:

@@ -44,10 +44,15 @@ model:
     entropy: {beta: 1.0, lr: 0.01, init_lambda: 1.0}
   goal_source: augmentation
   # K = 4 iterations; S = 16 chains per replan (picked on validation runs:
-  # results/multiroom_planner_val/); the planner settings beyond the paper that Table 1's Adaptformer
-  # rows are tested with (README, Planning)
-  planner: {iterations: 4, n_samples: 16, execute: first, warm_start: true, explore_noops: true,
-            noop_scope: local, turns_last: true, turn_loops: true, enter_cleared: true}
+  # results/multiroom_planner_val/); the planner plug-ins beyond the paper that Table 1's extended
+  # planner adds (README, Deviations from the paper), which the validation rollouts use too
+  planner:
+    iterations: 4
+    n_samples: 16
+    execute: first
+    plugins:
+      warm_start: {}
+      noop_explore: {scope: local, turns_last: true, turn_loops: loop, enter_cleared: true}
 data:
   env: MultiRoomN2S4
   episodes: 1                  # a single random walk

@@ -24,7 +24,7 @@ ENTRY_KEYS = {"env", "method", "stochastic", "success_mean", "success_std", "epi
 def fake(monkeypatch, tmp_path):
     """train/evaluate replaced by fakes with fixed numbers that count their calls."""
     monkeypatch.chdir(REPO)
-    calls = {"train": [], "eval": []}
+    calls = {"train": [], "eval": [], "presets": []}
 
     def train(spec, rdir, settings, progress=True):
         calls["train"].append((spec.config, spec.method, spec.demos))
@@ -36,8 +36,9 @@ def fake(monkeypatch, tmp_path):
         (rdir / "train.json").write_text(json.dumps(info))
         return info
 
-    def evaluate(ckpt, env, stochastic, settings, out_dir, progress=True):
+    def evaluate(ckpt, env, stochastic, settings, out_dir, preset=None, progress=True):
         calls["eval"].append((env, Path(ckpt).parent.parent.name, stochastic))
+        calls["presets"].append(preset)
         Path(out_dir).mkdir(parents=True, exist_ok=True)  # the episodes' folder, as evaluate writes it
         (Path(out_dir) / "results.json").write_text(json.dumps({"planner": list(settings.planner)}))
         return {"episodes": 250, "groups": 50, "success_mean": 0.5 if not stochastic else 0.25, "success_std": 0.1,
@@ -124,9 +125,9 @@ def test_table1_json_shape_paper_values_and_resume(fake):
     assert "Totals: 2 trainings, 0 h 00 min of training; 6 evaluations," in md
 
     # a rerun skips every finished row and every finished training
-    calls["train"].clear(), calls["eval"].clear()
+    calls["train"].clear(), calls["eval"].clear(), calls["presets"].clear()
     _run(tmp, *args)
-    assert calls == {"train": [], "eval": []}
+    assert calls == {"train": [], "eval": [], "presets": []}
     # an interrupted run resumes: only the missing row is evaluated, its checkpoint reused
     (tmp / "work" / "rows" / "1" / "GoToObjMazeS4G1__leap__det.json").unlink()
     _run(tmp, *args)
@@ -177,7 +178,7 @@ def test_an_unreadable_output_table_is_refused_before_any_run(fake, capsys):
         assert e.value.code == 2 and err.count("\n") == 0, err
         assert "table1.json is not a readable table" in err and "--out" in err and "git checkout" in err
         assert (tmp / "out" / "table1.json").read_text() == text
-        assert calls == {"train": [], "eval": []} and not (tmp / "out" / "table1.md").exists()
+        assert calls == {"train": [], "eval": [], "presets": []} and not (tmp / "out" / "table1.md").exists()
 
 
 def test_table2_and_demos_outputs(fake):
@@ -240,7 +241,7 @@ def test_multiroom_validation_rollouts_use_each_methods_test_planner():
     row = yaml.safe_load((REPO / "configs" / "multiroom.yaml").read_text())
     rollouts = next(c for c in row["trainer"]["callbacks"] if c["class_path"].endswith("PlannerCallback"))
     assert "planner" not in rollouts["init_args"]
-    assert row["model"]["planner"]["n_samples"] == 16 and row["model"]["planner"]["warm_start"]
+    assert row["model"]["planner"]["n_samples"] == 16 and "warm_start" in row["model"]["planner"]["plugins"]
     assert printed["model"]["planner"] == {"iterations": 10, "n_samples": 1, "argmax": True, "execute": "horizon"}
 
 
@@ -331,19 +332,45 @@ def test_tables_hold_rows_of_earlier_invocations(fake):
     assert "train 12 s" in md
 
 
+def test_each_planner_preset_is_its_own_row_from_one_training(fake):
+    """--planners paper extended: every (row, method) is evaluated once per preset from one training,
+    each row records its planner and preset text, caches under its own key and reruns with its own
+    command; the table shows one line per planner."""
+    calls, tmp = fake
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "adaptformer", "--planners", "paper", "extended")
+    assert len(calls["train"]) == 2 and len(calls["eval"]) == 4
+    paper_yaml = bm.planner_preset("paper")
+    assert paper_yaml == {"energy": "window", "accept": "always", "plugins": {}}
+    assert calls["presets"].count(paper_yaml) == 2 and calls["presets"].count(bm.planner_preset("extended")) == 2
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    assert [(r["method"], r["planner"]) for r in rows] == [
+        ("adaptformer", "paper"), ("leap", "paper"), ("adaptformer", "extended"), ("leap", "extended")]
+    assert rows[0]["settings"]["planner_preset"] == {"paper": paper_yaml}
+    assert "--methods adaptformer --planners paper --work" in rows[0]["command"]
+    assert (tmp / "work" / "rows" / "1" / "GoToObjMazeS4G1__leap__det__planner-extended.json").exists()
+    md = (tmp / "out" / "table1.md").read_text()
+    assert "| GoToObjMazeS4G1 | deterministic | paper |" in md and "| GoToObjMazeS4G1 | deterministic | extended |" in md
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "adaptformer", "--planners", "extended")
+    assert len(calls["eval"]) == 4  # cached
+    with pytest.raises(bm.BenchmarkError, match="unknown planner preset 'fast'; valid presets: config, extended"):
+        _run(tmp, "--rows", "GoToObjMazeS4G1", "--planners", "fast")
+
+
 def test_planner_settings_are_part_of_the_row_cache(fake):
     calls, tmp = fake
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
     assert len(calls["eval"]) == 1 and len(calls["train"]) == 1
-    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planner", "warm_start=true")
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planner", "plugins.warm_start={}")
     assert len(calls["eval"]) == 2 and len(calls["train"]) == 1  # re-evaluated, training reused
     rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
-    assert rows[0]["settings"]["planner"] == ["warm_start=true"]
-    assert "--planner warm_start=true" in rows[0]["command"]
+    assert rows[0]["settings"]["planner"] == ["plugins.warm_start={}"]
+    assert "--planner 'plugins.warm_start={}'" in rows[0]["command"]
     with pytest.raises(ValueError, match="unknown planner key"):
         _run(tmp, "--rows", "GoToObjMazeS4G1", "--planner", "bogus=1")
-    with pytest.raises(ValueError, match="goal_order"):  # a bad value too fails before any work
-        _run(tmp, "--rows", "GoToObjMazeS4G2", "--planner", "goal_order=far")
+    with pytest.raises(ValueError, match="accept must be one of"):  # a bad value too fails before any work
+        _run(tmp, "--rows", "GoToObjMazeS4G2", "--planner", "accept=far")
+    with pytest.raises(ValueError, match="is now the planner plug-in warm_start"):  # a flag of old: one line
+        _run(tmp, "--rows", "GoToObjMazeS4G2", "--planner", "warm_start=true")
     assert len(calls["eval"]) == 2 and len(calls["train"]) == 1
 
 
@@ -355,15 +382,15 @@ def test_a_row_evaluated_with_other_settings_is_set_aside_and_comes_back(fake):
     work, key = tmp / "work", "GoToObjMazeS4G1__leap__det"
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
     first = json.loads((work / "rows" / "1" / f"{key}.json").read_text())
-    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planner", "warm_start=true")
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planner", "plugins.warm_start={}")
     assert len(calls["eval"]) == 2
     aside = work / "rows" / "1" / f"{key}@{bm.settings_tag(first['settings'])}-{first['configs']}.json"
     assert json.loads(aside.read_text()) == first
     eval_aside = work / "eval" / "1" / aside.stem
     assert json.loads((eval_aside / "results.json").read_text()) == {"planner": []}
-    assert json.loads((work / "eval" / "1" / key / "results.json").read_text()) == {"planner": ["warm_start=true"]}
+    assert json.loads((work / "eval" / "1" / key / "results.json").read_text()) == {"planner": ["plugins.warm_start={}"]}
     rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
-    assert len(rows) == 1 and rows[0]["settings"]["planner"] == ["warm_start=true"]
+    assert len(rows) == 1 and rows[0]["settings"]["planner"] == ["plugins.warm_start={}"]
 
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")  # the first settings again: cached
     assert len(calls["eval"]) == 2
@@ -372,7 +399,7 @@ def test_a_row_evaluated_with_other_settings_is_set_aside_and_comes_back(fake):
     assert not aside.exists() and not eval_aside.exists()
     rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
     assert len(rows) == 1 and "planner" not in rows[0]["settings"]
-    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planner", "warm_start=true")
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planner", "plugins.warm_start={}")
     assert len(calls["eval"]) == 2  # and the second settings are still there
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--force")  # --force redoes in place
     assert len(calls["eval"]) == 3 and len(list((work / "rows" / "1").glob(f"{key}@*.json"))) == 1
@@ -411,7 +438,7 @@ def test_an_edited_config_trains_again_and_keeps_the_old_run_and_rows(fake, monk
     assert eval_line.endswith(f"{key}.json (cached)") and total.startswith("1 trainings (0 to run), 1 evaluations (0 to run)")
     assert "(--force: trained again)" in _dry(tmp, capsys, *args, "--force")[0]
     # another planner setting: the training is reused, the row evaluated again
-    train_line, eval_line, total = _dry(tmp, capsys, *args, "--planner", "warm_start=true")
+    train_line, eval_line, total = _dry(tmp, capsys, *args, "--planner", "plugins.warm_start={}")
     assert train_line.endswith(f"(cached: {rdir / 'checkpoints' / 'last.ckpt'})") and eval_line.endswith(f"{key}.json")
     assert total.startswith("1 trainings (0 to run), 1 evaluations (1 to run)")
     first, old = json.loads(row.read_text()), bm.TrainSpec("maze", "leap").digest()
@@ -464,7 +491,7 @@ def test_demos_equal_to_config_reuse_plain_training(tmp_path):
 @pytest.mark.parametrize("argv", [
     ["--table", "1"],
     ["--table", "1", "--rows", "GoToObjMazeS4G2", "GoToObjMazeS4G1", "--methods", "leap", "adaptformer",
-     "--epochs", "3", "--planner", "warm_start=true", "--override", "model.d_model=32"],
+     "--epochs", "3", "--planner", "plugins.warm_start={}", "--override", "model.d_model=32"],
     ["--table", "2", "--rows", "GoToSeqS5R2", "--episodes", "4"],
     ["--table", "demos", "--demos", "50", "1000", "--methods", "leap"],
 ])

@@ -65,6 +65,10 @@ DEMOS_ROW = "GoToObjMazeS4G2"
 DEMOS_METHODS = ("adaptformer", "leap")
 DEFAULT_DEMOS = (50, 100, 250, 500, 1000)
 TABLES = ("1", "2", "demos", "landscape")
+# the planner a row is evaluated with: "config", the checkpoint's own (its row config and method
+# overlay, as validation used in training), or a preset configs/planners/<name>.yaml applied on top
+OWN_PLANNER = "config"
+PLANNER_DIR = CONFIG_DIR / "planners"
 
 DESCRIPTION = """Train (adaptformer fit, in a subprocess) and evaluate (the paper's protocol) every selected
 (row, method), caching each finished row under --work, then write the table with the paper's numbers
@@ -119,11 +123,39 @@ class Job:
     method: str
     stochastic: bool
     train: TrainSpec
+    planner: str = OWN_PLANNER  # the planner preset it is evaluated with
 
     @property
     def key(self) -> str:
         demos = f"__demos{self.train.demos}" if self.train.demos else ""
-        return f"{self.env}__{self.method}__{f'stoch{STOCHASTIC_P:g}' if self.stochastic else 'det'}{demos}"
+        preset = f"__planner-{self.planner}" if self.planner != OWN_PLANNER else ""
+        return f"{self.env}__{self.method}__{f'stoch{STOCHASTIC_P:g}' if self.stochastic else 'det'}{demos}{preset}"
+
+
+def planner_presets() -> tuple[str, ...]:
+    return (OWN_PLANNER, *sorted(p.stem for p in PLANNER_DIR.glob("*.yaml")))
+
+
+def planner_preset(name: str) -> dict:
+    """The planner overrides of preset ``name`` ({} for the checkpoint's own planner), checked."""
+    if name == OWN_PLANNER:
+        return {}
+    import yaml
+
+    from adaptformer.planner import PlannerConfig, apply_overrides
+
+    path = PLANNER_DIR / f"{name}.yaml"
+    if not path.exists():
+        raise BenchmarkError(f"unknown planner preset {name!r}; valid presets: {', '.join(planner_presets())} "
+                             f"(the files of {PLANNER_DIR}/)")
+    try:
+        preset = yaml.safe_load(path.read_text()) or {}
+        if not isinstance(preset, dict):
+            raise ValueError("not a mapping of planner settings")
+        PlannerConfig.from_dict(apply_overrides({}, preset))
+    except (OSError, ValueError, yaml.YAMLError) as e:
+        raise BenchmarkError(f"{path}: {' '.join(str(e).split())}: fix the preset or restore it") from None
+    return preset
 
 
 def valid_methods(table: str) -> tuple[str, ...]:
@@ -153,8 +185,17 @@ def _check_names(kind: str, given, valid) -> list[str]:
     return list(dict.fromkeys(given))
 
 
-def plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS) -> list[Job]:
-    """The (row, method, stochastic) entries of a table, in table order."""
+def plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS, planners=(OWN_PLANNER,)) -> list[Job]:
+    """The (row, method, stochastic, planner) entries of a table, in table order."""
+    jobs = []
+    for name in dict.fromkeys(planners or (OWN_PLANNER,)):
+        planner_preset(name)  # an unknown or broken preset fails before any work
+        jobs += [Job(j.table, j.env, j.method, j.stochastic, j.train, name)
+                 for j in _plan_jobs(table, rows, methods, demos)]
+    return jobs
+
+
+def _plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS) -> list[Job]:
     rows = _check_names("row", rows, valid_rows(table))
     methods = _check_names("method", methods, valid_methods(table))
     jobs = []
@@ -208,6 +249,14 @@ class Settings:
         if self.planner:  # absent when unused, so rows cached before the option existed stay valid
             out["planner"] = list(self.planner)
         return out
+
+
+def job_settings(settings: Settings, job: Job) -> dict:
+    """What a row of job was evaluated with: the run's settings and the planner preset's text."""
+    out = settings.eval_settings()
+    if job.planner != OWN_PLANNER:
+        out["planner_preset"] = {job.planner: planner_preset(job.planner)}
+    return out
 
 
 def parse_overrides(items) -> list[str]:
@@ -417,7 +466,7 @@ def record_configs(rdir: Path, spec: TrainSpec) -> None:
 _MODULES: dict[str, object] = {}
 
 
-def evaluate_checkpoint(ckpt: str, env: str, stochastic: float, settings: Settings, out_dir: Path,
+def evaluate_checkpoint(ckpt: str, env: str, stochastic: float, settings: Settings, out_dir: Path, preset=None,
                         progress: bool = True) -> dict:
     """Summary dict (metrics.summarize) of one row: the checkpoint's planner on env under the protocol."""
     from adaptformer.evaluation.protocol import evaluate
@@ -431,7 +480,7 @@ def evaluate_checkpoint(ckpt: str, env: str, stochastic: float, settings: Settin
     check_env_fits(module, env)
     from adaptformer.planner.config import parse_overrides as parse_planner_overrides
 
-    planner = module.make_planner(seed=0, **parse_planner_overrides(list(settings.planner)))
+    planner = module.make_planner(seed=0, **(preset or {}), **parse_planner_overrides(list(settings.planner)))
     summaries = evaluate(planner, [env], stochastic=stochastic, out_dir=out_dir, n_maps=settings.episodes,
                          n_starts=settings.starts, n_seeds=settings.seeds, batch_envs=settings.batch_envs,
                          progress=progress, meta={"checkpoint": ckpt, "train_env": module.train_env})
@@ -483,6 +532,8 @@ def entry_command(job: Job, settings: Settings, work=None, out=None) -> str:
     args = ["--table", job.table, "--rows", job.env, "--methods", job.method]
     if job.train.demos:
         args += ["--demos", str(job.train.demos)]
+    if job.planner != OWN_PLANNER:
+        args += ["--planners", job.planner]
     return "adaptformer benchmark " + shlex.join(args + settings_args(settings, work, out))
 
 
@@ -503,13 +554,14 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
         job = jobs[k]
         row_file, eval_dir = _row_paths(work, job)
         digest = job.train.digest()
-        cached = None if force else cached_row(work, job, settings.eval_settings(), digest)
+        want = job_settings(settings, job)
+        cached = None if force else cached_row(work, job, want, digest)
         if cached is not None:
             log(f"[benchmark {i}/{len(jobs)}] cached {job.key} ({row_file}) [{_elapsed(t0)}]")
             results[k] = cached
             continue
-        set_aside(work, job, settings.eval_settings(), digest)  # a row evaluated otherwise is kept
-        drop_aside(work, job, settings.eval_settings(), digest)  # (--force) an older copy of this one is redone
+        set_aside(work, job, want, digest)  # a row evaluated otherwise is kept
+        drop_aside(work, job, want, digest)  # (--force) an older copy of this one is redone
         rdir = run_dir(work, job.train, settings)
         info = trained.get(job.train)
         if info is None:
@@ -528,10 +580,11 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
             trained[job.train] = info
         p = STOCHASTIC_P if job.stochastic else 0.0
         log(f"[benchmark {i}/{len(jobs)}] evaluating {job.env} {job.method}"
-            f"{f' stochastic {p:g}' if p else ''} [{_elapsed(t0)}]")
+            f"{f' stochastic {p:g}' if p else ''}{'' if job.planner == OWN_PLANNER else f' ({job.planner} planner)'}"
+            f" [{_elapsed(t0)}]")
         te = time.perf_counter()
-        summary = evaluate_checkpoint(info["checkpoint"], job.env, p, settings,
-                                      out_dir=eval_dir, progress=progress)
+        summary = evaluate_checkpoint(info["checkpoint"], job.env, p, settings, out_dir=eval_dir,
+                                      preset=planner_preset(job.planner), progress=progress)
         entry = make_entry(job, summary, info, time.perf_counter() - te, settings,
                            entry_command(job, settings, work, out))
         atomic_write_text(row_file, json.dumps(entry, indent=2, default=_json_default) + "\n")
@@ -645,6 +698,7 @@ def group_argv(args: argparse.Namespace, settings: Settings, spec: TrainSpec, jo
     else:
         argv += ["--rows", *dict.fromkeys(j.env for j in jobs)]
     argv += ["--methods", spec.method, *settings_args(settings, args.work, args.out), "--no-progress"]
+    argv += ["--planners", *dict.fromkeys(j.planner for j in jobs)]
     if args.force:
         argv.append("--force")
     return argv
@@ -714,7 +768,7 @@ def run_parallel(args: argparse.Namespace, groups, work: Path, settings: Setting
     for _, jobs in groups:
         for job in jobs:
             e = _read_json(_row_paths(work, job)[0])
-            if _is_row(e, settings.eval_settings(), job.train.digest()):
+            if _is_row(e, job_settings(settings, job), job.train.digest()):
                 entries.append(e)
     return entries, failed
 
@@ -728,7 +782,7 @@ def _last_line(path: Path) -> str:
 
 
 def _entry_id(e: dict) -> tuple:
-    return e["env"], e["method"], bool(e["stochastic"]), e.get("demos")
+    return e["env"], e["method"], bool(e["stochastic"]), e.get("demos"), e.get("planner", OWN_PLANNER)
 
 
 def _table_order(table: str, e: dict) -> tuple:
@@ -738,7 +792,9 @@ def _table_order(table: str, e: dict) -> tuple:
         return e.get("demos") or 0, m
     rows = valid_rows(table)
     r = rows.index(e["env"]) if e["env"] in rows else len(rows)
-    return bool(e["stochastic"]), r, m
+    order = ("paper", "extended", OWN_PLANNER)
+    planner = e.get("planner", OWN_PLANNER)
+    return bool(e["stochastic"]), r, order.index(planner) if planner in order else len(order), m
 
 
 _OUTPUT_JSON = {"1": "table1.json", "2": "table2.json", "demos": "demos_vs_success.json"}
@@ -837,7 +893,8 @@ def make_entry(job: Job, summary: dict, info: dict, eval_seconds: float, setting
         "checkpoint_kind": info.get("checkpoint_kind"),
         "goal_source": summary.get("goal_source"),
         "protocol": protocol_used(job.env, settings),
-        "settings": settings.eval_settings(),
+        "settings": job_settings(settings, job),
+        "planner": job.planner,
     })
     if info.get("configs"):
         entry["configs"] = info["configs"]  # the digest of the configs' text it was trained from
@@ -915,25 +972,28 @@ def _dur(seconds) -> str:
 
 def table1_markdown(entries: list[dict], command: str) -> str:
     methods = [m for m in METHODS if any(e["method"] == m for e in entries)]
-    by = {(e["env"], e["method"], e["stochastic"]): e for e in entries}
+    by = {(e["env"], e["method"], e["stochastic"], e.get("planner", OWN_PLANNER)): e for e in entries}
     lines = _md_header(
         "Table 1: success rate, ours beside the paper's",
         command,
         "Each cell: our success (mean ± std over maps for trajectory rows, over seeds for instruction rows) "
         "and, in brackets, the paper's. Stochastic rows: 20% of the chosen left/right actions replaced by a "
-        "uniform pick of the six actions, same checkpoint. `episodes` is what this run used (the paper: "
-        "50 maps x 5 starts, or 3 seeds x 50 initialisations).")
-    head = "| env | setting | " + " | ".join(paper.METHOD_LABELS[m] for m in methods) + " | episodes | SPL (" + \
-        "/".join(paper.METHOD_LABELS[m] for m in methods) + ") | stall rate |"
-    lines += [head, "|" + "---|" * (len(methods) + 5)]
-    keys = list(dict.fromkeys((e["env"], e["stochastic"]) for e in entries))
-    for env, st in keys:
-        row = [by.get((env, m, st)) for m in methods]
+        "uniform pick of the six actions, same checkpoint. `planner`: the planner every method of the row "
+        "was evaluated with (paper: Algorithm 2 and no plug-in; extended: every planner plug-in; config: "
+        "each checkpoint's own). `episodes` is what this run used (the paper: 50 maps x 5 starts, or 3 "
+        "seeds x 50 initialisations).")
+    labels = "/".join(paper.METHOD_LABELS[m] for m in methods)
+    head = ("| env | setting | planner | " + " | ".join(paper.METHOD_LABELS[m] for m in methods)
+            + f" | episodes | SPL ({labels}) | length / optimum | stall rate |")
+    lines += [head, "|" + "---|" * (len(methods) + 7)]
+    keys = list(dict.fromkeys((e["env"], e["stochastic"], e.get("planner", OWN_PLANNER)) for e in entries))
+    for env, st, planner in keys:
+        row = [by.get((env, m, st, planner)) for m in methods]
         eps = sorted({str(e["episodes"]) for e in row if e})
-        spl = "/".join(_num(e.get("spl")) if e else "-" for e in row)
-        stall = "/".join(_num(e.get("stall_rate")) if e else "-" for e in row)
-        lines.append(f"| {env} | {'stochastic 0.2' if st else 'deterministic'} | "
-                     + " | ".join(_cell(e) for e in row) + f" | {', '.join(eps)} | {spl} | {stall} |")
+        spl, ratio, stall = ("/".join(_num(e.get(k)) if e else "-" for e in row)
+                             for k in ("spl", "length_over_optimal", "stall_rate"))
+        lines.append(f"| {env} | {'stochastic 0.2' if st else 'deterministic'} | {planner} | "
+                     + " | ".join(_cell(e) for e in row) + f" | {', '.join(eps)} | {spl} | {ratio} | {stall} |")
     lines += ["", _settings_note(entries), *_commands_section(entries)]
     return "\n".join(lines) + "\n"
 
@@ -1101,7 +1161,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="extra fit option, e.g. model.d_model=32 (repeatable; changes the training cache key)")
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
-                   help="planner setting at evaluation, e.g. warm_start=true (repeatable; trainings are reused)")
+                   help="planner setting at evaluation, e.g. iterations=2 or plugins.warm_start={} (repeatable; "
+                        "trainings are reused)")
+    p.add_argument("--planners", nargs="+", default=[OWN_PLANNER], metavar="NAME",
+                   help="evaluate each row with each of these planners: config (the checkpoint's own, default) "
+                        "or a preset of configs/planners/ (paper: Algorithm 2 and no plug-in; extended: every "
+                        "planner plug-in), as separate rows")
     p.add_argument("--batch-envs", type=int, default=50, help="episodes planned together in one batch")
     p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="trainings run side by side, each with its rows' evaluations, in its own process "
@@ -1154,14 +1219,15 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
         from adaptformer.evaluation.landscape import landscape_main
 
         return landscape_main(args, settings, command)
-    jobs = plan_jobs(args.table, args.rows, args.methods, args.demos)
+    jobs = plan_jobs(args.table, args.rows, args.methods, args.demos, args.planners)
     read_output_rows(args.table, Path(args.out))  # an unreadable table there fails now, not after the runs
     if args.dry_run:  # moves and writes nothing: says what a run would reuse
         groups, n_train, n_eval = training_groups(jobs), 0, 0
-        work, want = Path(args.work), settings.eval_settings()
+        work = Path(args.work)
         for spec, group in groups:  # in the order run_jobs runs them
             digest = spec.digest()
-            found = [(None, None) if args.force else find_row(work, j, want, digest) for j in group]
+            found = [(None, None) if args.force else find_row(work, j, job_settings(settings, j), digest)
+                     for j in group]
             todo = sum(entry is None for entry, _ in found)
             rdir = run_dir(work, spec, settings)
             trains, plan = training_plan(rdir, spec, args.force) if todo else (
