@@ -12,7 +12,7 @@ import time
 
 import torch
 
-from adaptformer.planner.gibbs import hash_uniform, hash_uniform_torch
+from adaptformer.streams import hash_uniform, hash_uniform_torch
 
 
 def main(argv=None) -> int:

@@ -47,11 +47,12 @@ def build(args):
 def per_sequence_forward_ms(model, planner, batch_size, reps):
     """ms per sequence of one model.forward at this batch size (a real planning window)."""
     from adaptformer.envs import extract_state, make_env, reset_with_start
+    from adaptformer.planner.window import base_batch
 
     env = make_env(planner._bench_env)
     reset_with_start(env, 1_000_000, 0)
     st = extract_state(env)
-    base = planner._base_batch([st] * batch_size, torch.device("cpu"))
+    base = base_batch([st] * batch_size, planner.config.horizon, planner.missions, None, torch.device("cpu"))
     base["goals"] = torch.full((batch_size, planner.max_goals, 2), -1)
     base["subgoal"] = torch.full((batch_size, 2), -1)
     mask = torch.zeros(batch_size, planner.config.horizon, dtype=torch.bool)
@@ -121,6 +122,7 @@ def main():
     # scored on all T masked copies (not only changed chains, only planned steps); then also the map
     # and mission encoded in every pass (not once per replan) and the random numbers in int64 torch ops
     import adaptformer.planner.gibbs as gibbs
+    import adaptformer.streams as streams
 
     def uncached(self, states, memories, oracle_goals=None):
         with torch.no_grad():
@@ -132,7 +134,7 @@ def main():
         if encodings_per_pass:
             gibbs.GibbsPlanner.plan = uncached
         if torch_hash:
-            gibbs.hash_uniform = gibbs.hash_uniform_torch
+            gibbs.hash_uniform = streams.hash_uniform_torch
         if all_copies:  # every chain scored at every iteration, on all T copies (padding included)
             gibbs.GibbsPlanner.skip_unchanged = False
 

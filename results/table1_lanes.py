@@ -29,27 +29,26 @@ import sys
 import time
 from pathlib import Path
 
-PLANNER = ["--planner", "warm_start=true", "--planner", "explore_noops=true", "--planner", "noop_scope=local",
-           "--planner", "turns_last=true", "--planner", "turn_loops=true", "--planner", "enter_cleared=true"]
+PLANNERS = ["--planners", "paper", "extended"]  # every method with both planners (configs/planners/)
 MAZE = ["GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1"]
-# (rows, method, flags, expected minutes as one of two lanes: training plus its evaluations)
+# (rows, method, flags, expected minutes as one of two lanes: training plus its evaluations; the
+# evaluations with the extended planner as recorded, those with the paper's not yet measured)
 COMMANDS = [
-    (MAZE, "adaptformer", ["--episodes", "50", *PLANNER], 47),
-    (MAZE, "leap", ["--episodes", "50"], 37),
-    (["KeyCorridorS3R3"], "adaptformer", ["--episodes", "50", "--epochs", "10", *PLANNER], 33),
-    (MAZE, "leap_no_gc", ["--episodes", "50"], 27),
-    (["KeyCorridorS3R3"], "leap", ["--episodes", "50", "--epochs", "10"], 27),
-    (["MultiRoomN2S4"], "adaptformer", ["--episodes", "150", "--starts", "1", *PLANNER,
-                                        "--planner", "n_samples=16"], 21),
-    (["KeyCorridorS3R3"], "leap_no_gc", ["--episodes", "50", "--epochs", "10"], 19),
-    (["GoToSeqS5R2"], "adaptformer", ["--episodes", "50", "--epochs", "10", *PLANNER], 15),
-    (["GoToSeqS5R2"], "leap", ["--episodes", "50", "--epochs", "10"], 10),
-    (["GoToSeqS5R2"], "leap_no_gc", ["--episodes", "50", "--epochs", "10"], 8),
-    (["GoToLocalS8N7G2"], "adaptformer", ["--episodes", "50", "--epochs", "10", *PLANNER], 5),
-    (["GoToLocalS8N7G2"], "leap", ["--episodes", "50", "--epochs", "10"], 4),
-    (["GoToLocalS8N7G2"], "leap_no_gc", ["--episodes", "50", "--epochs", "10"], 4),
-    (["MultiRoomN2S4"], "leap", ["--episodes", "150", "--starts", "1"], 3),
-    (["MultiRoomN2S4"], "leap_no_gc", ["--episodes", "150", "--starts", "1"], 2),
+    (MAZE, "adaptformer", ["--episodes", "50", *PLANNERS], 47),
+    (MAZE, "leap", ["--episodes", "50", *PLANNERS], 37),
+    (["KeyCorridorS3R3"], "adaptformer", ["--episodes", "50", "--epochs", "10", *PLANNERS], 33),
+    (MAZE, "leap_no_gc", ["--episodes", "50", *PLANNERS], 27),
+    (["KeyCorridorS3R3"], "leap", ["--episodes", "50", "--epochs", "10", *PLANNERS], 27),
+    (["MultiRoomN2S4"], "adaptformer", ["--episodes", "150", "--starts", "1", *PLANNERS], 21),
+    (["KeyCorridorS3R3"], "leap_no_gc", ["--episodes", "50", "--epochs", "10", *PLANNERS], 19),
+    (["GoToSeqS5R2"], "adaptformer", ["--episodes", "50", "--epochs", "10", *PLANNERS], 15),
+    (["GoToSeqS5R2"], "leap", ["--episodes", "50", "--epochs", "10", *PLANNERS], 10),
+    (["GoToSeqS5R2"], "leap_no_gc", ["--episodes", "50", "--epochs", "10", *PLANNERS], 8),
+    (["GoToLocalS8N7G2"], "adaptformer", ["--episodes", "50", "--epochs", "10", *PLANNERS], 5),
+    (["GoToLocalS8N7G2"], "leap", ["--episodes", "50", "--epochs", "10", *PLANNERS], 4),
+    (["GoToLocalS8N7G2"], "leap_no_gc", ["--episodes", "50", "--epochs", "10", *PLANNERS], 4),
+    (["MultiRoomN2S4"], "leap", ["--episodes", "150", "--starts", "1", *PLANNERS], 3),
+    (["MultiRoomN2S4"], "leap_no_gc", ["--episodes", "150", "--starts", "1", *PLANNERS], 2),
 ]
 POLL_S = 5.0  # how often the lanes are checked for a finished command
 
@@ -152,11 +151,12 @@ def _interrupt(signum, frame):
 
 
 def _rows(path: Path) -> dict:
-    """The rows of a Table 1 json by (env, method, stochastic); {} where the file is missing."""
+    """The rows of a Table 1 json by (env, method, stochastic, planner); {} where the file is missing."""
     if not path.exists():
         return {}
     try:
-        return {(r["env"], r["method"], r["stochastic"]): r for r in json.loads(path.read_text())["rows"]}
+        return {(r["env"], r["method"], r["stochastic"], r.get("planner", "config")): r
+                for r in json.loads(path.read_text())["rows"]}
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise SystemExit(f"table1_lanes: {path} is not a readable Table 1 ({type(e).__name__}: {e}); "
                          "restore it (git checkout -- results/table1.json) or pass another --compare") from None
@@ -184,12 +184,13 @@ def write_report(out: Path, summary: dict, compare: Path) -> None:
 
     if ours:
         lines += ["", f"Success (%) of this run beside `{compare}` and the paper:", "",
-                  "| env | setting | method | this run | SPL | stall | " + f"{compare.name} | paper | train min | eval min |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "| env | setting | method | planner | this run | SPL | stall | " + f"{compare.name} | paper | "
+                  "train min | eval min |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         for key, r in ours.items():
             before = ref.get(key)
             lines.append(
                 f"| {r['env']} | {'stochastic' if r['stochastic'] else 'deterministic'} | {r['method']} | "
+                f"{r.get('planner', 'config')} | "
                 f"{pct(r['success_mean'])} ± {100 * r['success_std']:.0f} | {r.get('spl', 0):.2f} | "
                 f"{r.get('stall_rate', 0):.2f} | {pct(before and before['success_mean'])} | {pct(r.get('paper'))} | "
                 f"{r['train_seconds'] / 60:.1f} | {r['eval_seconds'] / 60:.1f} |")

@@ -25,15 +25,15 @@ def lanes():
 
 def readme_commands() -> set[tuple]:
     """(rows, method, flags) of every `adaptformer benchmark` command in the README's Table 1 block,
-    one per method, with $P expanded."""
+    one per method (the --override that names the sub-goal dropout default is the script's own)."""
     text = (REPO / "README.md").read_text()
-    block = re.search(r"```bash\n(P=.*?)```", text, re.S).group(1).splitlines()
-    planner = shlex.split(block[0].split("=", 1)[1])[0]
+    table1 = text[text.index("### Table 1"):]
+    block = re.search(r"```bash\n(.*?)```", table1, re.S).group(1).splitlines()
     found = set()
-    for line in block[1:]:
+    for line in block:
         if not line.startswith("adaptformer benchmark"):
             continue
-        words = shlex.split(line.replace("$P", planner))[2:]
+        words = shlex.split(line.split("#")[0].replace("$A", ""))[2:]
         rows = tuple(words[words.index("--rows") + 1: words.index("--methods")])
         methods, flags = [], []
         i = words.index("--methods") + 1
@@ -89,7 +89,7 @@ def test_lanes_run_every_command_longest_first_and_report(lanes, monkeypatch, tm
                                       "--compare", str(REPO / "results" / "table1.json")])
     lanes.main()
     md = (out / "lanes.md").read_text()
-    assert "| GoToObjMazeS4G2 | deterministic | adaptformer | 90.0 ± 20 | 0.40 | 0.30 | 86.0 | 53.0 | 10.0 | 1.0 |" in md
+    assert "| GoToObjMazeS4G2 | deterministic | adaptformer | config | 90.0 ± 20 | 0.40 | 0.30 | 86.0 | 53.0 | 10.0 | 1.0 |" in md
 
 
 def test_report_without_a_run_says_what_to_do(lanes, monkeypatch, tmp_path):

@@ -26,7 +26,7 @@ def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan)
     from adaptformer import envs
     from adaptformer.evaluation.protocol import protocol_specs
     from adaptformer.evaluation.rollout import episode_key
-    from adaptformer.evaluation.test_command import parse_planner_overrides
+    from adaptformer.planner.config import parse_overrides as parse_planner_overrides
     from adaptformer.training.checkpoint import load_module, resolve_checkpoint
 
     torch.set_num_threads(1)
@@ -64,9 +64,9 @@ def replan_args(argv, doc: str, planner: list[str], planner_help: str) -> argpar
 
 
 def main(argv=None) -> int:
-    args = replan_args(argv, __doc__, ["warm_start=true", "explore_noops=true", "noop_scope=local"],
-                       "planner settings (default: warm_start, explore_noops, noop_scope=local; Table 1's "
-                       "Adaptformer rows add turns_last, turn_loops and enter_cleared)")
+    args = replan_args(argv, __doc__, ["plugins.warm_start={}", "plugins.noop_explore.scope=local"],
+                       "planner settings (default: the plug-ins warm_start and noop_explore with scope local; "
+                       "Table 1's extended planner adds turns_last, turn_loops and enter_cleared)")
 
     from adaptformer import envs
 

@@ -1,6 +1,6 @@
 """Collect results/leave_val/*/results.json into table.md (run: python results/leave_val/summarize.py).
 
-`--planner reach=leave` (a sub-goal counts as reached once the agent has stood on it and left it, in
+`--planner plugins.reach.rule=leave` (a sub-goal counts as reached once the agent has stood on it and left it, in
 go-to missions too) on VALIDATION maps of the go-to rows, with Table 1's Adaptformer checkpoints and
 settings (warm_start, explore_noops, noop_scope=local, 2 chains). The default rule (`reach=mission`:
 on arrival in go-to missions) gave 35 % on G2Close and 55 % on G1 (results/samples_val/table.md, S=2)

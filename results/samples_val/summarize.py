@@ -6,7 +6,7 @@ each) and KeyCorridorS3R3 (3 seeds x 10 initialisations), all with Table 1's war
 and noop_scope=local; S=2 is the configs' planner. MultiRoomN2S4 is in results/multiroom_planner_val/.
 Each folder's results.json holds the exact command (meta.command). The KeyCorridor rows ran before
 goals of missions that act on objects were kept until acted on; their commands give the same runs with
-`--planner reach=arrival` added (results/kc_val/ has the current rule).
+`--planner plugins.reach.rule=arrival` added (results/kc_val/ has the current rule).
 """
 
 import sys

@@ -64,9 +64,10 @@ def classify(grid: np.ndarray, agent, goal, sub) -> str:
 
 
 def main(argv=None) -> int:
-    args = replan_args(argv, __doc__, ["warm_start=true", "explore_noops=true", "noop_scope=local", "turns_last=true",
-                                       "turn_loops=true", "enter_cleared=true"],
-                       "planner settings (default: Table 1's Adaptformer flags)")
+    args = replan_args(argv, __doc__, ["plugins.warm_start={}", "plugins.noop_explore.scope=local",
+                                       "plugins.noop_explore.turns_last=true", "plugins.noop_explore.turn_loops=loop",
+                                       "plugins.noop_explore.enter_cleared=true"],
+                       "planner settings (default: Table 1's extended planner plug-ins)")
 
     counts = {"own": 0, "path": 0, "nearer": 0, "farther": 0}
     seen = {"replans": 0, "with_sub": 0}

@@ -3,7 +3,7 @@
     python results/turn_loops_val/loops.py runs/benchmark/eval/1/MultiRoomN2S4__adaptformer__det [ENV]
 
 Replays the recorded actions on the same maps (no model is run) and applies the turn_loops rule of the
-planner (`EpisodeMemory.note_loop`): a loop closes when the agent faces again, by turns alone, a direction
+planner (the noop_explore plug-in's `NoopMemory.note_loop`): a loop closes when the agent faces again, by turns alone, a direction
 it already faced in the same cell. Prints, for failed and successful runs, how many had a loop and the
 loops per run, and the failed run with the most consecutive steps in one cell.
 """
@@ -17,18 +17,19 @@ from replay import episodes, start  # noqa: E402
 
 def main(folder: str, env_id: str) -> None:
     from adaptformer import envs
-    from adaptformer.planner.gibbs import EpisodeMemory
+    from plugins.planner import NoopMemory
 
     stats = {True: [0, 0, 0], False: [0, 0, 0]}  # runs, runs with a loop, loops
     longest = (0, None, None)  # steps in one cell, seed, cell
     for e in episodes(folder, env_id):
         env, u = start(e)
-        mem, state = EpisodeMemory(0), envs.extract_state(env)
+        mem, state = NoopMemory(), envs.extract_state(env)
         loops = stay = 0
         for action in e["actions"]:
             env.step(action)
             new = envs.extract_state(env)
-            loops += mem.note_loop((state, action), new)
+            mem.last = (state, action)
+            loops += mem.note_loop(new)
             stay = stay + 1 if tuple(new["pos"]) == tuple(state["pos"]) else 0
             if not e["success"] and stay > longest[0]:
                 longest = (stay, e["seed"], tuple(int(v) for v in new["pos"]))

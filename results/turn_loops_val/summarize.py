@@ -1,11 +1,11 @@
 """Collect results/turn_loops_val/*/results.json into table.md (run: python results/turn_loops_val/summarize.py).
 
-`--planner turn_loops=true` (facing again, by turns alone, a direction already faced in the same cell makes
+`--planner plugins.noop_explore.turn_loops=loop` (facing again, by turns alone, a direction already faced in the same cell makes
 the turns of that loop no-ops where they were taken, so exploration starts there) on top of Table 1's
 Adaptformer settings before it (warm_start, explore_noops, noop_scope=local, turns_last; MultiRoom with 16
-chains), then `--planner enter_cleared=true` on top of that (after an exploration step made the cell ahead
+chains), then `--planner plugins.noop_explore.enter_cleared=true` on top of that (after an exploration step made the cell ahead
 enterable, step into it; an exploration step facing an enterable cell enters it first), then
-`--planner loop_scope=cell` on top of both (a closed loop records every turn taken in the cell since
+`--planner plugins.noop_explore.turn_loops=cell` on top of both (a closed loop records every turn taken in the cell since
 arriving, not only the loop's), on VALIDATION maps
 with Table 1's Adaptformer checkpoints; and, for comparison, LEAP's Table 1 checkpoints with the same
 exploration settings (folder leap/). The maze rows use 40 maps (one start

@@ -1,6 +1,6 @@
 """Collect results/turns_last_val/*/results.json into table.md (run: python results/turns_last_val/summarize.py).
 
-`--planner turns_last=true` (exploration steps draw the untried non-turn actions before the turns) against
+`--planner plugins.noop_explore.turns_last=true` (exploration steps draw the untried non-turn actions before the turns) against
 the same settings without it, on VALIDATION maps, with Table 1's Adaptformer checkpoints and settings
 (warm_start, explore_noops, noop_scope=local; MultiRoom with 16 chains as its Table 1 row). The maze rows
 use 40 maps (one start each), MultiRoom 60 runs, KeyCorridor 3 seeds x 20 maps (its base folder is a copy
