@@ -16,15 +16,13 @@ instead of the masked NLL of the pass given tau \\ I, and keeping a proposal onl
 energy (an energy evaluation every iteration) instead of always taking it. Everything else beyond
 the paper is a planner plug-in (``plugins.planner``); goal tokens come from ``planner.goals``.
 
-Randomness is counter-based (``adaptformer.streams``): a plan depends only on its own episode, never
-on which other episodes share the batch. No Lightning here, and no environment: callers pass states
-as the dicts of ``adaptformer.envs.extract_state`` and, for the oracle source only, the remaining goals.
+Randomness is counter-based (``adaptformer.streams``): a plan depends only on its own episode. No
+Lightning, no environment: callers pass ``extract_state`` dicts (and, for the oracle, remaining goals).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -32,22 +30,11 @@ import torch.nn.functional as F
 
 from adaptformer import N_ACTIONS
 from adaptformer.planner.config import PlannerConfig, build_plugins
-from adaptformer.planner.goals import EpisodeMemory, goal_tokens
-from adaptformer.planner.window import MissionTokens, base_batch, chunked, current_state, size_plans
+from adaptformer.planner.energy import changed_chains, per_step_energy, window_energy
+from adaptformer.planner.goals import EpisodeMemory, goal_tokens, propose_goals
+from adaptformer.planner.window import MissionTokens, Plan, base_batch, chunked, current_state, size_plans
 from adaptformer.streams import P_ACT, P_DIR, P_EPS1, P_EPS2, P_MASK, P_X, P_Y, hash_uniform
 
-@dataclass
-class Plan:
-    """Plans of N envs: the chosen chain of each."""
-
-    actions: torch.Tensor  # (N, T) long
-    pos: torch.Tensor  # (N, T, 2) long, step 0 = current position
-    direction: torch.Tensor  # (N, T) long
-    energy: torch.Tensor  # (N,) energy of the chosen chain (NaN where one chain needs none to be picked)
-    energy_trace: torch.Tensor  # (N, S, E): every chain's energy after init and each iteration (accept "lower")
-    goals: torch.Tensor  # (N, G, 2) goal tokens used
-    subgoal: torch.Tensor  # (N, 2)
-    length: torch.Tensor  # (N,) planned steps (the valid prefix of actions)
 
 
 class GibbsPlanner:
@@ -71,11 +58,10 @@ class GibbsPlanner:
             config = PlannerConfig(**{**config.__dict__, "goal_source": goal_source})
         self.config, self.model, self.goal_augmentation = config, model, goal_augmentation
         self._lambda1, self.use_subgoal = lambda1, bool(use_subgoal)
-        if tokenizer is None:
-            from adaptformer.data.tokenizer import MissionTokenizer
+        from adaptformer.data.tokenizer import MissionTokenizer
 
-            tokenizer = MissionTokenizer()
-        self.tokenizer, self.missions = tokenizer, MissionTokens(tokenizer, model.config)
+        self.tokenizer = tokenizer if tokenizer is not None else MissionTokenizer()
+        self.missions = MissionTokens(self.tokenizer, model.config)
         if config.horizon > model.config.horizon:
             raise ValueError(f"planner horizon {config.horizon} exceeds the model's trained horizon {model.config.horizon}")
         if config.goal_source == "augmentation" and goal_augmentation is None and getattr(
@@ -91,13 +77,8 @@ class GibbsPlanner:
         self.stats = {"plan_s": 0.0, "forward_s": 0.0, "energy_s": 0.0, "context_s": 0.0,
                       "n_plans": 0, "n_forward_rows": 0, "n_energy_rows": 0, "n_energy_skipped": 0}
 
-    @property
-    def goal_source(self) -> str:
-        return self.config.goal_source
-
-    @property
-    def lambda1(self) -> float:
-        return float(getattr(self._lambda1, "lambda1", self._lambda1))
+    goal_source = property(lambda self: self.config.goal_source)
+    lambda1 = property(lambda self: float(getattr(self._lambda1, "lambda1", self._lambda1)))
 
     def new_episode(self, key: int) -> EpisodeMemory:
         """Fresh bookkeeping for one episode; key picks its random streams (e.g. seed * 1000 + start)."""
@@ -222,15 +203,9 @@ class GibbsPlanner:
     def _goal_tokens(self, base, states, memories, oracle_goals):
         proposals = None
         if self.config.goal_source == "augmentation" and self.goal_augmentation is not None:
-            t0, N, dev = self._now(), len(states), base["grid"].device
-            context = self.model.encode_context(dict(
-                base, goals=torch.full((N, self.max_goals, 2), -1, dtype=torch.long, device=dev),
-                subgoal=torch.full((N, 2), -1, dtype=torch.long, device=dev)))
-            goals, sub = self.goal_augmentation.propose(context, self.config.n_goals)  # (N, K, 2), (N, 2)
-            goals, sub = goals.cpu().numpy(), sub.cpu().numpy()
-            if not self.use_subgoal:  # the model was trained with the sub-goal token hidden
-                sub = np.full_like(sub, -1)
-            proposals = (goals, sub)
+            t0 = self._now()
+            proposals = propose_goals(self.model, self.goal_augmentation, base, self.max_goals, self.config.n_goals,
+                                      self.use_subgoal)
             self.stats["context_s"] += self._now() - t0
 
         def order(goals, state, memory):
@@ -301,18 +276,12 @@ class GibbsPlanner:
         return out
 
     def _window_energy(self, out, batch, mask, lam) -> torch.Tensor:
-        """Algorithm 2's line 3 from a pass given tau \\ I: sum over the masked valid steps of
-        -log pi(a_t) - lambda1 H_t -> (B,) float64; no pass of its own."""
-        terms = -self.model.action_log_prob(out, batch["actions"])  # (B, T)
-        if lam:
-            terms = terms - lam * self.model.action_entropy(out, getattr(self._lambda1, "measure", "gaussian"))
-        return (terms * (mask & batch["valid"])).sum(1).double()
+        return window_energy(self.model, out, batch, mask, lam, getattr(self._lambda1, "measure", "gaussian"))
 
     def _score_changed(self, batch, prop, energy, lam) -> torch.Tensor:
         """Per-step energy of the proposals (B,); a chain whose proposal resampled exactly what it had
         keeps its energy (scoring the same trajectory again gives the same number)."""
-        changed = ((prop["actions"] != batch["actions"]).any(1) | (prop["direction"] != batch["direction"]).any(1)
-                   | (prop["pos"] != batch["pos"]).flatten(1).any(1))  # (B,)
+        changed = changed_chains(batch, prop)  # (B,)
         if bool(changed.all()) or not self.skip_unchanged:
             return self._energy(prop, lam)
         rows, e_new = changed.nonzero()[:, 0], energy.clone()
@@ -322,11 +291,9 @@ class GibbsPlanner:
         return e_new
 
     def _energy(self, batch, lam, rows=None) -> torch.Tensor:
-        """Per-step (pseudo-likelihood) energy of each chain (B,), or of the chains ``rows`` only."""
-        t0, T = self._now(), batch["valid"].shape[1]
-        measure = getattr(self._lambda1, "measure", "gaussian")  # the entropy plug-in's, when it is one
-        e = chunked(lambda b, _, st: self.model.energy(b, lam, measure, static=st), batch, None, self.config.max_rows,
-                    T, static=self._static, rows=rows)
+        t0 = self._now()
+        e = per_step_energy(self.model, batch, lam, getattr(self._lambda1, "measure", "gaussian"),
+                            self.config.max_rows, self._static, rows)
         self.stats["energy_s"] += self._now() - t0
         self.stats["n_energy_rows"] += int((batch["valid"] if rows is None else batch["valid"][rows]).sum())
-        return e.double()
+        return e

@@ -7,12 +7,27 @@ every pass of a replan, so they are encoded once (``model.encode_static``) and s
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
 
 from adaptformer.model.transformer import take_rows
+
+
+@dataclass
+class Plan:
+    """Plans of N envs (what ``GibbsPlanner.plan`` returns): the chosen chain of each."""
+
+    actions: torch.Tensor  # (N, T) long
+    pos: torch.Tensor  # (N, T, 2) long, step 0 = current position
+    direction: torch.Tensor  # (N, T) long
+    energy: torch.Tensor  # (N,) energy of the chosen chain (NaN where one chain needs none to be picked)
+    energy_trace: torch.Tensor  # (N, S, E): every chain's energy after init and each iteration (accept "lower")
+    goals: torch.Tensor  # (N, G, 2) goal tokens used
+    subgoal: torch.Tensor  # (N, 2)
+    length: torch.Tensor  # (N,) planned steps (the valid prefix of actions)
+
 
 
 class MissionTokens:
