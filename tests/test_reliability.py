@@ -441,3 +441,42 @@ def test_config_with_wrong_types_one_line(data_root, tmp_path, key, value, needl
     line = _one_line(proc.stderr.replace("Seed set to 0", ""))
     assert proc.returncode == 2 and line.startswith("adaptformer: error:") and needle in line, line
     assert not (tmp_path / "run").exists() or not list((tmp_path / "run").rglob("*.ckpt"))
+
+
+def test_test_out_is_checked_before_any_rollout(tmp_path, monkeypatch):
+    """`adaptformer test --out` naming a file, a folder inside a file, or one holding results ends in
+    one line before any rollout, and the saved results stay as they were; --overwrite replaces them."""
+    import adaptformer.evaluation.protocol as protocol
+    from adaptformer.evaluation.test_command import test_main
+
+    ckpt = Path(__file__).parent / "data" / "maze_tiny.pt"
+    monkeypatch.setattr(protocol, "evaluate", lambda *a, **k: pytest.fail("no rollout may run"))
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    done = tmp_path / "done"
+    done.mkdir()
+    (done / "results.json").write_text('{"rows": []}')
+    for out, needle in ((a_file, "is a file, not a folder"), (a_file / "sub", "cannot be written"),
+                        (done, "already holds results.json: pass another --out, or --overwrite")):
+        with pytest.raises(ValueError, match=needle) as err:
+            test_main(["--ckpt", str(ckpt), "--env", "GoToObjMazeS4G2", "--out", str(out), "--no-progress"])
+        assert "\n" not in str(err.value)
+    assert a_file.read_text() == "x" and (done / "results.json").read_text() == '{"rows": []}'
+    calls = []
+    monkeypatch.setattr(protocol, "evaluate", lambda *a, **k: calls.append(k["out_dir"]) or {})
+    monkeypatch.setattr("adaptformer.evaluation.report.markdown_table", lambda s: "")
+    test_main(["--ckpt", str(ckpt), "--env", "GoToObjMazeS4G2", "--out", str(done), "--overwrite", "--no-progress"])
+    assert calls == [done]
+
+
+def test_test_default_out_is_unique_to_the_checkpoint(tmp_path):
+    from adaptformer.evaluation.test_command import default_out
+
+    a = tmp_path / "runs" / "maze" / "adaptformer" / "version_0" / "checkpoints" / "last.ckpt"
+    b = tmp_path / "runs" / "local" / "adaptformer" / "version_0" / "checkpoints" / "last.ckpt"
+    root = tmp_path / "test"
+    assert default_out(a, root) == root / "maze__adaptformer__version_0__last"
+    assert default_out(a, root) != default_out(b, root)
+    (root / "maze__adaptformer__version_0__last").mkdir(parents=True)
+    (root / "maze__adaptformer__version_0__last" / "results.json").write_text("{}")
+    assert default_out(a, root) == root / "maze__adaptformer__version_0__last-2"  # never over earlier results

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -33,7 +34,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="maps: test (the paper's evaluation seeds) or val (the held-out validation seeds the "
                         "PlannerCallback uses: tune planner settings there, not on the test maps)")
     p.add_argument("--record", type=int, default=0, metavar="N", help="save GIFs of the first N rollouts per env")
-    p.add_argument("--out", default=None, help="output folder (default runs/test/<checkpoint name>)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default runs/test/<run>__<checkpoint name>, with a -2, -3, ... suffix "
+                        "where that one holds results already); an --out holding results needs --overwrite")
+    p.add_argument("--overwrite", action="store_true", help="replace the results already in --out")
     p.add_argument("--batch-envs", type=int, default=50, help="episodes planned together in one batch")
     p.add_argument("--iterations", type=int, default=None, help="Gibbs iterations per replan (planner override)")
     p.add_argument("--samples", type=int, default=None, help="parallel chains per env (planner override)")
@@ -81,6 +85,36 @@ def check_env_fits(module, env_id: str) -> None:
         env.close()
 
 
+def default_out(ckpt: Path, root: Path = Path("runs") / "test") -> Path:
+    """runs/test/<run>__<stem>: the checkpoint's run folders (not "checkpoints") and file name, so two
+    runs' last.ckpt never share a folder; a folder that holds results already gets a -2, -3, ... suffix."""
+    ckpt = Path(ckpt).resolve()
+    parts = [p for p in ckpt.parent.parts[-4:] if p not in ("checkpoints", "/")][-3:]
+    name = "__".join([*parts, ckpt.stem])
+    out, k = root / name, 1
+    while (out / "results.json").exists():
+        k += 1
+        out = root / f"{name}-{k}"
+    return out
+
+
+def check_out(out: Path, overwrite: bool) -> None:
+    """One line, before any rollout, for an output folder that is a file, cannot be written, or holds
+    results that --overwrite was not given for."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder: pass a folder path")
+    if (out / "results.json").exists() and not overwrite:
+        raise ValueError(f"--out {out} already holds results.json: pass another --out, or --overwrite to replace it")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise ValueError(f"--out {out} cannot be written ({err.strerror or type(err).__name__}): "
+                         "pass a folder you can write to") from None
+
+
 def test_main(argv: list[str]) -> dict:
     args = build_parser().parse_args(argv)
     if not 0.0 <= args.stochastic <= 1.0:
@@ -104,6 +138,8 @@ def test_main(argv: list[str]) -> dict:
     if args.threads:
         torch.set_num_threads(args.threads)
     ckpt = resolve_checkpoint(args.ckpt)
+    out = Path(args.out) if args.out else default_out(ckpt)
+    check_out(out, args.overwrite)  # before the rollouts: their work is never lost to a bad folder
     module = load_module(ckpt)
     env_ids = [short_name(e) for e in args.env] if args.env else default_envs(module.train_env)
     for env_id in env_ids:
@@ -121,7 +157,6 @@ def test_main(argv: list[str]) -> dict:
         rank, world = fabric.global_rank, fabric.world_size
         module.to(fabric.device)  # the planner reads the device from the model's weights
 
-    out = Path(args.out) if args.out else Path("runs") / "test" / ckpt.stem
     t0 = time.perf_counter()
     summaries = evaluate(
         planner, env_ids, stochastic=args.stochastic, out_dir=out, n_maps=args.episodes, n_starts=args.starts,
