@@ -145,3 +145,41 @@ def test_planner_callback_logs_success_and_skips_sanity_check(tmp_path):
     assert 0.0 <= float(trainer.callback_metrics["val/success"]) <= 1.0
     assert 1.0 <= float(trainer.callback_metrics["val/episode_len"]) <= 4.0
     assert cb.shard(1, 2) == [(VAL_SEED_BASE + 1, 0, 1)]
+
+
+def test_the_optimum_is_of_the_level_the_episode_ran_and_search_failures_are_counted(monkeypatch):
+    """run_episodes(env_kwargs={"num_goals": 3}) measures SPL against the 3-goal map's optimum, not
+    the level's default; a search that raises leaves the episode without an optimum, counted and
+    reported, never silently dropped."""
+    import adaptformer.envs as envs
+    from adaptformer.evaluation import rollout
+    from adaptformer.evaluation.metrics import summarize
+    from adaptformer.evaluation.report import markdown_table
+
+    class Still:  # a planner that turns left forever: the optimum is all that is measured here
+        goal_source = "none"
+
+        def new_episode(self, key):
+            return None
+
+        def act(self, states, memories, oracle=None):
+            return np.zeros(len(states), dtype=np.int64)
+
+    specs = [(1_000_000 + i, 0) for i in range(4)]
+    kw = dict(progress=False, env_kwargs={"num_goals": 3, "max_steps": 2})
+    three = rollout.run_episodes(Still(), "GoToObjMazeS4G2", specs, **kw)
+    want = [envs.bfs_optimal_length("GoToObjMazeS4G2", s, k, {"num_goals": 3}) for s, k in specs]
+    two = [envs.bfs_optimal_length("GoToObjMazeS4G2", s, k) for s, k in specs]
+    assert [r.optimal_length for r in three] == want and want != two
+    rollout._OPTIMAL_CACHE.clear()
+
+    def boom(*a, **k):
+        raise RuntimeError("no plan for this mission")
+
+    monkeypatch.setattr(envs, "bfs_optimal_length", boom)
+    res = rollout.run_episodes(Still(), "GoToObjMazeS4G2", specs[:2], progress=False, env_kwargs={"max_steps": 2})
+    assert [r.optimal_error for r in res] == ["RuntimeError: no plan for this mission"] * 2
+    s = summarize(res)
+    assert s["optimal_failed"] == 2 and s["optimal_unknown"] == 2
+    assert "the shortest-path search failed on 2 episode(s)" in markdown_table({"row": s})
+    rollout._OPTIMAL_CACHE.clear()

@@ -82,9 +82,10 @@ def bfs_plan(env) -> list[int] | None:
         return None
 
 
-def bfs_optimal_length(env_id: str, seed: int, start_index: int = 0) -> int | None:
-    """Length of a shortest successful action sequence on (env_id, seed, start_index)."""
-    env = make_env(env_id)
+def bfs_optimal_length(env_id: str, seed: int, start_index: int = 0, env_kwargs: dict | None = None) -> int | None:
+    """Length of a shortest successful action sequence on (env_id, seed, start_index), on the level made
+    with env_kwargs (``num_goals``, ``blockers``, ...: the very task an episode was run on)."""
+    env = make_env(env_id, **(env_kwargs or {}))
     try:
         env.reset(seed=seed, options={"start_index": start_index})
         p = bfs_plan(env)

@@ -92,6 +92,9 @@ def summarize(results) -> dict:
         "spl": spl(succ, [r.optimal_length for r in results], [r.length for r in results]),
         "stall_rate": (sum(r.stalls for r in results) / steps) if steps else float("nan"),
         "mean_length": float(np.mean([r.length for r in results])),
+        # episodes SPL and length/optimum leave out: no optimum known, of which the search failed on
+        "optimal_unknown": sum(r.optimal_length is None for r in results),
+        "optimal_failed": sum(getattr(r, "optimal_error", None) is not None for r in results),
     }
 
 

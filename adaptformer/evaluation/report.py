@@ -54,7 +54,10 @@ def markdown_table(summaries: dict[str, dict]) -> str:
             f"| {fmt(s['spl'])} | {fmt(s['mean_length_success'])} / {fmt(s['mean_optimal_success'])} "
             f"| {fmt(s['stall_rate'])} |"
         )
-    return head + "\n".join(lines) + "\n"
+    failed = {name: s["optimal_failed"] for name, s in summaries.items() if s.get("optimal_failed")}
+    note = "".join(f"\n{name}: the shortest-path search failed on {n} episode(s); SPL and length / optimum "
+                   "leave them out (results.json: optimal_error)\n" for name, n in failed.items())
+    return head + "\n".join(lines) + "\n" + note
 
 
 def write_report(results: dict, out_dir, meta: dict | None = None) -> dict[str, Path]:

@@ -20,7 +20,7 @@ from adaptformer import envs as envs_mod
 from adaptformer.evaluation.metrics import stalling_actions, wasted_turns
 from adaptformer.envs.cells import same_state
 
-_OPTIMAL_CACHE: dict[tuple, int | None] = {}
+_OPTIMAL_CACHE: dict[tuple, tuple[int | None, str | None]] = {}
 
 
 @dataclass
@@ -31,13 +31,14 @@ class EpisodeResult:
     group: int  # map (trajectory rows) or seed block (instruction rows) the spread is taken over
     success: bool  # positive reward before the level's max_steps (all goals of an And-mission)
     length: int  # actions taken
-    optimal_length: int | None  # BFS optimum on the same map and start (None: unknown / unreachable)
+    optimal_length: int | None  # BFS optimum on the same map, start and level arguments (None: unknown)
     stalls: int  # no-op steps + wasted turns in place
     noops: int  # steps that did not change (grid, pose, carrying)
     turns_wasted: int
     reward: float
     mission: str
     actions: list = field(default_factory=list)  # executed actions
+    optimal_error: str | None = None  # why the search for the optimum failed (the episode has none then)
     frames: list | None = None  # (H, W, 3) uint8 frames, only for recorded episodes
 
     def to_dict(self) -> dict:
@@ -51,14 +52,17 @@ def episode_key(seed: int, start_index: int) -> int:
     return (int(seed) * 1_000_003 + int(start_index)) & 0xFFFFFFFF
 
 
-def optimal_length(env_id: str, seed: int, start_index: int) -> int | None:
-    k = (env_id, int(seed), int(start_index))
+def optimal_length(env_id: str, seed: int, start_index: int, env_kwargs: dict | None = None) -> tuple[int | None, str | None]:
+    """(BFS optimum, None), or (None, why) where the search failed; None, None where no plan exists.
+    The level is made with the episode's own env_kwargs, so the optimum is of the task it ran."""
+    kwargs = {k: v for k, v in (env_kwargs or {}).items() if k != "max_steps"}  # a cap changes no optimum
+    k = (env_id, int(seed), int(start_index), tuple(sorted(kwargs.items())))
     if k not in _OPTIMAL_CACHE:
         try:
             with contextlib.redirect_stdout(io.StringIO()):
-                _OPTIMAL_CACHE[k] = envs_mod.bfs_optimal_length(env_id, int(seed), int(start_index))
-        except Exception:  # unsupported mission for the search: no optimum, SPL leaves it out
-            _OPTIMAL_CACHE[k] = None
+                _OPTIMAL_CACHE[k] = (envs_mod.bfs_optimal_length(env_id, int(seed), int(start_index), kwargs), None)
+        except Exception as err:  # noqa: BLE001 - an unsupported mission: counted and reported, not hidden
+            _OPTIMAL_CACHE[k] = (None, f"{type(err).__name__}: {err}".splitlines()[0][:200])
     return _OPTIMAL_CACHE[k]
 
 
@@ -143,10 +147,11 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
                 if term or trunc:
                     idx, _ = active.pop(sid)
                     free.append(sid)
+                    best, why = (optimal_length(env_id, sl.seed, sl.start_index, env_kwargs) if optimal
+                                 else (None, None))
                     results[idx] = EpisodeResult(
                         env_id=env_id, seed=sl.seed, start_index=sl.start_index, group=sl.group,
-                        success=bool(sl.success), length=len(sl.actions),
-                        optimal_length=optimal_length(env_id, sl.seed, sl.start_index) if optimal else None,
+                        success=bool(sl.success), length=len(sl.actions), optimal_length=best, optimal_error=why,
                         stalls=stalling_actions(sl.actions, sl.noops), noops=int(sum(sl.noops)),
                         turns_wasted=wasted_turns(sl.actions), reward=sl.reward,
                         mission=sl.state["mission"], actions=sl.actions, frames=sl.frames,
