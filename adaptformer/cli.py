@@ -160,6 +160,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         print(USAGE)
         return
     command, rest = argv[0], argv[1:]
+    from lightning.fabric.utilities.exceptions import MisconfigurationException
+
     try:
         if command in COMMANDS:
             COMMANDS[command](rest)
@@ -186,8 +188,11 @@ def main(argv: Sequence[str] | None = None) -> None:
             print(f"adaptformer: stopped by SIGTERM{hint}", file=sys.stderr)
             raise SystemExit(143) from None
         raise
-    except (CLIError, ValueError, KeyError, FileNotFoundError, PermissionError, RuntimeError) as err:
+    except (CLIError, ValueError, KeyError, FileNotFoundError, PermissionError, RuntimeError,
+            MisconfigurationException) as err:  # Lightning's for a bad trainer value (max_epochs -3)
         text = str(err).strip()
+        if isinstance(err, MisconfigurationException):
+            text = text.replace("`", "").rstrip(".") + ": fix that trainer setting"
         if isinstance(err, KeyError) and len(text) > 1 and text[0] == text[-1] and text[0] in "'\"":
             text = text[1:-1]  # KeyError's repr quotes
         message = text.splitlines()

@@ -430,6 +430,7 @@ def test_full_disk_while_writing_a_dataset_keeps_previous(data_root, tmp_path, m
     ("model.d_model", "wide", "d_model"),
     ("data.episodes", [3], "episodes"),
     ("trainer.max_epochs", "many", "max_epochs"),
+    ("trainer.max_epochs", -3, "max_epochs must be a non-negative integer or -1. You passed in -3: fix that trainer"),
     # the plug-in registry's message names the bad value but not the key (plugins/registry.py builds plug-ins)
     ("model.plugins", {"entropy": {"beta": "high"}}, "high"),
 ])
