@@ -89,6 +89,9 @@ def _lightning_cli(argv: list[str]) -> None:
             found = sorted(root.rglob("last.ckpt"), key=lambda p: p.stat().st_mtime)
             if not found:
                 raise CLIError(f"--ckpt_path last: no last.ckpt under {root}; train first or pass a checkpoint path")
+            from adaptformer.training.checkpoint import read_checkpoint
+
+            read_checkpoint(found[-1])  # a damaged last.ckpt: one line here, not the unpickler's traceback
             cfg["ckpt_path"] = str(found[-1])
             print(f"resuming from {found[-1]}", file=sys.stderr)
 

@@ -330,6 +330,14 @@ def test_fit_with_a_missing_or_damaged_ckpt_path_is_one_line(tmp_path):
                          "--trainer.default_root_dir", str(tmp_path / "run")], timeout=120)
         assert proc.returncode == 2 and word in _one_line(proc.stderr) and str(path) in proc.stderr
     assert not (tmp_path / "run").exists()
+    # `--ckpt_path last` finds a damaged last.ckpt in the run folder: one line too, and it stays there
+    last = tmp_path / "run2" / "ckpt" / "last.ckpt"
+    last.parent.mkdir(parents=True)
+    last.write_bytes(bad.read_bytes())
+    proc = _run_cli(["fit", "--config", "configs/maze.yaml", "--ckpt_path", "last",
+                     "--trainer.default_root_dir", str(tmp_path / "run2")], timeout=120)
+    assert proc.returncode == 2 and "is corrupt or not a checkpoint" in _one_line(proc.stderr), proc.stderr[-1500:]
+    assert last.read_bytes() == bad.read_bytes()
 
 
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "not_a_dict"])
