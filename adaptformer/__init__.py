@@ -11,3 +11,12 @@ TURN_ACTIONS = (0, 1)  # left, right
 FORWARD = 2
 # MiniGrid direction vectors (x, y): 0 = +x (right), 1 = +y (down), 2 = -x, 3 = -y.
 DIR_VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))
+
+
+def shorten(text: str, limit: int = 160) -> str:
+    """``text`` on one line, cut at the last word boundary before ``limit`` characters (with "...")."""
+    text = " ".join(str(text).split())
+    if len(text) <= limit:
+        return text
+    cut = text[:limit].rsplit(" ", 1)[0]
+    return (cut if len(cut) > limit // 2 else text[:limit]) + "..."

@@ -151,6 +151,25 @@ def _demos(argv: list[str]) -> None:
         raise SystemExit(code)
 
 
+def _union_cause(text: str, err: BaseException) -> str:
+    """jsonargparse's "Does not validate against any of the Union subtypes" for a class_path (a logger
+    whose package is missing) names the real problem only further down: that problem, in one line."""
+    if not text.startswith("Does not validate against any of the Union subtypes"):
+        return text
+    root = err
+    while root.__cause__ is not None or root.__context__ is not None:
+        root = root.__cause__ or root.__context__
+    lines = [ln.strip() for ln in text.splitlines()]
+    where = next((ln for ln in lines if ln.startswith("- Problem with given class_path")), "")
+    cause = str(root).strip().splitlines()[0] if root is not err and str(root).strip() else ""
+    if not where and not cause:
+        return text
+    hint = ""
+    if "tensorboard" in cause.lower():
+        hint = ": install the extra with pip install -e '.[tensorboard]', or keep the CSVLogger"
+    return f"{where.removeprefix('- ').rstrip(':')}: {cause.replace('`', '').rstrip('.')}{hint}".strip(": ")
+
+
 COMMANDS = {"benchmark": _benchmark, "demos": _demos, "envs": _envs, "plugins": _plugins, "test": _test}
 
 
@@ -196,6 +215,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         text = str(err).strip()
         if isinstance(err, MisconfigurationException):
             text = text.replace("`", "").rstrip(".") + ": fix that trainer setting"
+        text = _union_cause(text, err)
         if isinstance(err, KeyError) and len(text) > 1 and text[0] == text[-1] and text[0] in "'\"":
             text = text[1:-1]  # KeyError's repr quotes
         message = text.splitlines()

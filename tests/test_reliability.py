@@ -489,3 +489,26 @@ def test_test_default_out_is_unique_to_the_checkpoint(tmp_path):
     (root / "maze__adaptformer__version_0__last").mkdir(parents=True)
     (root / "maze__adaptformer__version_0__last" / "results.json").write_text("{}")
     assert default_out(a, root) == root / "maze__adaptformer__version_0__last-2"  # never over earlier results
+
+
+def test_error_text_is_cut_at_a_word_not_inside_one():
+    from adaptformer import shorten
+
+    text = "the checkpoint could not be read because " + "something " * 30
+    short = shorten(text, 60)
+    assert short.endswith("...") and len(short) <= 63 and short[:-3] == text[:len(short) - 3].rstrip()
+    assert not short[:-3].endswith("somethin") and shorten("a\nb  c", 60) == "a b c"
+
+
+def test_a_logger_whose_package_is_missing_names_the_package():
+    """jsonargparse reports a class_path that cannot be built as "Does not validate against any of the
+    Union subtypes"; the line names the missing package and the extra that brings it."""
+    pytest.importorskip("lightning")
+    import importlib.util
+
+    if importlib.util.find_spec("tensorboard") or importlib.util.find_spec("tensorboardX"):
+        pytest.skip("tensorboard is installed here")
+    proc = _run_cli(["fit", "--config", "configs/maze.yaml", "--trainer.logger",
+                     "lightning.pytorch.loggers.TensorBoardLogger", "--trainer.logger.save_dir", "tb"], timeout=120)
+    line = _one_line(proc.stderr)
+    assert proc.returncode == 2 and "TensorBoardLogger" in line and "tensorboard" in line and ".[tensorboard]" in line

@@ -35,6 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from adaptformer import shorten
 from adaptformer.envs.experts import EpisodeRecord
 
 from .tokenizer import MissionTokenizer
@@ -454,4 +455,4 @@ def _read_episodes(p: Path, meta: dict) -> list[StoredEpisode]:
         raise
     except (OSError, KeyError, ValueError, AssertionError, TypeError, json.JSONDecodeError) as e:
         what = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise DatasetError(f"{h5} is corrupt or truncated ({type(e).__name__}: {what[:160]}); delete {p} and regenerate it") from None
+        raise DatasetError(f"{h5} is corrupt or truncated ({type(e).__name__}: {shorten(what, 160)}); delete {p} and regenerate it") from None

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from adaptformer import envs as envs_mod
+from adaptformer import shorten
 from adaptformer.evaluation.metrics import stalling_actions, wasted_turns
 from adaptformer.envs.cells import same_state
 
@@ -62,7 +63,7 @@ def optimal_length(env_id: str, seed: int, start_index: int, env_kwargs: dict | 
             with contextlib.redirect_stdout(io.StringIO()):
                 _OPTIMAL_CACHE[k] = (envs_mod.bfs_optimal_length(env_id, int(seed), int(start_index), kwargs), None)
         except Exception as err:  # noqa: BLE001 - an unsupported mission: counted and reported, not hidden
-            _OPTIMAL_CACHE[k] = (None, f"{type(err).__name__}: {err}".splitlines()[0][:200])
+            _OPTIMAL_CACHE[k] = (None, shorten(f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}", 200))
     return _OPTIMAL_CACHE[k]
 
 

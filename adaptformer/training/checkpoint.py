@@ -7,6 +7,7 @@ from pathlib import Path
 
 import torch
 
+from adaptformer import shorten
 from adaptformer.training.module import AdaptformerModule, check_schema_version
 
 
@@ -41,7 +42,7 @@ def read_checkpoint(path: str | os.PathLike, map_location: str = "cpu") -> dict:
         first = text.splitlines()[0] if text else type(err).__name__
         if "WeightsUnpickler error:" in text:  # torch's advice on weights_only is beside the point here
             first = text.split("WeightsUnpickler error:", 1)[1].strip().splitlines()[0] or first
-        raise CheckpointError(f"checkpoint {p} is corrupt or not a checkpoint ({first[:120]}): retrain or restore it") from None
+        raise CheckpointError(f"checkpoint {p} is corrupt or not a checkpoint ({shorten(first, 120)}): retrain or restore it") from None
     if not isinstance(raw, dict) or "state_dict" not in raw or "hyper_parameters" not in raw:
         raise CheckpointError(f"{p} is not an adaptformer checkpoint (no state_dict/hyper_parameters)")
     return raw
@@ -60,7 +61,7 @@ def load_module(path: str | os.PathLike, map_location: str = "cpu") -> Adaptform
     try:
         module = AdaptformerModule(**hparams)
     except (TypeError, ValueError) as err:
-        first = " ".join(str(err).split())[:200]
+        first = shorten(str(err), 200)
         raise CheckpointError(f"{p} has hyperparameters this adaptformer cannot build ({first}): retrain it") from None
     missing, unexpected = module.load_state_dict(raw["state_dict"], strict=False)
     if missing or unexpected:
