@@ -248,7 +248,7 @@ def _fit_cli(tmp_path, data_root_used, **kw):
     return _run_cli(["fit", "--config", str(write_config(tmp_path / "cfg.yaml", cfg))], timeout=200)
 
 
-@pytest.mark.parametrize("damage", ["truncate", "garbage", "sidecar"])
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "sidecar", "bytes_0xff"])
 def test_corrupt_dataset_one_line(data_root, tmp_path, damage):
     from adaptformer.data.storage import DatasetError, load_dataset
 
@@ -259,18 +259,44 @@ def test_corrupt_dataset_one_line(data_root, tmp_path, damage):
         h5.write_bytes(h5.read_bytes()[: h5.stat().st_size // 2])
     elif damage == "garbage":
         h5.write_bytes(b"\x00not hdf5" * 100)
+    elif damage == "bytes_0xff":  # 4 KB of 0xff inside the data: still a readable HDF5 file
+        data = bytearray(h5.read_bytes())
+        mid = len(data) // 2
+        data[mid:mid + 4096] = b"\xff" * 4096
+        h5.write_bytes(bytes(data))
     else:
         (ds / "adaptformer.json").write_text('{"schema_version": 1, "env_id": ')
     before = sorted(p.name for p in ds.rglob("*"))
     with pytest.raises(DatasetError) as err:
         load_dataset(ds, ENV)
     assert "\n" not in str(err.value) and ("regenerate" in str(err.value) or "delete" in str(err.value))
+    if damage == "bytes_0xff":
+        assert "does not match the checksum" in str(err.value)
     if damage != "truncate":  # the CLI path is the same for every damage; run it once
         return
     proc = _fit_cli(tmp_path, root)
     line = _one_line(proc.stderr.replace("Seed set to 0", ""))
     assert proc.returncode == 2 and line.startswith("adaptformer: error:") and str(ds.name) in line
     assert sorted(p.name for p in ds.rglob("*")) == before  # the damaged dataset is left for the user to inspect
+
+
+def test_values_out_of_range_are_refused_at_load(data_root, tmp_path):
+    """A dataset whose values are out of their range (an object type, a position off the grid, an
+    action id) is refused at load in one line, even without a checksum to catch it."""
+    from adaptformer.data import storage
+
+    ds = _copy_dataset(data_root, tmp_path / "data")
+    meta = storage.read_metadata(ds)
+    episodes = storage._read_episodes(ds, {**meta, "data_sha256": None})
+    e = episodes[0]
+    for field, change, needle in (("grid", lambda a: a.__setitem__((0, 0, 0, 0), 200), "grid channel 0 value 200"),
+                                  ("pos", lambda a: a.__setitem__((0, 0), 99), "position off the grid"),
+                                  ("actions", lambda a: a.__setitem__(0, 7), "an action outside 0-5")):
+        arr = getattr(e, field).copy()
+        change(arr)
+        with pytest.raises(storage.DatasetError, match=needle):
+            storage._check_values(ds, 0, type(e)(**{**e.__dict__, field: arr}))
+    storage._check_values(ds, 0, e)  # the real episode passes
 
 
 def test_dataset_of_another_env_one_line(data_root, tmp_path):

@@ -6,7 +6,8 @@ Layout of one dataset (``<root>/adaptformer/<Env>-<expert>-<episodes>-s<seed>-v0
         data/main_data.hdf5     Minari episodes (observations Dict, actions, rewards, ...)
         data/metadata.json      Minari metadata (+ adaptformer_* keys)
         adaptformer.json        sidecar: schema version, env_id, expert, seed, episodes,
-                                tokenizer vocabulary, grid size, G_MAX, success flags
+                                tokenizer vocabulary, grid size, G_MAX, success flags, and the
+                                SHA-256 of main_data.hdf5 (checked at every load)
 
 Any Minari tool reads it with ``MINARI_DATASETS_PATH=<root>`` and
 ``minari.load_dataset("adaptformer/<name>")``. Observations per step (T+1 of them):
@@ -311,6 +312,7 @@ def write_dataset(
         if extra:
             meta.update(extra)
         staged = tmp_root / NAMESPACE / out.name
+        meta["data_sha256"] = _sha256(staged / "data" / "main_data.hdf5")
         with open(staged / SIDECAR, "w") as f:
             json.dump(meta, f, indent=1)
             f.flush()
@@ -330,6 +332,44 @@ def write_dataset(
     finally:
         shutil.rmtree(tmp_root, ignore_errors=True)
     return out
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+# valid values of the stored arrays (MiniGrid's encoding: 11 object types, agent 10; 6 colours; door
+# states 0-2, the agent cell's state its direction 0-3); a value outside is damage, caught at load
+# instead of as an IndexError in an embedding mid-epoch
+_GRID_MAX = (10, 5, 3)
+
+
+def _check_values(p: Path, i: int, e) -> None:
+    from adaptformer import N_ACTIONS
+
+    W, H = e.grid.shape[1:3]
+    problems = []
+    for c, top in enumerate(_GRID_MAX):
+        if e.grid[..., c].size and int(e.grid[..., c].max()) > top:
+            problems.append(f"grid channel {c} value {int(e.grid[..., c].max())} > {top}")
+    if e.pos.size and (e.pos.min() < 0 or e.pos[:, 0].max() >= W or e.pos[:, 1].max() >= H):
+        problems.append("an agent position off the grid")
+    if e.direction.size and (e.direction.min() < 0 or e.direction.max() > 3):
+        problems.append("a direction outside 0-3")
+    if e.actions.size and (e.actions.min() < 0 or e.actions.max() >= N_ACTIONS):
+        problems.append(f"an action outside 0-{N_ACTIONS - 1}")
+    if e.carrying.size and (e.carrying.min() < 0 or e.carrying.max() > _GRID_MAX[0]):
+        problems.append("a carried object type outside 0-10")
+    if e.goals.size and (e.goals.min() < -1 or e.goals[..., 0].max() >= W or e.goals[..., 1].max() >= H):
+        problems.append("a goal cell off the grid")
+    if problems:
+        raise DatasetError(f"{p}: episode {i} holds {problems[0]}: the file is damaged; delete it and regenerate it")
 
 
 def _clean_stale_tmp(parent: Path, name: str) -> None:
@@ -419,6 +459,10 @@ def load_dataset(
 def _read_episodes(p: Path, meta: dict) -> list[StoredEpisode]:
     h5 = p / "data" / "main_data.hdf5"
     env_id = str(meta.get("env_id"))
+    want = meta.get("data_sha256")  # datasets written before the checksum existed have none
+    if want is not None and _sha256(h5) != want:
+        raise DatasetError(f"{h5} is corrupt: it does not match the checksum recorded when it was written; "
+                           f"delete {p} and regenerate it")
     try:
         from minari.dataset.minari_storage import MinariStorage
 
@@ -450,6 +494,7 @@ def _read_episodes(p: Path, meta: dict) -> list[StoredEpisode]:
             t = e.actions.shape[0]
             if e.grid.shape[0] != t + 1 or e.pos.shape[0] != t + 1 or e.goals.shape[0] != t + 1:
                 raise DatasetError(f"{p}: episode {i} has inconsistent lengths; the file is corrupt, delete it and regenerate it")
+            _check_values(p, i, e)
         return out
     except DatasetError:
         raise
