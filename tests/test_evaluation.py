@@ -183,3 +183,16 @@ def test_the_optimum_is_of_the_level_the_episode_ran_and_search_failures_are_cou
     assert s["optimal_failed"] == 2 and s["optimal_unknown"] == 2
     assert "the shortest-path search failed on 2 episode(s)" in markdown_table({"row": s})
     rollout._OPTIMAL_CACHE.clear()
+
+
+def test_reports_and_gifs_get_the_mode_the_umask_gives_a_new_file(tmp_path):
+    from adaptformer.evaluation.report import atomic_write_text
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "results.json", "{}")
+        save_gif([np.zeros((4, 4, 3), dtype=np.uint8)] * 2, tmp_path / "a.gif")
+    finally:
+        os.umask(old)
+    for name in ("results.json", "a.gif"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644  # not mkstemp's 0600

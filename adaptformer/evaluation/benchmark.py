@@ -1110,7 +1110,10 @@ def _save_fig(fig, path: Path) -> None:
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    from adaptformer.evaluation.report import _umask_mode
+
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.fchmod(fd, _umask_mode())
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=120)

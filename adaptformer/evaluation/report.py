@@ -10,12 +10,21 @@ from pathlib import Path
 from adaptformer.evaluation.metrics import fmt, summarize
 
 
+def _umask_mode() -> int:
+    """0666 less the process umask: the mode open() gives a new file (mkstemp's own is 0600)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def atomic_write_text(path, text: str) -> None:
-    """Write text to a temp file in the same folder, fsync, then rename over path."""
+    """Write text to a temp file in the same folder, fsync, then rename over path (mode as the umask
+    gives a new file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, _umask_mode())
         with os.fdopen(fd, "w") as f:
             f.write(text)
             f.flush()
@@ -100,6 +109,7 @@ def save_gif(frames, path, fps: int = 4) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(f) for f in frames]
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".gif", dir=path.parent)
+    os.fchmod(fd, _umask_mode())
     os.close(fd)
     try:
         images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
