@@ -266,3 +266,24 @@ def test_start_index_changes_start_not_map():
 
 def test_seed_ranges():
     assert E.TRAIN_SEED_BASE == 0 and E.EVAL_SEED_BASE == 1_000_000
+
+
+def test_gymnasium_make_takes_stochastic():
+    """gymnasium.make on a suite id takes stochastic=p as make_env does (the noisy-action wrapper
+    inside gymnasium's own wrappers), and the same map as make_env for the same seed."""
+    import gymnasium as gym
+
+    from adaptformer.envs import StochasticActionWrapper, make_env
+
+    env = gym.make("Adaptformer/GoToObjMazeS4G2-v0", stochastic=0.2)
+    inner = env
+    while not isinstance(inner, StochasticActionWrapper) and hasattr(inner, "env"):
+        inner = inner.env
+    assert isinstance(inner, StochasticActionWrapper) and inner.p == 0.2
+    plain = gym.make("Adaptformer/GoToObjMazeS4G2-v0")
+    a, _ = env.reset(seed=1_000_003)
+    b, _ = make_env("GoToObjMazeS4G2", stochastic=0.2).reset(seed=1_000_003)
+    c, _ = plain.reset(seed=1_000_003)
+    assert (a["image"] == b["image"]).all() and (a["image"] == c["image"]).all() and a["mission"] == c["mission"]
+    with pytest.raises(ValueError, match="stochastic must be in"):
+        gym.make("Adaptformer/GoToObjMazeS4G2-v0", stochastic=2)

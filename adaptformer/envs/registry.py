@@ -109,11 +109,33 @@ def short_name(env_id: str) -> str:
     )
 
 
+def make_level(level: str, stochastic: float = 0.0, **kwargs) -> gym.Env:
+    """The registered ids' entry point: the level class ``level`` ("module:Class") made with kwargs,
+    wrapped in :class:`StochasticActionWrapper` when ``stochastic`` > 0, so that
+    ``gymnasium.make("Adaptformer/GoToObjMazeS4G2-v0", stochastic=0.2)`` gives the noisy level."""
+    from gymnasium.envs.registration import load_env_creator
+
+    p = _probability(stochastic)
+    env = load_env_creator(level)(**kwargs)
+    return StochasticActionWrapper(env, p=p) if p > 0 else env
+
+
+def _probability(stochastic) -> float:
+    try:
+        p = float(stochastic)
+    except (TypeError, ValueError):
+        raise ValueError(f"stochastic must be a number in [0, 1], got {stochastic!r}") from None
+    if not 0.0 <= p <= 1.0:
+        raise ValueError(f"stochastic must be in [0, 1], got {stochastic}")
+    return p
+
+
 def register_all() -> None:
     for name, info in ENV_INFO.items():
         gid = full_id(name)
         if gid not in gym.registry:
-            gym.register(id=gid, entry_point=info.entry_point, kwargs=dict(info.kwargs))
+            gym.register(id=gid, entry_point=f"{__name__}:make_level",
+                         kwargs={"level": info.entry_point, **dict(info.kwargs)})
 
 
 def make_env(env_id: str, stochastic: float = 0.0, **kwargs) -> gym.Env:
@@ -123,12 +145,7 @@ def make_env(env_id: str, stochastic: float = 0.0, **kwargs) -> gym.Env:
     positive; ``kwargs`` go to the level constructor (e.g. ``num_goals=3``, ``blockers=2``,
     ``max_steps=100``, ``render_mode="rgb_array"``).
     """
-    try:
-        p = float(stochastic)
-    except (TypeError, ValueError):
-        raise ValueError(f"stochastic must be a number in [0, 1], got {stochastic!r}") from None
-    if not 0.0 <= p <= 1.0:
-        raise ValueError(f"stochastic must be in [0, 1], got {stochastic}")
+    p = _probability(stochastic)
     name = short_name(env_id)
     register_all()
     env = gym.make(full_id(name), disable_env_checker=True, **kwargs)
