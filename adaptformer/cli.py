@@ -80,6 +80,18 @@ def _lightning_cli(argv: list[str]) -> None:
         def before_validate(self):
             self._resolve_last(self.subcommand)
 
+        def after_fit(self):
+            """Say where the run's checkpoints and logs are (rank 0)."""
+            if self.trainer.global_rank != 0:
+                return
+            dirs = sorted({str(cb.dirpath) for cb in self.trainer.checkpoint_callbacks if getattr(cb, "dirpath", None)})
+            logger = self.trainer.logger
+            log_dir = getattr(logger, "log_dir", None) if logger is not None else None
+            if dirs:
+                print(f"checkpoints: {', '.join(dirs)}", file=sys.stderr)
+            if log_dir:
+                print(f"logs: {log_dir}", file=sys.stderr)
+
         def _resolve_last(self, subcommand: str) -> None:
             """`--ckpt_path last`: the newest last.ckpt of this run folder (each fit logs to a new version)."""
             cfg = self.config_init[subcommand]

@@ -129,6 +129,8 @@ def cli_run(data_root, tmp_path_factory):
     proc = subprocess.run([PYTHON, "-c", "from adaptformer.cli import main; main()", "fit", "--config", str(path)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    # the fit ends by saying where its checkpoints and logs are
+    assert f"checkpoints: {run / 'ckpt'}" in proc.stderr and f"logs: {run / 'tiny' / 'version_0'}" in proc.stderr
     return run, path
 
 
