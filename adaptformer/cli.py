@@ -75,7 +75,10 @@ def _lightning_cli(argv: list[str]) -> None:
             parser.link_arguments("data.horizon", "model.horizon")
 
         def before_fit(self):
+            from adaptformer.training.interrupt import SaveOnInterrupt
+
             self._resolve_last(self.subcommand)
+            self.trainer.callbacks.append(SaveOnInterrupt())  # SIGTERM / Ctrl-C: last.ckpt after the batch
 
         def before_validate(self):
             self._resolve_last(self.subcommand)
@@ -195,6 +198,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         return
     command, rest = argv[0], argv[1:]
     from lightning.fabric.utilities.exceptions import MisconfigurationException
+    from lightning.pytorch.utilities.exceptions import SIGTERMException
 
     try:
         if command in COMMANDS:
@@ -217,10 +221,13 @@ def main(argv: Sequence[str] | None = None) -> None:
             print("adaptformer: stopped by SIGTERM while generating demonstrations; none were written, "
                   "the same command generates them", file=sys.stderr)
             raise SystemExit(143) from None
-        if type(exc).__name__ == "SIGTERMException":  # Lightning stops after the batch it was running
+        if isinstance(exc, SIGTERMException):  # Lightning stops after the batch it was running
+            from adaptformer.training.interrupt import STOPPED_BY
+
             hint = "; resume with --ckpt_path last" if command == "fit" else ""
-            print(f"adaptformer: stopped by SIGTERM{hint}", file=sys.stderr)
-            raise SystemExit(143) from None
+            by = STOPPED_BY["signal"] or "SIGTERM"
+            print(f"adaptformer: stopped by {by}{hint}", file=sys.stderr)
+            raise SystemExit(130 if by == "Ctrl-C" else 143) from None
         raise
     except (CLIError, ValueError, KeyError, FileNotFoundError, PermissionError, RuntimeError,
             MisconfigurationException) as err:  # Lightning's for a bad trainer value (max_epochs -3)

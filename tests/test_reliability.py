@@ -35,6 +35,20 @@ KILLER = textwrap.dedent('''
 ''')
 
 
+TERMINATOR = textwrap.dedent('''
+    import os, signal
+    import lightning.pytorch as pl
+
+    class TermAt(pl.Callback):
+        """Signal this process at the start of global batch `at` (SIGTERM: a scheduler or `kill`; SIGINT: Ctrl-C)."""
+        def __init__(self, at: int, batches_per_epoch: int, sig: str = "SIGTERM"):
+            self.at, self.per, self.sig = at, batches_per_epoch, getattr(signal, sig)
+        def on_train_batch_start(self, trainer, module, batch, batch_idx):
+            if trainer.current_epoch * self.per + batch_idx == self.at:
+                os.kill(os.getpid(), self.sig)
+''')
+
+
 def _run_cli(args, env_extra=None, timeout=300):
     env = {**os.environ, **(env_extra or {})}
     return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout, env=env)
@@ -84,6 +98,42 @@ def test_sigkill_mid_epoch_then_resume_gives_identical_weights(data_root, tmp_pa
     for oa, ob in zip(a["optimizer_states"], b["optimizer_states"]):
         for (ka, sa), (kb, sb) in zip(oa["state"].items(), ob["state"].items()):
             assert all(torch.equal(sa[n], sb[n]) for n in sa)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, rc, word", [("SIGTERM", 143, "SIGTERM"), ("SIGINT", 130, "Ctrl-C")])
+def test_sigterm_mid_epoch_saves_last_and_resumes_exactly(data_root, tmp_path, sig, rc, word):
+    """SIGTERM (or Ctrl-C) at the start of batch 7 (epoch 1, batch 2) with no checkpoint due mid-epoch: the fit stops
+    after that batch and writes last.ckpt there (global step 16), so nothing since the last checkpoint
+    is lost, and the resumed run ends with exactly the weights of an uninterrupted one."""
+    (tmp_path / "term.py").write_text(TERMINATOR)
+    pp = {"PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+
+    def config(run, term_at):
+        callbacks = [checkpoint_callback(run / "ckpt")]  # last.ckpt at epoch ends only
+        if term_at is not None:
+            callbacks.append({"class_path": "term.TermAt",
+                              "init_args": {"at": term_at, "batches_per_epoch": 5, "sig": sig}})
+        cfg = tiny_config(run, data_root, callbacks=callbacks, logger=False,
+                          trainer={"max_epochs": 2, "limit_train_batches": 5, "limit_val_batches": 1})
+        return write_config(run / "cfg.yaml", cfg)
+
+    ref, stop = tmp_path / "ref", tmp_path / "stop"
+    ref.mkdir(), stop.mkdir()
+    proc = _run_cli(["fit", "--config", str(config(ref, None))], pp)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = _run_cli(["fit", "--config", str(config(stop, 7))], pp)
+    assert proc.returncode == rc, proc.stderr[-2000:]
+    assert proc.stderr.strip().splitlines()[-1] == f"adaptformer: stopped by {word}; resume with --ckpt_path last"
+    saved = _final_state(stop)
+    assert saved["epoch"] == 1 and saved["global_step"] == 16  # batches 0..7 done, 2 optimizer steps each
+    proc = _run_cli(["fit", "--config", str(config(stop, None)), "--ckpt_path", "last"], pp)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    a, b = _final_state(ref), _final_state(stop)
+    assert a["global_step"] == b["global_step"] == 20
+    for k in a["state_dict"]:
+        assert torch.equal(a["state_dict"][k], b["state_dict"][k]), k  # the same computation: exact
+    assert not list((stop / "ckpt").glob(".*interrupt*"))  # no temp file left
 
 
 @pytest.mark.slow
