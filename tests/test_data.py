@@ -393,3 +393,23 @@ def test_datamodule_batches(tmp_path):
     assert b["valid"][:, 0].all()
     vb = list(dm.val_dataloader())
     assert sum(x["actions"].shape[0] for x in vb) == len(dm.val_set)
+
+
+def test_temp_folders_of_killed_writes_are_removed_by_the_next_use(data_root, tmp_path):
+    """A write killed by SIGKILL leaves a hidden `.<name>.tmp-<pid>-*` folder; the next use of the root
+    (a write of any dataset, or loading one that exists) removes those whose process is gone and
+    keeps those of live processes."""
+    import shutil
+
+    from adaptformer.data.demos import ensure_dataset
+    from adaptformer.data.storage import dataset_path
+
+    src = dataset_path("GoToLocalS8N7", "bot", 12, 0, data_root)
+    dst = dataset_path("GoToLocalS8N7", "bot", 12, 0, tmp_path)
+    shutil.copytree(src, dst)
+    dead = dst.parent / ".Other-bot-5-s0-v0.tmp-999999999-abcd1234"  # no such process
+    live = dst.parent / f".Other-bot-6-s0-v0.tmp-{os.getppid()}-abcd1234"  # a live process: in progress
+    for d in (dead, live):
+        (d / "data").mkdir(parents=True)
+    assert ensure_dataset("GoToLocalS8N7", 12, "bot", 0, tmp_path, progress=False) == dst
+    assert not dead.exists() and live.exists()

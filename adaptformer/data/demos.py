@@ -472,6 +472,10 @@ def ensure_dataset(
 
     env_id = short_name(env_id)
     path = dataset_path(env_id, expert, episodes, seed, root)
+    if path.parent.is_dir():
+        from adaptformer.data.storage import _clean_stale_tmp
+
+        _clean_stale_tmp(path.parent)  # what killed writes left, also where this dataset is already there
     if path.exists():
         check_metadata(path, env_id, {"expert": expert, "seed": seed, "episodes": episodes})
         return path

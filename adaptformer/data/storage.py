@@ -258,7 +258,7 @@ def write_dataset(
         raise DatasetError(f"cannot create the output folder {parent}: {e.strerror or e}") from None
     if not os.access(parent, os.W_OK):
         raise DatasetError(f"the output folder {parent} is not writable")
-    _clean_stale_tmp(parent, out.name)
+    _clean_stale_tmp(parent)  # also those of other datasets: a killed run of another never writes again
 
     tmp_root = parent / f".{out.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     mid = f"{NAMESPACE}/{out.name}"
@@ -372,8 +372,9 @@ def _check_values(p: Path, i: int, e) -> None:
         raise DatasetError(f"{p}: episode {i} holds {problems[0]}: the file is damaged; delete it and regenerate it")
 
 
-def _clean_stale_tmp(parent: Path, name: str) -> None:
-    """Remove temp folders of earlier interrupted writes of ``name`` whose process is gone."""
+def _clean_stale_tmp(parent: Path, name: str = "*") -> None:
+    """Remove the temp folders of earlier interrupted writes (of any dataset in ``parent`` by default)
+    whose process is gone."""
     for p in parent.glob(f".{name}.tmp-*"):
         try:
             pid = int(p.name.rsplit(".tmp-", 1)[1].split("-")[0])
