@@ -413,3 +413,23 @@ def test_temp_folders_of_killed_writes_are_removed_by_the_next_use(data_root, tm
         (d / "data").mkdir(parents=True)
     assert ensure_dataset("GoToLocalS8N7", 12, "bot", 0, tmp_path, progress=False) == dst
     assert not dead.exists() and live.exists()
+
+
+def test_recover_environment_observes_what_the_dataset_recorded(data_root, monkeypatch):
+    """Minari's dataset.recover_environment() gives the suite env wrapped in SymbolicObservation:
+    reset with an episode's seed, it observes exactly that episode's first recorded observation."""
+    import minari
+
+    from adaptformer.data.storage import dataset_path
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(data_root))
+    path = dataset_path("GoToLocalS8N7", "bot", 12, 0, data_root)
+    ds = minari.load_dataset(f"adaptformer/{path.name}")
+    env = ds.recover_environment()
+    ep = next(iter(ds.iterate_episodes([0])))
+    seed = int(next(iter(ds.storage.get_episode_metadata([0])))["seed"])
+    obs, _ = env.reset(seed=seed)
+    assert env.observation_space == ds.observation_space
+    for key in ("grid", "pos", "direction", "carrying", "goals"):
+        assert np.array_equal(obs[key], np.asarray(ep.observations[key][0])), key
+    assert obs["mission"] == ep.observations["mission"][0]

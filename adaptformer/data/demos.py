@@ -370,12 +370,19 @@ def _validate(env_id: str, episodes: int, expert: str, workers: int) -> str:
 
 
 def _env_spec(name: str):
+    """The suite id's EnvSpec with the SymbolicObservation wrapper, so `recover_environment()` of the
+    dataset observes what it recorded; None where it cannot be serialised."""
     try:
+        import dataclasses
+
         import gymnasium as gym
+        from gymnasium.envs.registration import WrapperSpec
 
-        from adaptformer.envs import full_id
+        from adaptformer.envs import G_MAX, full_id
 
-        spec = gym.spec(full_id(name))
+        wrapper = WrapperSpec("SymbolicObservation", "adaptformer.envs.wrappers:SymbolicObservation",
+                              {"g_max": int(G_MAX)})
+        spec = dataclasses.replace(gym.spec(full_id(name)), additional_wrappers=(wrapper,))
         spec.to_json()
         return spec
     except Exception:

@@ -47,7 +47,6 @@ NAMESPACE = "adaptformer"
 DEFAULT_ROOT = "./data/datasets"
 CODE_URL = "https://github.com/adaptformer/adaptformer"
 AUTHOR = "adaptformer"
-_MISSION_MAX_CHARS = 512
 
 _env_lock = threading.Lock()
 
@@ -109,23 +108,9 @@ def generate_hint(env_id: str | None, episodes: int | None = None, expert: str |
 
 
 def observation_space(grid_shape: Sequence[int], g_max: int):
-    import gymnasium as gym
+    from adaptformer.envs.wrappers import symbolic_observation_space
 
-    w, h = int(grid_shape[0]), int(grid_shape[1])
-    big = np.iinfo(np.int64).max
-    return gym.spaces.Dict(
-        {
-            "grid": gym.spaces.Box(0, 255, shape=(w, h, 3), dtype=np.uint8),
-            "pos": gym.spaces.Box(0, max(w, h), shape=(2,), dtype=np.int64),
-            "direction": gym.spaces.Box(0, 3, shape=(), dtype=np.int64),
-            "carrying": gym.spaces.Box(0, 255, shape=(), dtype=np.int64),
-            "goals": gym.spaces.Box(-1, big, shape=(g_max, 2), dtype=np.int64),
-            "mission": gym.spaces.Text(
-                max_length=_MISSION_MAX_CHARS,
-                charset="abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 ,.'-_",
-            ),
-        }
-    )
+    return symbolic_observation_space(grid_shape, g_max)
 
 
 def action_space():

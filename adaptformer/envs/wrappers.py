@@ -1,4 +1,4 @@
-"""Stochastic actions and start-pose helpers."""
+"""Stochastic actions, the symbolic observations datasets record, and start-pose helpers."""
 
 from __future__ import annotations
 
@@ -8,6 +8,49 @@ import numpy as np
 from adaptformer import TURN_ACTIONS
 
 MODEL_ACTIONS = (0, 1, 2, 3, 4, 5)  # left, right, forward, pickup, drop, toggle
+MISSION_MAX_CHARS = 512
+MISSION_CHARSET = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 ,.'-_"
+
+
+def symbolic_observation_space(grid_shape, g_max: int) -> gym.spaces.Dict:
+    """The observation space of adaptformer datasets (and of :class:`SymbolicObservation`)."""
+    w, h = int(grid_shape[0]), int(grid_shape[1])
+    big = np.iinfo(np.int64).max
+    return gym.spaces.Dict({
+        "grid": gym.spaces.Box(0, 255, shape=(w, h, 3), dtype=np.uint8),
+        "pos": gym.spaces.Box(0, max(w, h), shape=(2,), dtype=np.int64),
+        "direction": gym.spaces.Box(0, 3, shape=(), dtype=np.int64),
+        "carrying": gym.spaces.Box(0, 255, shape=(), dtype=np.int64),
+        "goals": gym.spaces.Box(-1, big, shape=(g_max, 2), dtype=np.int64),
+        "mission": gym.spaces.Text(max_length=MISSION_MAX_CHARS, charset=MISSION_CHARSET),
+    })
+
+
+class SymbolicObservation(gym.ObservationWrapper):
+    """Observations as adaptformer datasets record them: the full symbolic grid (agent cell (10, 0,
+    dir)), pose, carried object type, the remaining goal cells (-1 padded to ``g_max``) and the mission.
+
+    Datasets name it in their env spec, so Minari's ``dataset.recover_environment()`` gives an env
+    whose observations match the recorded ones."""
+
+    def __init__(self, env: gym.Env, g_max: int = 4):
+        super().__init__(env)
+        self.g_max = int(g_max)
+        u = env.unwrapped
+        self.observation_space = symbolic_observation_space((u.width, u.height), self.g_max)
+
+    def observation(self, observation):
+        from adaptformer.envs.state import extract_state, padded_goals
+
+        st = extract_state(self.env)
+        return {
+            "grid": np.asarray(st["grid"], dtype=np.uint8),
+            "pos": np.asarray(st["pos"], dtype=np.int64),
+            "direction": np.int64(st["direction"]),
+            "carrying": np.int64(st.get("carrying", 0)),
+            "goals": np.asarray(padded_goals(self.env, self.g_max), dtype=np.int64),
+            "mission": str(st["mission"]),
+        }
 
 
 class StochasticActionWrapper(gym.Wrapper):
