@@ -88,8 +88,11 @@ def _lightning_cli(argv: list[str]) -> None:
             if self.trainer.global_rank != 0:
                 return
             dirs = sorted({str(cb.dirpath) for cb in self.trainer.checkpoint_callbacks if getattr(cb, "dirpath", None)})
+            from adaptformer.training.resume import merge_metrics
+
             logger = self.trainer.logger
             log_dir = getattr(logger, "log_dir", None) if logger is not None else None
+            merge_metrics(log_dir)  # a resumed run's earlier rows and its own, in one metrics.csv
             if dirs:
                 print(f"checkpoints: {', '.join(dirs)}", file=sys.stderr)
             if log_dir:
@@ -108,6 +111,10 @@ def _lightning_cli(argv: list[str]) -> None:
 
             read_checkpoint(found[-1])  # a damaged last.ckpt: one line here, not the unpickler's traceback
             cfg["ckpt_path"] = str(found[-1])
+            if subcommand == "fit":
+                from adaptformer.training.resume import continue_run
+
+                continue_run(self.trainer, found[-1])  # the same version folder, its metrics kept
             print(f"resuming from {found[-1]}", file=sys.stderr)
 
     AdaptformerCLI(

@@ -588,3 +588,23 @@ def test_a_logger_whose_package_is_missing_names_the_package():
                      "lightning.pytorch.loggers.TensorBoardLogger", "--trainer.logger.save_dir", "tb"], timeout=120)
     line = _one_line(proc.stderr)
     assert proc.returncode == 2 and "TensorBoardLogger" in line and "tensorboard" in line and ".[tensorboard]" in line
+
+
+@pytest.mark.slow
+def test_a_resumed_fit_continues_in_its_own_run_folder(data_root, tmp_path):
+    """`--ckpt_path last` resumes in the version folder the checkpoint was written in: no new
+    version_N, no "dirpath has changed" warning (which meant the best-checkpoint record was dropped),
+    and metrics.csv holds the epochs of both fits."""
+    run = tmp_path / "run"
+    cb = {"class_path": "lightning.pytorch.callbacks.ModelCheckpoint", "init_args": {"filename": "last"}}
+    cfg = write_config(tmp_path / "cfg.yaml", tiny_config(run, data_root, callbacks=[cb], trainer={"max_epochs": 2}))
+    first = _run_cli(["fit", "--config", str(cfg)])
+    assert first.returncode == 0, first.stderr[-2000:]
+    resumed = _run_cli(["fit", "--config", str(cfg), "--ckpt_path", "last", "--trainer.max_epochs", "3"])
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "dirpath has changed" not in resumed.stderr
+    assert sorted(p.name for p in (run / "tiny").iterdir()) == ["version_0"]
+    with open(run / "tiny" / "version_0" / "metrics.csv", newline="") as f:
+        epochs = {r["epoch"] for r in csv.DictReader(f)}
+    assert epochs == {"0", "1", "2"}
+    assert not list((run / "tiny" / "version_0").glob("metrics.part*"))
