@@ -1,9 +1,9 @@
 """How long Table 1 takes on 2 CPU cores as two benchmark lanes, from the recorded wall times.
 
-    python results/budget.py [--table results/table1.json] [--rerun results/table1_rerun/table1.json ...]
+    python results/budget.py [--table results/table1_before_plugins/table1.json] [--rerun results/table1_rerun/table1.json ...]
                              [--demos results/table1_rerun/demos.txt]
 
-Every row of `results/table1.json` records the wall time of its training and its evaluation, but
+Every row of `results/table1_before_plugins/table1.json` records the wall time of its training and its evaluation, but
 many were recorded with three to five jobs sharing the cores. This script:
 
 * takes each row's time from a run made as two benchmark commands side by side on otherwise idle
@@ -77,7 +77,7 @@ def read_demos(path: str | None) -> dict[str, float]:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--table", default="results/table1.json")
+    ap.add_argument("--table", default="results/table1_before_plugins/table1.json")
     ap.add_argument("--rerun", nargs="*", default=["results/table1_rerun/table1.json"],
                     help="tables of rows run again as two lanes (default results/table1_rerun/table1.json)")
     ap.add_argument("--demos", default="results/table1_rerun/demos.txt",

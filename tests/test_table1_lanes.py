@@ -86,7 +86,7 @@ def test_lanes_run_every_command_longest_first_and_report(lanes, monkeypatch, tm
         "success_std": 0.2, "paper": 0.53, "spl": 0.4, "stall_rate": 0.3, "train_seconds": 600,
         "eval_seconds": 60}]}))
     monkeypatch.setattr(sys, "argv", ["table1_lanes.py", "--out", str(out), "--report",
-                                      "--compare", str(REPO / "results" / "table1.json")])
+                                      "--compare", str(REPO / "results" / "table1_before_plugins" / "table1.json")])
     lanes.main()
     md = (out / "lanes.md").read_text()
     assert "| GoToObjMazeS4G2 | deterministic | adaptformer | config | 90.0 ± 20 | 0.40 | 0.30 | 86.0 | 53.0 | 10.0 | 1.0 |" in md

@@ -3,7 +3,7 @@
     python results/planner_swap/summarize.py      # writes results/planner_swap/table.md
 
 Reads the evaluations in this folder (each `results.json` / `table1.json` holds its command) and the
-Table 1 rows of `results/table1.json` (Table 1; its LEAP rows) and `results/table1_rerun/table1.json`
+Table 1 rows of `results/table1_before_plugins/table1.json` (Table 1; its LEAP rows) and `results/table1_rerun/table1.json`
 (the second run, whose LEAP checkpoints are the ones tested here for the maze and KeyCorridor). The
 Adaptformer rows compared are those of the paper's method, trained before sub-goal dropout was the
 default: `results/subgoal/paper_method/table1.json` (Table 1's rows then) and the second run.
@@ -71,7 +71,7 @@ def cell(rows: dict, env: str, method: str) -> str:
 
 
 def main() -> int:
-    table, rerun = table_rows(ROOT / "results/table1.json"), table_rows(ROOT / "results/table1_rerun/table1.json")
+    table, rerun = table_rows(ROOT / "results/table1_before_plugins/table1.json"), table_rows(ROOT / "results/table1_rerun/table1.json")
     table.update(table_rows(PAPER_METHOD))  # Adaptformer: the paper's method, as the LEAP checkpoints were compared with
     lines = ["# LEAP planned with Adaptformer's planner (test rows, success %)", "",
              "| row | LEAP, Adaptformer's planner | episodes | LEAP, own planner (second run / Table 1) | "

@@ -6,7 +6,7 @@ Reads the `table1.json` files under each variant folder here (`no_subgoal/<row>/
 `dropout_seed1/maze/`, `dropout_seed<S>/MultiRoomN2S4/`,
 written by the benchmark commands in README.md, each row holding its own command),
 `paper_method/table1.json` (Table 1's Adaptformer rows before sub-goal dropout became the default,
-the paper's method), `results/table1.json` (its LEAP rows) and the LEAP-with-Adaptformer's-planner
+the paper's method), `results/table1_before_plugins/table1.json` (its LEAP rows) and the LEAP-with-Adaptformer's-planner
 rows of `results/planner_swap/`.
 """
 
@@ -44,7 +44,7 @@ def pct(r) -> str:
 
 
 def main() -> int:
-    table = rows_of(ROOT / "results" / "table1.json")
+    table = rows_of(ROOT / "results" / "table1_before_plugins" / "table1.json")
     table.update(rows_of(PAPER_METHOD))  # Adaptformer: the paper's method (Table 1 before the dropout default)
     variants = {}
     for name, _ in VARIANTS:
