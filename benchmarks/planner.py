@@ -4,7 +4,8 @@ Same model, same seeds, one run. Also measured in the same run: the bound on tha
 per-sequence cost of a forward pass at batch 1 vs at the batch a planning iteration really uses)
 and the share of planning time spent inside model calls (proposal passes + energy passes), and
 the batched planner against its earlier forms (every proposal scored on all T masked copies; then
-also the map and mission encoded in every pass and random numbers in int64 torch ops).
+also the map and mission encoded in every pass and random numbers in int64 torch ops), and the
+planner's energy / accept options (Algorithm 2's window energy and update) against its defaults.
 
     python benchmarks/planner.py [--ckpt PATH] [--env GoToLocalS8N7G2] [--envs 50] [--steps 8]
 
@@ -33,15 +34,15 @@ def build(args):
 
         module = AdaptformerModule.load_from_checkpoint(args.ckpt, map_location="cpu").eval()
         print(f"model: checkpoint {args.ckpt}")
-        return lambda: module.make_planner(**overrides), module.model
+        return lambda **kw: module.make_planner(**overrides, **kw), module.model
     torch.manual_seed(0)
     tok = MissionTokenizer()
     model = EnergyTransformer(ModelConfig(vocab_size=tok.vocab_size)).eval()
     ga = GoalAugmentation(d_model=model.config.d_model).eval()
     n = sum(p.numel() for p in model.parameters())
     print(f"model: RANDOMLY INITIALISED default EnergyTransformer ({n / 1e6:.2f} M parameters), no --ckpt given")
-    return lambda: GibbsPlanner(model, PlannerConfig(**overrides), goal_augmentation=ga, lambda1=0.1,
-                                tokenizer=tok), model
+    return lambda **kw: GibbsPlanner(model, PlannerConfig(**overrides, **kw), goal_augmentation=ga, lambda1=0.1,
+                                     tokenizer=tok), model
 
 
 def per_sequence_forward_ms(model, planner, batch_size, reps):
@@ -158,6 +159,17 @@ def main():
         print(f"batched, {label}: {steps_o / t_o:8.1f} env steps/s ({t_o:.1f} s, "
               f"{sum(rows)} energy rows vs {pb.stats['n_energy_rows']}); "
               f"this planner is {(steps_b / t_b) / (steps_o / t_o):.2f}x faster (same actions: {same_o})")
+    # the energy and accept options of the planner (docs/planner.md), batched, on the same episodes
+    print("planner options, batched, against the defaults (energy per_step, accept lower) in this run:")
+    for energy, accept in (("per_step", "always"), ("window", "lower"), ("window", "always")):
+        planner = make_planner(energy=energy, accept=accept)
+        t = time.perf_counter()
+        res = run_episodes(planner, args.env, specs, batch_envs=args.envs, **kw)
+        t = time.perf_counter() - t
+        steps = sum(r.length for r in res)
+        print(f"  energy={energy:8s} accept={accept:6s}: {steps / t:8.1f} env steps/s, "
+              f"{planner.stats['n_plans'] / t:8.1f} plans/s ({(steps / t) / (steps_b / t_b):.2f}x the defaults; "
+              f"{planner.stats['n_energy_rows']} energy rows vs {pb.stats['n_energy_rows']})")
     for name, p, t in (("batched", pb, t_b), ("one at a time", p1, t_1)):
         st = p.stats
         model_s = st["forward_s"] + st["energy_s"] + st["context_s"]
