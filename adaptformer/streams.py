@@ -66,7 +66,7 @@ def hash_uniform(*parts) -> torch.Tensor:
 
     On the CPU it runs in uint32 numpy arithmetic, several times faster than the int64 torch ops it
     equals bit for bit (``hash_uniform_torch``, used for tensors on other devices;
-    ``benchmarks/hash_uniform.py`` measures both)."""
+    ``perf/hash_uniform.py`` measures both)."""
     if any(torch.is_tensor(p) and p.device.type != "cpu" for p in parts):
         return hash_uniform_torch(*parts)
     return _hash_uniform_np(parts)

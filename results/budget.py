@@ -14,7 +14,7 @@ many were recorded with three to five jobs sharing the cores. This script:
 * only for a row with neither, scales its record down by the 1.4-1.6x that the reruns measured
   between their two-lane times and the records of the same rows (KeyCorridor ~67 -> 41 min), and
   divides a LEAP or LEAP without GC evaluation recorded before the planner scored only changed
-  chains and planned steps by the speed-up `benchmarks/planner.py` measured (PLANNER_GAIN);
+  chains and planned steps by the speed-up `perf/planner.py` measured (PLANNER_GAIN);
 * adds the generation of each training's demonstrations (`--demos`: the lines `adaptformer demos`
   printed, each ending in its seconds) to the largest command of the config that uses them, the one
   a fresh machine runs first;
@@ -38,7 +38,7 @@ TWO_LANE = {("GoToLocalS8N7G2", m) for m in ("adaptformer", "leap", "leap_no_gc"
     ("MultiRoomN2S4", m) for m in ("adaptformer", "leap", "leap_no_gc")} | {
     (env, "adaptformer") for env in ("GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "GoToObjMazeS4G1", "KeyCorridorS3R3")}
 SCALE = (1.4, 1.6)  # records with more jobs on the cores vs the same rows run as two lanes
-# benchmarks/planner.py, this planner vs scoring every copy of every chain (maze checkpoints, 3 epochs)
+# perf/planner.py, this planner vs scoring every copy of every chain (maze checkpoints, 3 epochs)
 PLANNER_GAIN = {"leap": 1.55, "leap_no_gc": 1.27, "adaptformer": 1.0}
 # `adaptformer demos` prints "<root>/adaptformer/<Env>-<expert>-<episodes>-s<seed>-v0: ..., 123.4 s"
 DEMOS_LINE = re.compile(r"/([A-Za-z0-9]+-[a-z]+-\d+-s\d+)-v\d+: .*?([\d.]+) s\s*$")

@@ -43,7 +43,7 @@ class PlannerConfig:
     target_return: float | None = None  # plan_length "horizon": R_0 (rtg_t = R_0 + t, capped at 1); None: 2 - T
     seed: int = 0  # of the counter-based random streams; with the episode key it fixes every draw
     # most sequences per model call (the per-step energy counts its T copies); on a 2-core CPU the
-    # per-sequence cost is lowest near 200 rows (benchmarks/planner.py); None = one call
+    # per-sequence cost is lowest near 200 rows (perf/planner.py); None = one call
     max_rows: int | None = 256
     timing: bool = False  # accumulate model-call wall time in GibbsPlanner.stats (syncs CUDA)
     plugins: dict = field(default_factory=dict)  # planner plug-in name -> its arguments (plugins.planner)

@@ -1,6 +1,6 @@
 """Expert success rates and episode lengths on the environment suite.
 
-    python benchmarks/experts.py [--train-seeds 200] [--test-seeds 100]
+    python perf/experts.py [--train-seeds 200] [--test-seeds 100]
 
 Training levels: the BabyAI bot (MultiRoom: the planner) on seeds TRAIN_SEED_BASE + i.
 Test levels: the optimal planner ("bfs") on seeds EVAL_SEED_BASE + i, and the bot where it applies.

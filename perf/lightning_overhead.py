@@ -2,7 +2,7 @@
 PyTorch loop over the same model, data and losses (NLL, state NLL, entropy term, goal augmentation, the
 discriminator step and the λ1 dual step), measured in one run.
 
-    python benchmarks/lightning_overhead.py [--env GoToLocalS8N7] [--episodes 100] [--batches 30]
+    python perf/lightning_overhead.py [--env GoToLocalS8N7] [--episodes 100] [--batches 30]
 
 Both loops start from the same weights and seed; the script also reports how far their final weights are
 apart (they run the same computation, so this should be ~0).

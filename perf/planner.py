@@ -7,7 +7,7 @@ the batched planner against its earlier forms (every proposal scored on all T ma
 also the map and mission encoded in every pass and random numbers in int64 torch ops), and the
 planner's energy / accept options (Algorithm 2's window energy and update) against its defaults.
 
-    python benchmarks/planner.py [--ckpt PATH] [--env GoToLocalS8N7G2] [--envs 50] [--steps 8]
+    python perf/planner.py [--ckpt PATH] [--env GoToLocalS8N7G2] [--envs 50] [--steps 8]
 
 Without --ckpt a randomly initialised model of the default size is used (said in the output):
 speed does not depend on the weights, but episode lengths do, so every episode is capped at

@@ -2,7 +2,7 @@
 against its int64 torch reference ``hash_uniform_torch``, on the shapes one planning iteration draws,
 in one run. Both give the same numbers bit for bit (checked here too).
 
-    python benchmarks/hash_uniform.py [--rows 100] [--reps 300]
+    python perf/hash_uniform.py [--rows 100] [--reps 300]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Demonstration generation throughput: episodes/s with 1 and 2 workers (subprocess and fork), in one run.
 
-    python benchmarks/demos_throughput.py [--episodes-local 1000] [--episodes-maze 500]
+    python perf/demos_throughput.py [--episodes-local 1000] [--episodes-maze 500]
 
 Times ``collect_episodes`` (expert rollouts + records, what the workers parallelise) and, for
 the default settings, the full ``generate_demos`` (rollouts + atomic Minari write). Prints one
