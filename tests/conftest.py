@@ -7,7 +7,8 @@ import sys
 import threading
 from pathlib import Path
 
-import pytest
+import lightning.pytorch  # noqa: F401  (its log handler binds stderr now, not the stream of a test's capsys,
+import pytest               # which is closed after that test: "I/O operation on closed file" in later ones)
 import yaml
 
 ENV = "GoToLocalS8N7"

@@ -547,6 +547,7 @@ def test_test_out_is_checked_before_any_rollout(tmp_path, monkeypatch):
             test_main(["--ckpt", str(ckpt), "--env", "GoToObjMazeS4G2", "--out", str(out), "--no-progress"])
         assert "\n" not in str(err.value)
     assert a_file.read_text() == "x" and (done / "results.json").read_text() == '{"rows": []}'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "done"]  # nothing was created
     calls = []
     monkeypatch.setattr(protocol, "evaluate", lambda *a, **k: calls.append(k["out_dir"]) or {})
     monkeypatch.setattr("adaptformer.evaluation.report.markdown_table", lambda s: "")

@@ -105,14 +105,19 @@ def check_out(out: Path, overwrite: bool) -> None:
         raise ValueError(f"--out {out} is a file, not a folder: pass a folder path")
     if (out / "results.json").exists() and not overwrite:
         raise ValueError(f"--out {out} already holds results.json: pass another --out, or --overwrite to replace it")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise ValueError(f"--out {out} cannot be written ({err.strerror or type(err).__name__}): "
-                         "pass a folder you can write to") from None
+    base = out  # the folder itself, or the nearest one above it that exists: nothing is created here
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    problem = None if base.is_dir() else f"{base} is not a folder"
+    if problem is None:
+        try:
+            probe = base / f".write-test-{os.getpid()}"
+            probe.write_text("")
+            probe.unlink()
+        except OSError as err:
+            problem = err.strerror or type(err).__name__
+    if problem:
+        raise ValueError(f"--out {out} cannot be written ({problem}): pass a folder you can write to")
 
 
 def test_main(argv: list[str]) -> dict:
