@@ -1014,7 +1014,8 @@ def _settings_note(entries) -> str:
             part += f", {s['val_maps']} validation maps"
         if part not in parts:
             parts.append(part)
-    lengths = [f"{e['env']}/{e['method']}{'/stoch' if e['stochastic'] else ''}: "
+    lengths = [f"{e['env']}/{e['method']}{'/stoch' if e['stochastic'] else ''}"
+               f"{'' if e.get('planner', OWN_PLANNER) == OWN_PLANNER else '/' + e['planner']}: "
                f"{_num(e.get('mean_length_success'))} vs {_num(e.get('mean_optimal_success'))}"
                for e in entries if e.get("mean_length_success") == e.get("mean_length_success")
                and e.get("mean_length_success") is not None]
