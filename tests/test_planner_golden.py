@@ -3,8 +3,8 @@
 tests/data/planner_golden.json was recorded (tests/data/make_planner_golden.py --legacy) from the
 flat planner flags of the planner before its plug-ins, on a small trained maze checkpoint; here the
 same settings, written as planner plug-ins, must execute the very same actions on the same episodes.
-Actions are discrete: a sampled action only changes where two floating-point scores tie to within
-rounding, which these episodes do not come near (recorded on one CPU, checked on others).
+Actions are compared exactly: they are discrete, and a sampled action only changes where two
+floating-point scores tie to within rounding (the file was recorded on one CPU).
 """
 
 import json
@@ -12,20 +12,13 @@ import sys
 from pathlib import Path
 
 import pytest
-import torch
 
 DATA = Path(__file__).parent / "data"
 GOLDEN = json.loads((DATA / "planner_golden.json").read_text())
 sys.path.insert(0, str(DATA))
 import make_planner_golden  # noqa: E402
+from test_planner import one_thread  # noqa: E402, F401  (the planner tests' one-thread fixture)
 
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def test_the_recorded_cases_are_the_script_s():

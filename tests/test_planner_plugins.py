@@ -8,33 +8,7 @@ from adaptformer.envs.cells import local_situation, situation
 from adaptformer.planner import EpisodeMemory, GibbsPlanner, PlannerConfig
 from plugins.planner import NoopMemory, WarmStart
 from test_planner import STATES, fake_state, make_planner as core_planner
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
-@pytest.fixture(scope="module")
-def model():
-    from adaptformer.data.tokenizer import MissionTokenizer
-    from adaptformer.model.transformer import EnergyTransformer, ModelConfig
-
-    torch.manual_seed(0)
-    cfg = ModelConfig(vocab_size=MissionTokenizer().vocab_size, d_model=32, n_layers=1, n_heads=2,
-                      horizon=4, cnn_channels=8)
-    return EnergyTransformer(cfg).eval()
-
-
-@pytest.fixture(scope="module")
-def ga():
-    from plugins.goal_augmentation import GoalAugmentation
-
-    torch.manual_seed(1)
-    return GoalAugmentation(d_model=32, hidden=32).eval()
+from test_planner import ga, model, one_thread  # noqa: F401  (the same fixtures: tiny model, one thread)
 
 
 def make_planner(model, ga=None, plugins=None, **kw):
