@@ -62,7 +62,7 @@ class SaveOnInterrupt(L.Callback):
         if path is None:
             return
         tmp = path.with_name(f".{path.name}.interrupt-{os.getpid()}")
-        trainer.save_checkpoint(tmp)
+        trainer.save_checkpoint(tmp, weights_only=False)  # the full state: a resume needs the optimizers and loops
         if trainer.is_global_zero and tmp.exists():
             os.replace(tmp, path)
 
