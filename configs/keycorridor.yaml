@@ -3,7 +3,7 @@
 # The dataset is generated on first use. Run: adaptformer fit --config configs/keycorridor.yaml
 seed_everything: 0
 trainer:
-  max_epochs: 30               # the budget is in epochs: global_step counts both optimizers' steps
+  max_epochs: 10               # the budget of the committed tables (about 30 min on one CPU thread); global_step counts both optimizers' steps
   accelerator: auto
   devices: 1
   log_every_n_steps: 10

@@ -3,7 +3,7 @@
 # The dataset is generated on first use. Run: adaptformer fit --config configs/local.yaml
 seed_everything: 0
 trainer:
-  max_epochs: 40               # the budget is in epochs: global_step counts both optimizers' steps
+  max_epochs: 10               # the budget of the committed tables; global_step counts both optimizers' steps
   accelerator: auto
   devices: 1
   log_every_n_steps: 10

@@ -45,13 +45,15 @@ def fake(monkeypatch, tmp_path):
                 "spl": 0.4, "stall_rate": 0.05, "mean_length_success": 20.0, "mean_optimal_success": 15.0,
                 "length_over_optimal": 1.3, "mean_length": 30.0, "success_episodes": 0.5, "goal_source": "oracle"}
 
-    monkeypatch.setattr(bm, "train", train)
-    monkeypatch.setattr(bm, "evaluate_checkpoint", evaluate)
+    monkeypatch.setattr(bm.training, "train", train)
+    monkeypatch.setattr(bm.runner, "evaluate_checkpoint", evaluate)
     return calls, tmp_path
 
 
 def _run(tmp, *args):
-    return bm.benchmark_main([*args, "--work", str(tmp / "work"), "--out", str(tmp / "out"), "--no-progress"])
+    """The benchmark on fakes; each row with the checkpoint's own planner and seed 0 unless args say otherwise."""
+    own = [] if "--planners" in args else ["--planners", "config"]
+    return bm.benchmark_main([*args, *own, "--work", str(tmp / "work"), "--out", str(tmp / "out"), "--no-progress"])
 
 
 def test_row_config_mapping_and_trainings_shared():
@@ -61,19 +63,19 @@ def test_row_config_mapping_and_trainings_shared():
         "seq", "keycorridor", "multiroom")
     for name in set(bm.ROW_CONFIG.values()):
         assert (REPO / "configs" / f"{name}.yaml").exists(), name
-    jobs = bm.plan_jobs("1")
+    jobs = bm.plan_jobs("1", planners=["config"])
     assert len(jobs) == (7 + 2) * 3  # every row x method, plus the two stochastic rows
     assert len({j.train for j in jobs}) == 5 * 3  # one training per (config, method)
     assert {j.env for j in jobs if j.stochastic} == set(bm.STOCHASTIC_ROWS)
     for j in jobs:
         assert (REPO / j.train.overlay).exists()
-    t2 = bm.plan_jobs("2")
+    t2 = bm.plan_jobs("2", planners=["config"], seeds=[0])
     assert {j.train.overlay.parent.name for j in t2 if j.method != "adaptformer"} == {"ablations"}
     assert {j.env for j in t2} == set(bm.TABLE2_ROWS)
 
 
 def test_filters_and_unknown_names():
-    jobs = bm.plan_jobs("1", rows=["GoToObjMazeS4G2"], methods=["leap"])
+    jobs = bm.plan_jobs("1", rows=["GoToObjMazeS4G2"], methods=["leap"], planners=["config"])
     assert [(j.env, j.method, j.stochastic) for j in jobs] == [("GoToObjMazeS4G2", "leap", False),
                                                                ("GoToObjMazeS4G2", "leap", True)]
     with pytest.raises(bm.BenchmarkError) as err:
@@ -183,7 +185,7 @@ def test_an_unreadable_output_table_is_refused_before_any_run(fake, capsys):
 
 def test_table2_and_demos_outputs(fake):
     calls, tmp = fake
-    _run(tmp, "--table", "2", "--rows", "GoToSeqS5R2", "--episodes", "2", "--seeds", "1")
+    _run(tmp, "--table", "2", "--rows", "GoToSeqS5R2", "--episodes", "2", "--seeds", "1", "--train-seeds", "0")
     rows = json.loads((tmp / "out" / "table2.json").read_text())["rows"]
     assert [r["method"] for r in rows] == ["adaptformer", *bm.ABLATIONS]
     assert {r["method"]: r["paper"] for r in rows} == {"adaptformer": 0.45, "no_gc": 0.29, "no_action_rtg": 0.35,
@@ -255,7 +257,7 @@ def test_overlay_caps_the_first_rollout_epoch_on_the_schedule(tmp_path, monkeypa
          "init_args": {"env_ids": ["MultiRoomN2S4"], "every_n_epochs": 5, "start_epoch": 20}},
         {"class_path": "lightning.pytorch.callbacks.ModelCheckpoint",
          "init_args": {"monitor": "val/success", "mode": "max", "every_n_epochs": 5}}]}}))
-    monkeypatch.setattr(bm, "CONFIG_DIR", tmp_path)
+    monkeypatch.setattr(bm.jobs, "CONFIG_DIR", tmp_path)
     spec = bm.TrainSpec("rollouts", "adaptformer")
 
     from adaptformer.training.planner_callback import PlannerCallback
@@ -296,7 +298,7 @@ def _tiny(tmp_path, epochs=1, batches=2) -> list[str]:
     """CLI options of a seconds-long benchmark: tiny model and data, one map, work and out under tmp_path
     (batches=None: whole epochs)."""
     limit = ["--override", f"trainer.limit_train_batches={batches}"] if batches else []
-    return ["--epochs", str(epochs), "--episodes", "2", "--starts", "1", "--val-maps", "1", "--no-progress",
+    return ["--planners", "config", "--epochs", str(epochs), "--episodes", "2", "--starts", "1", "--val-maps", "1", "--no-progress",
             "--override", "model.d_model=32", "--override", "model.n_layers=1", "--override", "model.n_heads=2",
             "--override", "data.episodes=12", *limit, "--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
 
@@ -327,8 +329,8 @@ def test_tables_hold_rows_of_earlier_invocations(fake):
     got = [(r["env"], r["method"]) for r in payload["rows"]]
     assert got == [("GoToObjMazeS4G1", "adaptformer"), ("GoToObjMazeS4G1", "leap"), ("MultiRoomN2S4", "adaptformer")]
     md = (tmp / "out" / "table1.md").read_text()
-    assert "--rows MultiRoomN2S4 --methods adaptformer --work" in md
-    assert "--rows GoToObjMazeS4G1 --methods leap --episodes 3 --work" in md
+    assert "--rows MultiRoomN2S4 --methods adaptformer --planners config --train-seeds 0 --work" in md
+    assert "--rows GoToObjMazeS4G1 --methods leap --planners config --train-seeds 0 --episodes 3 --work" in md
     assert "train 12 s" in md
 
 
@@ -346,7 +348,7 @@ def test_each_planner_preset_is_its_own_row_from_one_training(fake):
     assert [(r["method"], r["planner"]) for r in rows] == [
         ("adaptformer", "paper"), ("leap", "paper"), ("adaptformer", "extended"), ("leap", "extended")]
     assert rows[0]["settings"]["planner_preset"] == {"paper": paper_yaml}
-    assert "--methods adaptformer --planners paper --work" in rows[0]["command"]
+    assert "--methods adaptformer --planners paper --train-seeds 0 --work" in rows[0]["command"]
     assert (tmp / "work" / "rows" / "1" / "GoToObjMazeS4G1__leap__det__planner-extended.json").exists()
     md = (tmp / "out" / "table1.md").read_text()
     assert "| GoToObjMazeS4G1 | deterministic | paper |" in md and "| GoToObjMazeS4G1 | deterministic | extended |" in md
@@ -424,7 +426,7 @@ def test_an_edited_config_trains_again_and_keeps_the_old_run_and_rows(fake, monk
     args = ("--rows", "GoToObjMazeS4G1", "--methods", "leap")
     cfg = tmp / "configs"
     shutil.copytree(REPO / "configs", cfg)
-    monkeypatch.setattr(bm, "CONFIG_DIR", cfg)
+    monkeypatch.setattr(bm.jobs, "CONFIG_DIR", cfg)
     work, key = tmp / "work", "GoToObjMazeS4G1__leap__det"
     row, rdir = work / "rows" / "1" / f"{key}.json", work / "train" / "maze__leap"
     train_line, eval_line, total = _dry(tmp, capsys, *args)
@@ -499,7 +501,7 @@ def test_jobs_groups_rerun_exactly_their_jobs(argv):
     """--jobs N runs one `adaptformer benchmark` per training; each child's arguments select exactly the rows
     of its training and keep every setting that changes the training or the evaluation."""
     args = bm.build_parser().parse_args([*argv, "--jobs", "2"])
-    jobs = bm.plan_jobs(args.table, args.rows, args.methods, args.demos)
+    jobs = bm.plan_jobs(args.table, args.rows, args.methods, args.demos, args.planners, args.train_seeds)
     groups = bm.training_groups(jobs)
     assert sorted(j.key for _, g in groups for j in g) == sorted(j.key for j in jobs)
     base = bm.Settings(episodes=args.episodes, epochs=args.epochs, overrides=tuple(bm.parse_overrides(args.override)),
@@ -507,7 +509,8 @@ def test_jobs_groups_rerun_exactly_their_jobs(argv):
     for spec, group in groups:
         child = bm.build_parser().parse_args(bm.group_argv(args, base, spec, group))
         assert child.jobs == 1 and child.no_progress
-        assert bm.plan_jobs(child.table, child.rows, child.methods, child.demos) == group
+        assert bm.plan_jobs(child.table, child.rows, child.methods, child.demos, child.planners,
+                            child.train_seeds) == group
         s = bm.Settings(episodes=child.episodes, epochs=child.epochs,
                         overrides=tuple(bm.parse_overrides(child.override)), planner=tuple(child.planner))
         assert s.eval_settings() == base.eval_settings() and s.train_tag() == base.train_tag()
@@ -562,3 +565,79 @@ def test_sigterm_stops_jobs_children_and_their_fits(tmp_path):
     if left:  # do not leave them running after a failure
         subprocess.run(["pkill", "-f", str(tmp_path / "work")])
     assert not left, left
+
+
+def test_table_defaults_come_from_configs_benchmark_yaml(monkeypatch, tmp_path):
+    """With no --planners / --train-seeds a table runs its own (configs/benchmark.yaml): Table 1 both
+    planners on one seed, Table 2 both planners on three seeds; a broken file is one line."""
+    monkeypatch.chdir(REPO)
+    t1 = bm.plan_jobs("1", rows=["GoToObjMazeS4G1"], methods=["leap"])
+    assert [(j.planner, j.train.seed) for j in t1] == [("paper", None), ("extended", None)]
+    t2 = bm.plan_jobs("2", rows=["GoToSeqS5R2"], methods=["no_entropy"])
+    assert [(j.planner, j.train.seed) for j in t2] == [(p, s) for p in ("paper", "extended") for s in (None, 1, 2)]
+    assert len({j.train for j in t2}) == 3 and t2[1].key.endswith("__seed1__planner-paper")
+    cfg = tmp_path / "configs"
+    shutil.copytree(REPO / "configs", cfg)
+    monkeypatch.setattr(bm.jobs, "CONFIG_DIR", cfg)
+    (cfg / "benchmark.yaml").write_text("tables: {'1': {train_seeds: [a]}}\n")
+    with pytest.raises(bm.BenchmarkError) as err:
+        bm.plan_jobs("1")
+    assert "\n" not in str(err.value) and "benchmark.yaml" in str(err.value) and "integers" in str(err.value)
+
+
+def test_training_seeds_are_their_own_trainings_and_rows(fake, tmp_path):
+    """--train-seeds 0 1: seed 0 is the row config's plain training, seed 1 its own run folder, fit
+    option and row; the entries say which seed they come from."""
+    calls, tmp = fake
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--train-seeds", "0", "1")
+    assert sorted(calls["train"]) == [("maze", "leap", None)] * 2
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    assert [r["train_seed"] for r in rows] == [0, 1]
+    assert rows[1]["checkpoint"].startswith(str(tmp / "work" / "train" / "maze__leap__seed1"))
+    assert rows[1]["command"].endswith("--train-seeds 1 --work " + str(tmp / "work") + " --out " + str(tmp / "out"))
+    spec = bm.TrainSpec("maze", "leap", seed=1)
+    assert bm.run_dir(tmp_path, spec, bm.Settings()).name == "maze__leap__seed1"
+
+
+def test_fit_gets_the_training_seed(monkeypatch, tmp_path):
+    """The fit subprocess of a seeded training is given --seed_everything (the command is recorded)."""
+    monkeypatch.chdir(REPO)
+    seen = {}
+
+    class Proc:
+        stdout = __import__("io").BytesIO(b"")
+
+        def __init__(self, cmd, **kw):
+            seen["cmd"] = cmd
+            ck = tmp_path / "run" / "checkpoints"
+            ck.mkdir(parents=True, exist_ok=True)
+            (ck / "last.ckpt").write_text("x")
+
+        def wait(self):
+            return 0
+
+    monkeypatch.setattr(bm.training.subprocess, "Popen", Proc)
+    info = bm.train(bm.TrainSpec("maze", "leap", seed=2), tmp_path / "run", bm.Settings(), progress=False)
+    i = seen["cmd"].index("--seed_everything")
+    assert seen["cmd"][i + 1] == "2" and "--seed_everything 2" in info["fit_command"]
+
+
+def test_jobs_start_the_longest_training_first_and_dry_run_estimates_the_wall_time(fake, capsys):
+    """--jobs N starts the trainings in order of configs/benchmark.yaml's minutes, longest first, and
+    --dry-run prints the expected wall time of that packing."""
+    calls, tmp = fake
+    jobs = bm.plan_jobs("1", rows=["GoToLocalS8N7G2", "GoToObjMazeS4G1"], methods=["leap", "adaptformer"],
+                        planners=["config"], seeds=[0])
+    minutes = bm.table_defaults("1")["minutes"]
+    order = [s.config + "/" + s.method for s, _ in bm.scheduler.longest_first(bm.training_groups(jobs), minutes)]
+    assert order == ["maze/adaptformer", "maze/leap", "local/adaptformer", "local/leap"]
+    assert bm.packed_wall_minutes([5, 4, 3, 3], 2) == 8 and bm.packed_wall_minutes([5, 4, 3, 3], 1) == 15
+    capsys.readouterr()
+    _run(tmp, "--rows", "GoToLocalS8N7G2", "GoToObjMazeS4G1", "--methods", "leap", "adaptformer", "--jobs", "2",
+         "--dry-run")
+    out = capsys.readouterr().out.splitlines()
+    trains = [ln for ln in out if ln.startswith("train ")]
+    assert "maze.yaml + configs/methods/adaptformer.yaml" in trains[0] and "local.yaml" in trains[-1]
+    want = bm.packed_wall_minutes([bm.jobs.expected_minutes(s, minutes) for s, _ in
+                                   bm.scheduler.longest_first(bm.training_groups(jobs), minutes)], 2)
+    assert f"expected wall time ~{want / 60:.1f} h with --jobs 2" in out[-1]

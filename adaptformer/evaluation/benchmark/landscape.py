@@ -148,7 +148,7 @@ def draw(result: dict, env, path: Path, title: str) -> None:
     from minigrid.core.constants import COLORS
 
     from adaptformer.envs import remaining_goals
-    from adaptformer.evaluation.benchmark import _save_fig
+    from adaptformer.evaluation.figures import save_fig
 
     u = env.unwrapped
     goals = {(int(g[0]), int(g[1])) for g in np.asarray(remaining_goals(env)).reshape(-1, 2) if g[0] >= 0}
@@ -180,37 +180,37 @@ def draw(result: dict, env, path: Path, title: str) -> None:
         ax.tick_params(labelsize=7)
     fig.colorbar(im, ax=axes, shrink=0.8, label="mean per-step energy of the argmax plan (best direction)")
     fig.suptitle(title, fontsize=9)
-    _save_fig(fig, path)
+    save_fig(fig, path)
     plt.close(fig)
 
 
 def landscape_main(args, settings, command: str) -> list[dict]:
     """`adaptformer benchmark --table landscape`: train/reuse the row's Adaptformer (or --ckpt) and draw."""
     from adaptformer.envs import EVAL_SEED_BASE, make_env
-    from adaptformer.evaluation import benchmark as bm
+    from adaptformer.evaluation.benchmark import jobs, training
     from adaptformer.evaluation.report import atomic_write_text
     from adaptformer.training.checkpoint import load_module
 
-    rows = bm._check_names("row", args.rows, bm.TABLE1_ROWS) if args.rows else ["GoToObjMazeS4G2Close"]
+    rows = jobs._check_names("row", args.rows, jobs.TABLE1_ROWS) if args.rows else ["GoToObjMazeS4G2Close"]
     if len(rows) != 1:
-        raise bm.BenchmarkError("--table landscape draws one map: pass one row with --rows")
+        raise jobs.BenchmarkError("--table landscape draws one map: pass one row with --rows")
     env_id = rows[0]
-    bm._check_names("method", args.methods, bm.valid_methods("landscape"))
+    jobs._check_names("method", args.methods, jobs.valid_methods("landscape"))
     t0 = time.perf_counter()
     if args.ckpt:
         ckpt = args.ckpt
     else:
-        spec = bm.TrainSpec(bm.ROW_CONFIG[env_id], "adaptformer")
-        rdir = bm.run_dir(Path(args.work), spec, settings)
+        spec = jobs.TrainSpec(jobs.ROW_CONFIG[env_id], "adaptformer")
+        rdir = training.run_dir(Path(args.work), spec, settings)
         if args.dry_run:  # moves nothing: a run made from other configs is only reported
-            print(f"train {spec.row_config} + {spec.overlay} -> {rdir}{bm.training_plan(rdir, spec, args.force)[1]}")
+            print(f"train {spec.row_config} + {spec.overlay} -> {rdir}{training.training_plan(rdir, spec, args.force)[1]}")
             print(f"draw {env_id} -> {Path(args.out) / 'energy_landscape.png'}")
             return []
-        info = None if args.force else bm.reusable_training(rdir, spec)
+        info = None if args.force else training.reusable_training(rdir, spec)
         if info is None:
             print(f"[benchmark] training {spec.row_config} + {spec.overlay} -> {rdir}", flush=True)
-            bm.record_configs(rdir, spec)
-            info = bm.train(spec, rdir, settings, progress=not args.no_progress)
+            training.record_configs(rdir, spec)
+            info = training.train(spec, rdir, settings, progress=not args.no_progress)
         ckpt = info["checkpoint"]
     module = load_module(ckpt)
     seed = EVAL_SEED_BASE if args.map_seed is None else args.map_seed

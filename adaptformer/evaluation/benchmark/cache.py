@@ -1,0 +1,166 @@
+"""The row cache of `adaptformer benchmark`: one JSON file per finished (row, method, setting) under
+``<work>/rows/<table>/``, set aside as ``<key>@<tag>`` when the row is evaluated with other settings
+or from other configs (and brought back when asked for again), and the tables already written under
+``--out``, merged so that rerunning some rows never drops the others."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from adaptformer.evaluation.benchmark.jobs import OWN_PLANNER, BenchmarkError, Job, valid_methods, valid_rows
+
+def read_json(path: Path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+
+# ------------------------------------------------------------------ row cache
+def settings_tag(settings: dict) -> str:
+    """Short hash of a row's evaluation settings (names the copy of a row set aside)."""
+    return hashlib.sha1(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:8]
+
+
+def _row_tag(settings, configs: str | None) -> str:
+    """The tag of a row set aside: its settings' hash, and the digest of the configs it was trained from."""
+    return f"{settings_tag(settings)}-{configs}" if configs else settings_tag(settings)
+
+
+def is_row(entry, settings: dict, configs: str) -> bool:
+    """entry is a finished row with these settings, trained from configs of this digest (a row from
+    before rows recorded the digest is taken as it is)."""
+    return isinstance(entry, dict) and entry.get("settings") == settings and entry.get("configs", configs) == configs
+
+
+def row_paths(work: Path, job: Job, tag: str = "") -> tuple[Path, Path]:
+    """The job's row file and episodes folder under work (``<key>@<tag>``: a copy set aside)."""
+    name = f"{job.key}@{tag}" if tag else job.key
+    return Path(work) / "rows" / job.table / f"{name}.json", Path(work) / "eval" / job.table / name
+
+
+def _move(src: Path, dst: Path) -> None:
+    import shutil
+
+    if not src.exists():
+        return
+    if dst.is_dir():
+        shutil.rmtree(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    src.replace(dst)
+
+
+def set_aside(work: Path, job: Job, new: dict, configs: str) -> None:
+    """Move the job's cached row and its episodes to ``<key>@<tag>`` (the tag of the settings it was
+    evaluated with and the configs' digest it was trained from) unless they are the ``new`` settings
+    and digest (--force redoes those in place), so evaluating the row otherwise does not overwrite
+    them. The tables merge only ``<key>.json``, the row's most recent settings; asking for the
+    set-aside settings again brings that row back (cached_row)."""
+    row_file, eval_dir = row_paths(work, job)
+    entry = read_json(row_file)
+    if not isinstance(entry, dict) or is_row(entry, new, configs):
+        return
+    tag = _row_tag(entry.get("settings"), entry.get("configs"))
+    aside_file, aside_dir = row_paths(work, job, tag)
+    _move(eval_dir, aside_dir)
+    _move(row_file, aside_file)  # last: an interrupted move leaves the row where it is found
+
+
+def drop_aside(work: Path, job: Job, settings: dict, configs: str) -> None:
+    """Remove the copy of the job's row set aside with these settings and configs (about to be evaluated anew)."""
+    import shutil
+
+    aside_file, aside_dir = row_paths(work, job, _row_tag(settings, configs))
+    aside_file.unlink(missing_ok=True)
+    shutil.rmtree(aside_dir, ignore_errors=True)
+
+
+def find_row(work: Path, job: Job, want: dict, configs: str) -> tuple[dict | None, str | None]:
+    """The job's finished entry evaluated with settings ``want`` from a training of configs with this
+    digest, and the tag it is kept under ("": the current row; else a copy set aside), or (None, None).
+    Moves nothing."""
+    # the last tag: a row set aside before rows recorded the configs' digest
+    for tag in ("", _row_tag(want, configs), _row_tag(want, None)):
+        entry = read_json(row_paths(work, job, tag)[0])
+        if is_row(entry, want, configs):
+            return entry, tag
+    return None, None
+
+
+def cached_row(work: Path, job: Job, want: dict, configs: str) -> dict | None:
+    """The job's finished entry evaluated with settings ``want`` from a training of configs with this
+    digest: the current row, or one set aside by an evaluation with other settings or configs
+    (swapped back in as the current row); None when neither."""
+    entry, tag = find_row(work, job, want, configs)
+    if not tag:
+        return entry
+    row_file, eval_dir = row_paths(work, job)
+    aside_file, aside_dir = row_paths(work, job, tag)
+    set_aside(work, job, want, configs)
+    _move(aside_dir, eval_dir)
+    _move(aside_file, row_file)
+    return entry
+
+
+def entry_id(e: dict) -> tuple:
+    # rows written before training seeds were an option are the row config's plain training (seed 0)
+    return (e["env"], e["method"], bool(e["stochastic"]), e.get("demos"), e.get("planner", OWN_PLANNER),
+            e.get("train_seed", 0))
+
+
+def table_order(table: str, e: dict) -> tuple:
+    methods = valid_methods(table)
+    m = methods.index(e["method"]) if e["method"] in methods else len(methods)
+    if table == "demos":
+        return e.get("demos") or 0, m, e.get("train_seed", 0)
+    rows = valid_rows(table)
+    r = rows.index(e["env"]) if e["env"] in rows else len(rows)
+    order = ("paper", "extended", OWN_PLANNER)
+    planner = e.get("planner", OWN_PLANNER)
+    return (bool(e["stochastic"]), r, order.index(planner) if planner in order else len(order), m,
+            e.get("train_seed", 0))
+
+
+OUTPUT_JSON = {"1": "table1.json", "2": "table2.json", "demos": "demos_vs_success.json"}
+
+
+def read_output_rows(table: str, out: Path) -> list[dict]:
+    """The rows of the table already written under out ([] when there is none). A file there that is
+    not such a table is a BenchmarkError: writing the table would lose the rows it holds."""
+    path = Path(out) / OUTPUT_JSON[table]
+    if not path.exists():
+        return []
+    try:
+        payload = json.loads(path.read_text())
+        problem = None if isinstance(payload, dict) and isinstance(payload.get("rows"), list) else "no list of rows"
+    except (OSError, ValueError) as e:
+        problem = str(e).splitlines()[0] if str(e) else type(e).__name__
+    if problem:
+        raise BenchmarkError(
+            f"{path} is not a readable table ({problem}) and writing the new one would lose its rows: "
+            f"restore it (git checkout -- {path}) or move it away, or write elsewhere with --out"
+        )
+    return payload["rows"]
+
+
+def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | None = None) -> list[dict]:
+    """This run's entries plus every other finished row of the table cached under work (rows run by
+    earlier invocations, e.g. with other --rows or settings), then the rows of the table already
+    written under out that neither has (a checkout's committed results, when work is empty), in
+    table order: the written table is the union of what was run, each entry carrying its own command
+    and settings, and rerunning some rows never drops the others."""
+    have = {entry_id(e) for e in entries}
+    merged = list(entries)
+    files = sorted(f for f in (Path(work) / "rows" / table).glob("*.json") if "@" not in f.name)
+    cached = [read_json(f) for f in files]  # <key>@<tag>.json: rows set aside (other settings)
+    written = read_output_rows(table, Path(out)) if out is not None else []
+    for e in cached + written:
+        if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e):
+            continue
+        if entry_id(e) not in have:
+            have.add(entry_id(e))
+            merged.append(e)
+    return sorted(merged, key=lambda e: table_order(table, e))

@@ -1,0 +1,306 @@
+"""What `adaptformer benchmark` runs: the rows, methods, planners and training seeds of each table
+(from configs/benchmark.yaml unless flags say otherwise), as jobs, and the settings they run with."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+CONFIG_DIR = Path("configs")
+STOCHASTIC_P = 0.2
+
+# Table 1 row -> training config (configs/<name>.yaml); rows sharing a config share one training.
+ROW_CONFIG = {
+    "GoToLocalS8N7G2": "local",
+    "GoToObjMazeS4G2": "maze",
+    "GoToObjMazeS4G2Close": "maze",
+    "GoToObjMazeS4G1": "maze",
+    "GoToSeqS5R2": "seq",
+    "KeyCorridorS3R3": "keycorridor",
+    "MultiRoomN2S4": "multiroom",
+}
+TABLE1_ROWS = tuple(ROW_CONFIG)
+STOCHASTIC_ROWS = ("GoToLocalS8N7G2", "GoToObjMazeS4G2")  # also evaluated with --stochastic 0.2
+METHODS = ("adaptformer", "leap", "leap_no_gc")  # configs/methods/<name>.yaml
+ABLATIONS = ("no_gc", "no_action_rtg", "no_entropy", "no_discriminator")  # configs/ablations/<name>.yaml
+TABLE2_ROWS = ("GoToObjMazeS4G2", "GoToSeqS5R2")
+DEMOS_ROW = "GoToObjMazeS4G2"
+DEMOS_METHODS = ("adaptformer", "leap")
+DEFAULT_DEMOS = (50, 100, 250, 500, 1000)
+TABLES = ("1", "2", "demos", "landscape")
+# the planner a row is evaluated with: "config", the checkpoint's own (its row config and method
+# overlay, as validation used in training), or a preset configs/planners/<name>.yaml applied on top
+OWN_PLANNER = "config"
+PLANNER_DIR = CONFIG_DIR / "planners"
+
+DESCRIPTION = """Train (adaptformer fit, in a subprocess) and evaluate (the paper's protocol) every selected
+(row, method), caching each finished row under --work, then write the table with the paper's numbers
+beside ours to --out. --table 1: Table 1; 2: the ablations of Table 2 (plus the full model as reference);
+demos: Figure 3, success vs number of demonstrations on GoToObjMazeS4G2; landscape: Figure 4, the energy
+landscape of one map. The full protocol takes hours on a CPU: --episodes/--starts/--epochs size it down
+(what was used is recorded in every row)."""
+
+
+class BenchmarkError(ValueError):
+    """A user error (unknown row or method, failed training) reported in one line."""
+
+
+
+# ------------------------------------------------------------------ jobs
+@dataclass(frozen=True)
+class TrainSpec:
+    config: str  # configs/<config>.yaml
+    method: str  # method or ablation name
+    demos: int | None = None  # data.episodes override (Figure 3)
+    seed: int | None = None  # seed_everything override (None: the row config's own, the plain training)
+
+    @property
+    def overlay(self) -> Path:
+        sub = "ablations" if self.method in ABLATIONS else "methods"
+        return CONFIG_DIR / sub / f"{self.method}.yaml"
+
+    @property
+    def row_config(self) -> Path:
+        return CONFIG_DIR / f"{self.config}.yaml"
+
+    def load_row_config(self) -> dict:
+        import yaml
+
+        return yaml.safe_load(self.row_config.read_text()) or {}
+
+    def digest(self) -> str:
+        """Short hash of the text of the row config and the overlay: a training, or a row evaluated
+        from one, made from other text is stale."""
+        h = hashlib.sha1()
+        for path in (self.row_config, self.overlay):
+            try:
+                h.update(path.read_bytes() + b"\0")
+            except OSError as e:
+                raise BenchmarkError(f"cannot read {path} ({type(e).__name__}): run adaptformer benchmark from "
+                                     "the repository root, where configs/ is") from None
+        return h.hexdigest()[:8]
+
+
+@dataclass(frozen=True)
+class Job:
+    table: str
+    env: str
+    method: str
+    stochastic: bool
+    train: TrainSpec
+    planner: str = OWN_PLANNER  # the planner preset it is evaluated with
+
+    @property
+    def key(self) -> str:
+        demos = f"__demos{self.train.demos}" if self.train.demos else ""
+        demos += f"__seed{self.train.seed}" if self.train.seed is not None else ""
+        preset = f"__planner-{self.planner}" if self.planner != OWN_PLANNER else ""
+        return f"{self.env}__{self.method}__{f'stoch{STOCHASTIC_P:g}' if self.stochastic else 'det'}{demos}{preset}"
+
+
+def planner_presets() -> tuple[str, ...]:
+    return (OWN_PLANNER, *sorted(p.stem for p in PLANNER_DIR.glob("*.yaml")))
+
+
+def planner_preset(name: str) -> dict:
+    """The planner overrides of preset ``name`` ({} for the checkpoint's own planner), checked."""
+    if name == OWN_PLANNER:
+        return {}
+    import yaml
+
+    from adaptformer.planner import PlannerConfig, apply_overrides
+
+    path = PLANNER_DIR / f"{name}.yaml"
+    if not path.exists():
+        raise BenchmarkError(f"unknown planner preset {name!r}; valid presets: {', '.join(planner_presets())} "
+                             f"(the files of {PLANNER_DIR}/)")
+    try:
+        preset = yaml.safe_load(path.read_text()) or {}
+        if not isinstance(preset, dict):
+            raise ValueError("not a mapping of planner settings")
+        PlannerConfig.from_dict(apply_overrides({}, preset))
+    except (OSError, ValueError, yaml.YAMLError) as e:
+        raise BenchmarkError(f"{path}: {' '.join(str(e).split())}: fix the preset or restore it") from None
+    return preset
+
+
+def valid_methods(table: str) -> tuple[str, ...]:
+    if table == "2":
+        return ("adaptformer",) + ABLATIONS
+    if table == "demos":
+        return DEMOS_METHODS
+    if table == "landscape":
+        return ("adaptformer",)
+    return METHODS
+
+
+def valid_rows(table: str) -> tuple[str, ...]:
+    if table == "2":
+        return TABLE2_ROWS
+    if table == "demos":
+        return (DEMOS_ROW,)
+    return TABLE1_ROWS
+
+
+def _check_names(kind: str, given, valid) -> list[str]:
+    if given is None:
+        return list(valid)
+    bad = [g for g in given if g not in valid]
+    if bad:
+        raise BenchmarkError(f"unknown {kind} {', '.join(map(repr, bad))}; valid {kind}s: {', '.join(valid)}")
+    return list(dict.fromkeys(given))
+
+
+def table_defaults(table: str) -> dict:
+    """The planners and training seeds a table runs by default, and the expected minutes of its
+    trainings, from configs/benchmark.yaml."""
+    import yaml
+
+    path = CONFIG_DIR / "benchmark.yaml"
+    try:
+        spec = yaml.safe_load(path.read_text()) or {}
+        entry = dict((spec.get("tables") or {})[table])
+        entry.setdefault("planners", [OWN_PLANNER])
+        entry.setdefault("train_seeds", [0])
+        if not all(isinstance(s, int) for s in entry["train_seeds"]):
+            raise ValueError("train_seeds must be a list of integers")
+        entry["minutes"] = spec.get("minutes") or {}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, yaml.YAMLError) as e:
+        problem = f"no entry for table {table}" if isinstance(e, KeyError) else " ".join(str(e).split())
+        raise BenchmarkError(f"{path}: {problem}: run from the repository root, or restore the file "
+                             f"(git checkout -- {path})") from None
+    return entry
+
+
+def config_seed(spec: TrainSpec) -> int:
+    """seed_everything of the row config (0 where it sets none)."""
+    return int(spec.load_row_config().get("seed_everything") or 0)
+
+
+def expected_minutes(spec: TrainSpec, minutes: dict) -> float:
+    """The recorded minutes of a training like spec with its rows (configs/benchmark.yaml), for packing;
+    an ablation counts as adaptformer, an unknown one as the longest recorded."""
+    known = minutes.get(spec.config) or {}
+    method = spec.method if spec.method in known else "adaptformer"
+    longest = max((m for row in minutes.values() for m in row.values()), default=30)
+    return float(known.get(method, longest))
+
+
+def plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS, planners=None, seeds=None) -> list[Job]:
+    """The (row, method, stochastic, planner, training seed) entries of a table, in table order.
+    planners / seeds None: the table's own (configs/benchmark.yaml); a seed equal to the row config's
+    seed_everything is that config's plain training."""
+    defaults = table_defaults(table) if planners is None or seeds is None else {}
+    planners = list(dict.fromkeys(planners if planners is not None else defaults["planners"]))
+    seeds = list(dict.fromkeys(seeds if seeds is not None else defaults["train_seeds"]))
+    for name in planners:
+        planner_preset(name)  # an unknown or broken preset fails before any work
+    base = _plan_jobs(table, rows, methods, demos)
+    jobs = []
+    for name in planners:
+        for seed in seeds:
+            for j in base:
+                spec = replace(j.train, seed=None if seed == config_seed(j.train) else int(seed))
+                jobs.append(Job(j.table, j.env, j.method, j.stochastic, spec, name))
+    return jobs
+
+
+def _plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS) -> list[Job]:
+    rows = _check_names("row", rows, valid_rows(table))
+    methods = _check_names("method", methods, valid_methods(table))
+    jobs = []
+    if table == "1":
+        for stochastic in (False, True):
+            for env in rows:
+                if stochastic and env not in STOCHASTIC_ROWS:
+                    continue
+                for m in methods:
+                    jobs.append(Job("1", env, m, stochastic, TrainSpec(ROW_CONFIG[env], m)))
+    elif table == "2":
+        for env in rows:
+            for m in methods:
+                jobs.append(Job("2", env, m, False, TrainSpec(ROW_CONFIG[env], m)))
+    elif table == "demos":
+        for n in demos:
+            if n < 1:
+                raise BenchmarkError(f"--demos must be >= 1, got {n}")
+            for m in methods:
+                jobs.append(Job("demos", DEMOS_ROW, m, False, TrainSpec(ROW_CONFIG[DEMOS_ROW], m, int(n))))
+    else:
+        raise BenchmarkError(f"unknown table {table!r}; valid tables: {', '.join(TABLES)}")
+    return jobs
+
+
+# ------------------------------------------------------------------ settings
+@dataclass
+class Settings:
+    episodes: int | None = None  # maps (trajectory) / initialisations per seed (instruction)
+    starts: int | None = None
+    seeds: int | None = None
+    epochs: int | None = None
+    overrides: tuple[str, ...] = ()  # "model.d_model=32" -> --model.d_model 32
+    batch_envs: int = 50
+    val_maps: int | None = None  # PlannerCallback n_maps (validation rollouts that pick the best checkpoint)
+    planner: tuple[str, ...] = ()  # "warm_start=true": PlannerConfig overrides at evaluation (not training)
+
+    def train_tag(self) -> str:
+        """Short hash of what changes the trained weights beyond the configs ('' for the defaults)."""
+        if self.epochs is None and not self.overrides and self.val_maps is None:
+            return ""
+        blob = {"epochs": self.epochs, "overrides": list(self.overrides)}
+        if self.val_maps is not None:
+            blob["val_maps"] = self.val_maps
+        blob = json.dumps(blob, sort_keys=True)
+        return hashlib.sha1(blob.encode()).hexdigest()[:8]
+
+    def eval_settings(self) -> dict:
+        out = {"episodes": self.episodes, "starts": self.starts, "seeds": self.seeds, "epochs": self.epochs,
+               "overrides": list(self.overrides), "val_maps": self.val_maps}
+        if self.planner:  # absent when unused, so rows cached before the option existed stay valid
+            out["planner"] = list(self.planner)
+        return out
+
+
+def job_settings(settings: Settings, job: Job) -> dict:
+    """What a row of job was evaluated with: the run's settings and the planner preset's text."""
+    out = settings.eval_settings()
+    if job.planner != OWN_PLANNER:
+        out["planner_preset"] = {job.planner: planner_preset(job.planner)}
+    return out
+
+
+def parse_overrides(items) -> list[str]:
+    out = []
+    for item in items or []:
+        if "=" not in item or item.startswith("="):
+            raise BenchmarkError(f"--override takes KEY=VALUE (e.g. model.d_model=32), got {item!r}")
+        out.append(item)
+    return out
+
+
+def _override_args(overrides) -> list[str]:
+    args = []
+    for item in overrides:
+        k, v = item.split("=", 1)
+        args += [f"--{k.lstrip('-')}", v]
+    return args
+
+
+def config_demos(spec: TrainSpec) -> int | None:
+    """data.episodes of the row config (the number of demonstrations its plain training uses)."""
+    return (spec.load_row_config().get("data") or {}).get("episodes")
+
+
+def protocol_used(env: str, settings: Settings) -> dict:
+    from adaptformer.envs import ENV_INFO
+    from adaptformer.evaluation.protocol import MAP_PROTOCOLS
+
+    proto = ENV_INFO[env].protocol
+    if proto in MAP_PROTOCOLS:
+        maps, starts = MAP_PROTOCOLS[proto]
+        return {"kind": proto, "maps": settings.episodes or maps, "starts": settings.starts or starts,
+                "paper": "150 runs" if proto == "runs" else "50 maps x 5 starts, mean and std over maps"}
+    return {"kind": proto, "seeds": settings.seeds or 3, "episodes_per_seed": settings.episodes or 50,
+            "paper": "3 seeds x 50 initialisations, mean and std over seeds"}
