@@ -191,12 +191,11 @@ def test_table2_and_demos_outputs(fake):
     assert {r["method"]: r["paper"] for r in rows} == {"adaptformer": 0.45, "no_gc": 0.29, "no_action_rtg": 0.35,
                                                       "no_entropy": 0.38, "no_discriminator": 0.38}
     md = (tmp / "out" / "table2.md").read_text()
-    assert "w/o action token + RTG" in md and "(paper 35 ± 3 %)" in md and "(paper 10 ± 2 %)" in md
-    assert "| 250 | 10 |" in md  # episodes, then the epoch budget: configs/seq.yaml's 10
-    _run(tmp, "--table", "2", "--rows", "GoToSeqS5R2", "--methods", "no_gc", "--episodes", "2", "--seeds", "1",
-         "--epochs", "3")
-    md = (tmp / "out" / "table2.md").read_text()
-    assert "| w/o GC |" in md and "| 250 | 3 |" in md.split("| w/o GC |")[1].split("\n")[0]
+    assert "w/o action token + RTG" in md and "(35 ± 3 %)" in md and "(paper 10 ± 2 %)" in md
+    assert "| GoToSeqS5R2 | config | w/o GC | 1 | 50.0 (29 ± 2 %) | 0.0 (paper 16 ± 3 %) | 50 |" in md
+    summary = json.loads((tmp / "out" / "table2.json").read_text())["summary"]
+    assert [(r["method"], r["seeds"], r["success_se"]) for r in summary][:2] == [("adaptformer", [0], None),
+                                                                                 ("no_gc", [0], None)]
 
     _run(tmp, "--table", "demos", "--demos", "10", "20", "--episodes", "2", "--starts", "1")
     assert sorted(calls["train"][-4:]) == [("maze", "adaptformer", 10), ("maze", "adaptformer", 20),
@@ -641,3 +640,24 @@ def test_jobs_start_the_longest_training_first_and_dry_run_estimates_the_wall_ti
     want = bm.packed_wall_minutes([bm.jobs.expected_minutes(s, minutes) for s, _ in
                                    bm.scheduler.longest_first(bm.training_groups(jobs), minutes)], 2)
     assert f"expected wall time ~{want / 60:.1f} h with --jobs 2" in out[-1]
+
+
+def test_table2_summary_is_over_training_seeds_with_paired_drops():
+    """Mean over seeds with the standard error of the mean; the drop paired over the seeds both have."""
+    def e(method, seed, success):
+        return {"env": "GoToSeqS5R2", "method": method, "stochastic": False, "planner": "paper",
+                "train_seed": seed, "success_mean": success, "command": "cmd"}
+
+    rows = [e("adaptformer", 0, 0.6), e("adaptformer", 1, 0.8), e("adaptformer", 2, 0.7),
+            e("no_entropy", 0, 0.5), e("no_entropy", 1, 0.5), e("no_entropy", 2, 0.6), e("no_gc", 1, 0.4)]
+    by = {r["method"]: r for r in bm.tables.seed_summary(rows)}
+    assert by["adaptformer"]["success_mean"] == pytest.approx(0.7)
+    assert by["adaptformer"]["success_se"] == pytest.approx(0.1 / 3 ** 0.5)  # std 0.1 over 3 seeds
+    assert by["no_entropy"]["drop_mean"] == pytest.approx(0.5 / 3)  # (0.1 + 0.3 + 0.1) / 3
+    diffs = [0.1, 0.3, 0.1]
+    m = sum(diffs) / 3
+    assert by["no_entropy"]["drop_se"] == pytest.approx((sum((d - m) ** 2 for d in diffs) / 2 / 3) ** 0.5)
+    assert by["no_gc"]["drop_seeds"] == [1] and by["no_gc"]["drop_mean"] == pytest.approx(0.4)
+    assert by["no_gc"]["drop_se"] is None  # one seed: no spread to report
+    md = bm.tables.table2_markdown(rows, "cmd")
+    assert "| GoToSeqS5R2 | paper | w/o entropy | 3 | 53.3 ± 3.3 (38 ± 2 %) | 16.7 ± 6.7 (paper 7 ± 3 %) |" in md

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from adaptformer.evaluation import paper
 from adaptformer.evaluation.benchmark.cache import OUTPUT_JSON
-from adaptformer.evaluation.benchmark.jobs import DEMOS_ROW, METHODS, OWN_PLANNER, ROW_CONFIG, TrainSpec
+from adaptformer.evaluation.benchmark.jobs import DEMOS_ROW, METHODS, OWN_PLANNER
 from adaptformer.evaluation.report import _json_default, atomic_write_text
 
 
@@ -37,6 +37,8 @@ def _commands_section(entries: list[dict]) -> list[str]:
     for e in entries:
         setting = " stochastic" if e.get("stochastic") else ""
         demos = f" {e['demos']} demos" if e.get("demos") else ""
+        demos += f" seed {e['train_seed']}" if e.get("train_seed") else ""
+        demos += f" ({e['planner']} planner)" if e.get("planner", OWN_PLANNER) != OWN_PLANNER else ""
         lines.append(f"- {e['env']} {e['method']}{setting}{demos}: `{e['command']}` "
                      f"(train {_dur(e.get('train_seconds'))}, eval {_dur(e.get('eval_seconds'))})")
     if entries:
@@ -123,16 +125,44 @@ def _settings_note(entries) -> str:
     return out
 
 
-def _epochs(e: dict) -> str:
-    """The training's epoch budget: --epochs where given, else the row config's trainer.max_epochs."""
-    given = (e.get("settings") or {}).get("epochs")
-    if given:
-        return str(given)
-    config = ROW_CONFIG.get(e["env"])
-    if config is None:
+def seed_summary(entries: list[dict]) -> list[dict]:
+    """Table 2 over training seeds: per (env, planner, method) the mean success over seeds with its
+    standard error (std over seeds / sqrt(n), None for one seed), and each ablation's drop against
+    the full model as a paired difference over the seeds both have (mean and standard error)."""
+    import math
+
+    groups: dict[tuple, dict[int, dict]] = {}
+    for e in entries:
+        groups.setdefault((e["env"], e.get("planner", OWN_PLANNER), e["method"]), {})[e.get("train_seed", 0)] = e
+
+    def mean_se(xs):
+        n = len(xs)
+        if n == 0:
+            return None, None
+        m = sum(xs) / n
+        se = math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1) / n) if n > 1 else None
+        return m, se
+
+    out = []
+    for (env, planner, method), by_seed in groups.items():
+        seeds = sorted(by_seed)
+        m, se = mean_se([by_seed[s]["success_mean"] for s in seeds])
+        row = {"env": env, "planner": planner, "method": method, "seeds": seeds, "success_mean": m,
+               "success_se": se, "per_seed": [by_seed[s]["success_mean"] for s in seeds],
+               "spl_mean": mean_se([by_seed[s].get("spl") for s in seeds if by_seed[s].get("spl") is not None])[0]}
+        full = groups.get((env, planner, "adaptformer"), {})
+        both = [s for s in seeds if s in full]
+        if method != "adaptformer" and both:
+            d, dse = mean_se([full[s]["success_mean"] - by_seed[s]["success_mean"] for s in both])
+            row.update({"drop_mean": d, "drop_se": dse, "drop_seeds": both})
+        out.append(row)
+    return out
+
+
+def _pm(m, se) -> str:
+    if m is None:
         return "-"
-    epochs = (TrainSpec(config, e["method"]).load_row_config().get("trainer") or {}).get("max_epochs")
-    return str(epochs) if epochs else "-"
+    return f"{100 * m:.1f}" + ("" if se is None else f" ± {100 * se:.1f}")
 
 
 def table2_markdown(entries: list[dict], command: str) -> str:
@@ -140,20 +170,22 @@ def table2_markdown(entries: list[dict], command: str) -> str:
         "Table 2: ablations of Adaptformer, ours beside the paper's",
         command,
         "Each ablation is an overlay in configs/ablations/ on the row's config; `full` is Adaptformer "
-        "itself (Table 1). Drop: full minus ablation, ours and (in brackets) the paper's.")
-    lines += ["| env | ablation | success (paper) | drop vs full (paper) | episodes | epochs | SPL | stall rate |",
+        "itself (Table 1). Success: mean over training seeds ± its standard error (none with one seed: "
+        "an anecdote), each seed's success being over the protocol's episodes. Drop: full minus "
+        "ablation, paired over the seeds both have, ± its standard error; in brackets the paper's.")
+    lines += ["| env | planner | ablation | seeds | success % (paper) | drop, points (paper) | per seed | SPL |",
               "|---|---|---|---|---|---|---|---|"]
-    for env in dict.fromkeys(e["env"] for e in entries):
-        full = next((e for e in entries if e["env"] == env and e["method"] == "adaptformer"), None)
-        for e in [x for x in entries if x["env"] == env]:
-            label = "full (Adaptformer)" if e["method"] == "adaptformer" else paper.ABLATION_LABELS[e["method"]]
-            drop = "-"
-            if e["method"] in paper.ABLATION_LABELS:
-                ref = paper.TABLE2.get(env, {}).get(e["method"])
-                ours = "-" if full is None else f"{100 * (full['success_mean'] - e['success_mean']):.0f} %"
-                drop = f"{ours} (paper {_pct(ref['drop'], ref['drop_std']) if ref else '-'})"
-            lines.append(f"| {env} | {label} | {_cell(e)} | {drop} | {e['episodes']} | {_epochs(e)} "
-                         f"| {_num(e.get('spl'))} | {_num(e.get('stall_rate'))} |")
+    for r in seed_summary(entries):
+        label = "full (Adaptformer)" if r["method"] == "adaptformer" else paper.ABLATION_LABELS.get(r["method"], r["method"])
+        ref = paper.TABLE2.get(r["env"], {}).get(r["method"])
+        full_ref = paper.paper_value(r["env"], "adaptformer", False) if r["method"] == "adaptformer" else None
+        ref_s = _pct(ref["mean"], ref["std"]) if ref else (_pct(full_ref["mean"], full_ref["std"]) if full_ref else "-")
+        drop = "-"
+        if "drop_mean" in r:
+            drop = f"{_pm(r['drop_mean'], r['drop_se'])} (paper {_pct(ref['drop'], ref['drop_std']) if ref else '-'})"
+        per = ", ".join(f"{100 * x:.0f}" for x in r["per_seed"])
+        lines.append(f"| {r['env']} | {r['planner']} | {label} | {len(r['seeds'])} | {_pm(r['success_mean'], r['success_se'])}"
+                     f" ({ref_s}) | {drop} | {per} | {_num(r['spl_mean'])} |")
     lines += ["", _settings_note(entries), *_commands_section(entries)]
     return "\n".join(lines) + "\n"
 
@@ -178,7 +210,10 @@ def demos_markdown(entries: list[dict], command: str) -> str:
 
 def write_outputs(table: str, entries: list[dict], out: Path, command: str) -> list[Path]:
     out = Path(out)
-    payload = json.dumps({"rows": entries, "command": command}, indent=2, default=_json_default) + "\n"
+    body = {"rows": entries, "command": command}
+    if table == "2":
+        body["summary"] = seed_summary(entries)  # over training seeds: means, standard errors, paired drops
+    payload = json.dumps(body, indent=2, default=_json_default) + "\n"
     if table == "1":
         paths = [out / OUTPUT_JSON[table], out / "table1.md"]
         md = table1_markdown(entries, command)
