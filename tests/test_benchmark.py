@@ -132,6 +132,7 @@ def test_table1_json_shape_paper_values_and_resume(fake):
     assert calls == {"train": [], "eval": [], "presets": []}
     # an interrupted run resumes: only the missing row is evaluated, its checkpoint reused
     (tmp / "work" / "rows" / "1" / "GoToObjMazeS4G1__leap__det.json").unlink()
+    (tmp / "out" / "table1.json").unlink()  # (a row written there would serve as cached)
     _run(tmp, *args)
     assert calls["train"] == [] and calls["eval"] == [("GoToObjMazeS4G1", "maze__leap", 0.0)]
     # other settings are not served from the cache; --force redoes everything
@@ -661,3 +662,26 @@ def test_table2_summary_is_over_training_seeds_with_paired_drops():
     assert by["no_gc"]["drop_se"] is None  # one seed: no spread to report
     md = bm.tables.table2_markdown(rows, "cmd")
     assert "| GoToSeqS5R2 | paper | w/o entropy | 3 | 53.3 ± 3.3 (38 ± 2 %) | 16.7 ± 6.7 (paper 7 ± 3 %) |" in md
+
+
+def test_a_fresh_work_folder_resumes_from_the_rows_written_to_out(fake, capsys):
+    """Rows committed to --out as a study goes are its cache of record: with an empty work folder the
+    same command evaluates only the rows the table lacks (same settings and configs digest)."""
+    calls, tmp = fake
+    args = ("--rows", "GoToObjMazeS4G1", "--methods", "leap", "leap_no_gc", "--episodes", "3")
+    _run(tmp, *args)
+    shutil.rmtree(tmp / "work")
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    (tmp / "out" / "table1.json").write_text(json.dumps({"rows": rows[:1], "command": "x"}))  # leap only
+    capsys.readouterr()
+    _run(tmp, *args, "--dry-run")
+    out = capsys.readouterr().out
+    assert f"GoToObjMazeS4G1__leap__det.json (in {tmp / 'out'}'s table)" in out
+    assert "1 evaluations (1 to run)" in out.replace("2 evaluations", "1 evaluations") and "leap_no_gc" in out
+    calls["train"].clear(), calls["eval"].clear()
+    _run(tmp, *args)
+    assert calls["eval"] == [("GoToObjMazeS4G1", "maze__leap_no_gc", 0.0)]
+    assert (tmp / "work" / "rows" / "1" / "GoToObjMazeS4G1__leap__det.json").exists()
+    calls["eval"].clear()
+    _run(tmp, *args[:-1], "4")  # other settings: the written row does not serve
+    assert len(calls["eval"]) == 2

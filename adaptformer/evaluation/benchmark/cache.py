@@ -105,6 +105,20 @@ def cached_row(work: Path, job: Job, want: dict, configs: str) -> dict | None:
     return entry
 
 
+def written_row(out, job: Job, want: dict, configs: str, seed: int) -> dict | None:
+    """The job's entry in the table already written under out (e.g. the committed results/), where it
+    was evaluated with settings ``want`` from a training of configs with this digest and this training
+    seed: a fresh work folder resumes from the rows a study committed as they arrived."""
+    if out is None:
+        return None
+    key = (job.env, job.method, bool(job.stochastic), job.train.demos, job.planner, seed)
+    for e in read_output_rows(job.table, Path(out)):
+        if (isinstance(e, dict) and {"env", "method", "stochastic"} <= set(e) and entry_id(e) == key
+                and e.get("configs") == configs and is_row(e, want, configs)):
+            return e
+    return None
+
+
 def entry_id(e: dict) -> tuple:
     # rows written before training seeds were an option are the row config's plain training (seed 0)
     return (e["env"], e["method"], bool(e["stochastic"]), e.get("demos"), e.get("planner", OWN_PLANNER),

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from adaptformer.evaluation import paper
 from adaptformer.evaluation.benchmark import training
-from adaptformer.evaluation.benchmark.cache import cached_row, drop_aside, row_paths, set_aside
+from adaptformer.evaluation.benchmark.cache import cached_row, drop_aside, row_paths, set_aside, written_row
 from adaptformer.evaluation.benchmark.jobs import (OWN_PLANNER, STOCHASTIC_P, Job, Settings, TrainSpec,
                                                    config_seed, job_settings, planner_preset, protocol_used)
 from adaptformer.evaluation.report import _json_default, atomic_write_text
@@ -98,6 +98,10 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
         row_file, eval_dir = row_paths(work, job)
         digest, want = job.train.digest(), job_settings(settings, job)
         cached = None if force else cached_row(work, job, want, digest)
+        if cached is None and not force and not row_file.exists():
+            cached = written_row(out, job, want, digest, train_seed(job.train))
+            if cached is not None:  # the row as written to --out (committed), now in the cache too
+                atomic_write_text(row_file, json.dumps(cached, indent=2, default=_json_default) + "\n")
         if cached is not None:
             log(f"{tag} cached {job.key} ({row_file}) [{elapsed(t0)}]")
             results[k] = cached

@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from adaptformer.evaluation.benchmark.cache import find_row, is_row, read_json, row_paths
+from adaptformer.evaluation.benchmark.cache import find_row, is_row, read_json, row_paths, written_row
 from adaptformer.evaluation.benchmark.jobs import Job, Settings, TrainSpec, expected_minutes, job_settings
 from adaptformer.evaluation.benchmark.runner import elapsed, settings_args, train_seed
 from adaptformer.evaluation.benchmark.training import log_line, run_dir, training_plan
@@ -132,6 +132,16 @@ def last_line(path: Path) -> str:
     return lines[-1][-300:].removeprefix("adaptformer: error: ") if lines else "no output"
 
 
+def _found(args, work: Path, job: Job, settings: Settings, digest: str):
+    """(entry, tag) of a cached row as find_row, or (entry, "out") for a row of the table under --out."""
+    want = job_settings(settings, job)
+    entry, tag = find_row(work, job, want, digest)
+    if entry is None and not row_paths(work, job)[0].exists():
+        entry = written_row(args.out, job, want, digest, train_seed(job.train))
+        tag = "out" if entry is not None else None
+    return entry, tag
+
+
 def dry_run(args, jobs: list[Job], settings: Settings, minutes: dict) -> None:
     """Print what a run would train and evaluate, what of it is cached, and the expected wall time
     with --jobs lanes (moves and writes nothing)."""
@@ -141,7 +151,7 @@ def dry_run(args, jobs: list[Job], settings: Settings, minutes: dict) -> None:
     costs = []
     for spec, group in groups:
         digest = spec.digest()
-        found = [(None, None) if args.force else find_row(work, j, job_settings(settings, j), digest) for j in group]
+        found = [(None, None) if args.force else _found(args, work, j, settings, digest) for j in group]
         todo = sum(entry is None for entry, _ in found)
         rdir = run_dir(work, spec, settings)
         trains, plan = training_plan(rdir, spec, args.force) if todo else (False, " (not needed: its rows are cached)")
@@ -151,7 +161,8 @@ def dry_run(args, jobs: list[Job], settings: Settings, minutes: dict) -> None:
         print(f"train {spec.row_config} + {spec.overlay}{f' (demos {spec.demos})' if spec.demos else ''}"
               f"{f' (seed {spec.seed})' if spec.seed is not None else ''} [~{cost:.0f} min] -> {rdir}{plan}")
         for j, (entry, tag) in zip(group, found):
-            note = "" if entry is None else (" (cached)" if not tag else f" (cached as {j.key}@{tag}.json: brought back)")
+            note = "" if entry is None else (" (cached)" if not tag else f" (in {args.out}'s table)" if tag == "out"
+                                            else f" (cached as {j.key}@{tag}.json: brought back)")
             print(f"  evaluate {j.key} -> {row_paths(work, j)[0]}{note}")
     wall = packed_wall_minutes(costs, lanes)
     print(f"{len(groups)} trainings ({n_train} to run), {len(jobs)} evaluations ({n_eval} to run); "
