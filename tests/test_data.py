@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import threading
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -216,58 +219,90 @@ def test_failed_seeds_skipped_deterministically(tmp_path, monkeypatch):
     assert [r.seed for r in recs] == [1, 2, 4, 5, 7] and tried == 8
 
 
+def _is_resource_tracker(pid: int) -> bool:
+    """multiprocessing's resource tracker: one per process, started with the first spawned worker, it
+    ends with that process."""
+    try:
+        return b"multiprocessing.resource_tracker" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return False
+
+
 def _children() -> list[int]:
-    """Live processes whose parent is this one."""
-    return [pid for pid, ppid in live_processes().items() if ppid == os.getpid()]
+    """Live processes whose parent is this one (the resource tracker left out)."""
+    return [pid for pid, ppid in live_processes().items() if ppid == os.getpid() and not _is_resource_tracker(pid)]
+
+
+def _on_workers(action, n: int = 2, timeout: float = 120) -> threading.Thread:
+    """A thread calling ``action(pids)`` as soon as ``n`` new child processes (the workers) run."""
+    before = set(_children())
+
+    def watch():
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            new = sorted(set(_children()) - before)
+            if len(new) >= n:
+                return action(new)
+            time.sleep(0.02)
+
+    t = threading.Thread(target=watch, daemon=True)
+    t.start()
+    return t
 
 
 needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 
 
 @needs_proc
-@pytest.mark.parametrize("start_method", ["subprocess", "fork"])
-def test_worker_exception_reaches_the_parent_and_no_worker_is_left(start_method):
+def test_worker_exception_reaches_the_parent_and_no_worker_is_left():
     """An expert error inside a worker is raised in the parent with its own type and message, and
-    the workers are gone when it arrives (stopping them must not wait on a pool's locks)."""
+    the workers are gone when it arrives."""
     from adaptformer.data.demos import collect_episodes
     from adaptformer.envs import ExpertError
 
     before = set(_children())
     with pytest.raises(ExpertError, match="needs a BabyAI level"):
-        collect_episodes("MultiRoomN2S4", 3, "bot", 0, workers=2, progress=False, start_method=start_method)
+        collect_episodes("MultiRoomN2S4", 3, "bot", 0, workers=2, progress=False)
     assert set(_children()) <= before
 
 
 @needs_proc
-def test_dead_or_silent_worker_is_an_error_not_a_hang():
-    import signal
+def test_killed_worker_is_one_error_line_and_nothing_is_written(tmp_path, capsys):
+    """A worker killed mid-run (SIGKILL, as the kernel's out-of-memory killer does) ends `adaptformer
+    demos` with one line naming it and what to do; no worker is left and no dataset written."""
+    before = set(_children())
+    watcher = _on_workers(lambda pids: os.kill(pids[-1], signal.SIGKILL))
+    rc = demos_main(["--env", ENV, "--episodes", "5000", "--workers", "2", "--out", str(tmp_path), "--no-progress"])
+    watcher.join(5)
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err == ("adaptformer demos: error: a demonstration worker process died (exit code -9); "
+                   "rerun with --workers 1 to see the error\n")
+    assert set(_children()) <= before
+    assert not any(p.is_file() for p in tmp_path.rglob("*")), "nothing is written"
 
-    from adaptformer.data.demos import WorkerError, _Workers
+
+@needs_proc
+def test_silent_workers_are_an_error_not_a_hang():
+    from adaptformer.data.demos import WorkerError, collect_episodes
+
+    def stop(pids):
+        for pid in pids:
+            os.kill(pid, signal.SIGSTOP)
 
     before = set(_children())
-    jobs = [(ENV, s, "bot", None) for s in range(6)]
-    pool = _Workers(2, "subprocess", stall_timeout=60)
-    try:
-        pool.procs[1]._p.kill()
-        pool.procs[1]._p.wait()
-        with pytest.raises(WorkerError, match=r"worker process died \(exit code -9\); rerun with --workers 1"):
-            list(pool.imap(jobs))
-    finally:
-        pool.kill()
-    pool = _Workers(2, "subprocess", stall_timeout=1)
-    try:
-        for p in pool.procs:
-            os.kill(p._p.pid, signal.SIGSTOP)
-        with pytest.raises(WorkerError, match="no demonstration worker answered for 1 s"):
-            list(pool.imap(jobs))
-    finally:
-        pool.kill()  # SIGKILL ends a stopped process too
-    assert set(_children()) <= before
+    watcher = _on_workers(stop)
+    t = time.monotonic()
+    with pytest.raises(WorkerError, match=r"^no demonstration worker answered for 1 s; rerun with --workers 1$"):
+        collect_episodes(ENV, 50, "bot", 0, workers=2, progress=False, stall_timeout=1)
+    watcher.join(5)
+    assert time.monotonic() - t < 60
+    assert set(_children()) <= before  # SIGKILL ends a stopped process too
 
 
 def test_workers_do_not_rerun_an_unguarded_main_script(tmp_path):
     """A user's script without ``if __name__ == "__main__"`` can use workers (multiprocessing's spawn
-    would run the script again in each worker)."""
+    runs the main script again in each worker unless it is kept from them)."""
     import subprocess
     import sys
 

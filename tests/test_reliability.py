@@ -166,27 +166,38 @@ def test_sigterm_stops_fit_with_one_line_and_resumable_checkpoint(data_root, tmp
     assert _final_state(run)["global_step"] > state["global_step"]
 
 
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("command", ["demos", "fit"])
+@pytest.mark.parametrize("command", ["demos", "fit", "demos-ctrl-c"])
 def test_sigterm_while_generating_demos_stops_the_workers_too(tmp_path, command):
     """SIGTERM while demonstrations are generated (`adaptformer demos`, or a fit's first use of a dataset)
     stops the worker processes with their parent: exit 143, one line, no traceback, no process left, no
-    dataset written. Killed outright, the parent left its pool workers behind."""
+    dataset written. Killed outright, the parent would leave its workers behind. Ctrl-C (SIGINT to the
+    whole process group, workers included) is the same with exit 130: no traceback from a worker."""
     import signal
     import time
 
     data = tmp_path / "data"
-    if command == "demos":
-        argv = ["demos", "--env", "GoToObjMazeS4", "--episodes", "50000", "--workers", "2", "--out", str(data)]
-        last = "adaptformer demos: stopped by SIGTERM; no dataset was written"
-    else:
+    if command == "fit":
         argv = ["fit", "--config", "configs/maze.yaml", "--data.episodes", "50000",
                 "--trainer.default_root_dir", str(tmp_path / "run")]
         last = ("adaptformer: stopped by SIGTERM while generating demonstrations; none were written, "
                 "the same command generates them")
+    else:
+        argv = ["demos", "--env", "GoToObjMazeS4", "--episodes", "50000", "--workers", "2", "--out", str(data)]
+        last = "adaptformer demos: stopped by SIGTERM; no dataset was written"
+    ctrl_c = command == "demos-ctrl-c"
+    if ctrl_c:
+        last = "adaptformer demos: interrupted; no dataset was written"
     proc = subprocess.Popen([*CLI, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "OMP_NUM_THREADS": "1", "ADAPTFORMER_DATA": str(data)},
-                            cwd=Path(__file__).resolve().parents[1])
+                            cwd=Path(__file__).resolve().parents[1], start_new_session=ctrl_c)
 
     def descendants(root: int) -> list[int]:
         parent = live_processes()
@@ -196,19 +207,25 @@ def test_sigterm_while_generating_demos_stops_the_workers_too(tmp_path, command)
             out += sorted(frontier)
         return out
 
+    def workers_of(pids: list[int]) -> list[int]:  # multiprocessing's resource tracker left out
+        return [p for p in pids if b"multiprocessing.resource_tracker" not in _cmdline(p)]
+
     deadline = time.time() + 180
-    while len(descendants(proc.pid)) < 2 and time.time() < deadline and proc.poll() is None:  # 2 workers
+    while len(workers_of(descendants(proc.pid))) < 2 and time.time() < deadline and proc.poll() is None:
         time.sleep(0.5)
-    workers = descendants(proc.pid)
-    assert len(workers) >= 2, "the demonstration workers did not start"
+    workers = descendants(proc.pid)  # the resource tracker too: it must end with them
+    assert len(workers_of(workers)) >= 2, "the demonstration workers did not start"
     time.sleep(1)
-    proc.send_signal(signal.SIGTERM)
+    if ctrl_c:
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal does
+    else:
+        proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=120)
     time.sleep(0.5)
     left = [pid for pid in workers if pid in live_processes()]
     for pid in left:  # do not leave them running after a failure
         os.kill(pid, signal.SIGKILL)
-    assert proc.returncode == 143, err[-2000:]
+    assert proc.returncode == (130 if ctrl_c else 143), err[-2000:]
     assert err.replace("\r", "\n").strip().splitlines()[-1] == last
     assert "Traceback" not in err
     assert not left, left

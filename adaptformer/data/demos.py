@@ -2,7 +2,7 @@
 
 Determinism: candidate episode i uses seed ``seed + i``; seeds are tried in increasing order
 and the first ``episodes`` successes are kept (the random walk keeps every episode). Seeds are
-handed to workers in ordered batches and results are consumed in seed order, so the kept
+handed to the workers in order and their results are consumed in seed order, so the kept
 seeds, and the data, are the same for any number of workers.
 
 This module imports no torch, so ``adaptformer demos`` starts fast.
@@ -19,7 +19,11 @@ import signal
 import sys
 import threading
 import time
+import types
 import uuid
+from collections import deque
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -36,36 +40,14 @@ from .storage import (
 from .tokenizer import MissionTokenizer
 
 EXPERTS = ("bot", "bfs", "random")
-# How worker processes start. "subprocess": a fresh ``python -c`` talking over a socket pair (POSIX).
-# It neither inherits the parent's locks, which a forked worker gets in whatever state the parent's
-# other threads (torch, Lightning, tqdm) held them and can block on for ever, nor re-runs the
-# parent's main script, as multiprocessing's spawn does. The multiprocessing methods remain available.
-START_METHODS = ("subprocess", "spawn", "fork", "forkserver")
-DEFAULT_START_METHOD = "subprocess" if os.name == "posix" else "spawn"
 
 
 class DemosError(ValueError):
     """Bad request for demonstrations (episodes < 1, unknown expert, unwritable output, ...)."""
 
 
-# ----------------------------------------------------------------------------- workers
-
-
-def _one(job: tuple) -> Any:
-    """Run the expert on one seed; ``None`` when it failed. Level-generation chatter on
-    stdout ("Sampling rejected: ...") is swallowed here."""
-    env_id, seed, expert, max_steps = job
-    from adaptformer.envs.experts import expert_episode
-
-    with contextlib.redirect_stdout(io.StringIO()):
-        return expert_episode(env_id, seed, expert, max_steps=max_steps)
-
-
-def _worker_init() -> None:
-    """Pool workers leave Ctrl-C (SIGINT, sent to the whole terminal process group) and SIGTERM to the
-    parent, which terminates them: no traceback from each worker, no worker left behind."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+class WorkerError(RuntimeError):
+    """A worker process died or stopped answering."""
 
 
 class DemosTerminated(SystemExit):
@@ -86,206 +68,110 @@ def _keep(rec: Any, expert: str) -> bool:
     return expert == "random" or bool(getattr(rec, "success", True))
 
 
-class WorkerError(RuntimeError):
-    """A worker process died or stopped answering."""
+# ----------------------------------------------------------------------------- workers
 
 
-def _worker_loop(conn) -> None:
-    """A worker: run each ``(index, job)`` it is sent, answer ``(index, ok, result or exception)``;
-    ``None`` or a closed connection ends it."""
-    _worker_init()
-    while True:
+def _one(job: tuple) -> Any:
+    """Run the expert on one seed; ``None`` when it failed. Level-generation chatter on
+    stdout ("Sampling rejected: ...") is swallowed here."""
+    env_id, seed, expert, max_steps = job
+    from adaptformer.envs.experts import expert_episode
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        return expert_episode(env_id, seed, expert, max_steps=max_steps)
+
+
+def _worker_init() -> None:
+    """In each worker: Ctrl-C (SIGINT, sent to the whole terminal process group) and SIGTERM are the
+    parent's to handle, which stops the workers (no traceback from each); its stdout goes nowhere."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.close(devnull)
+
+
+class _WorkerProcess(mp.get_context("spawn").Process):
+    """A spawned worker (a fresh interpreter: no lock of the parent's threads, torch's or Lightning's,
+    is inherited in whatever state a fork would copy). It starts with SIGINT ignored, which it keeps
+    from its first instruction, and without the parent's main script: spawn would otherwise run the
+    caller's script again in each worker (a script without ``if __name__ == "__main__"`` would
+    generate demonstrations in every worker); the workers need nothing of it."""
+
+    def start(self):
+        main = sys.modules["__main__"]
+        in_main_thread = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if in_main_thread else None
+        sys.modules["__main__"] = types.ModuleType("__main__")
         try:
-            msg = conn.recv()
-        except (EOFError, OSError):
-            return
-        if msg is None:
-            return
-        idx, job = msg
-        try:
-            out = (idx, True, _one(job))
-        except Exception as e:  # sent back and raised in the parent
-            out = (idx, False, e)
-        try:
-            conn.send(out)
-        except (EOFError, OSError):
-            return
-        except Exception as e:  # an unpicklable result or exception
-            conn.send((idx, False, RuntimeError(f"{type(e).__name__}: {e}")))
+            super().start()
+        finally:
+            sys.modules["__main__"] = main
+            if in_main_thread:
+                signal.signal(signal.SIGINT, old)
 
 
-def _worker_main(fd: int) -> None:
-    """Entry point of a ``subprocess`` worker: its end of a socket pair is file descriptor ``fd``."""
-    from multiprocessing.connection import Connection
+class _Context(type(mp.get_context("spawn"))):
+    """The spawn context, with its processes started as ``_WorkerProcess`` and kept in ``started``."""
 
-    _worker_loop(Connection(fd))
+    def __init__(self):
+        super().__init__()
+        self.started: list[_WorkerProcess] = []
 
-
-class _Proc:
-    """One worker process and the parent's end of its connection."""
-
-    def __init__(self, start_method: str):
-        if start_method == "subprocess":
-            import socket
-            import subprocess
-
-            from multiprocessing.connection import Connection
-
-            ours, theirs = socket.socketpair()
-            env = dict(os.environ)
-            # the parent's import path, so the worker imports this same adaptformer
-            env["PYTHONPATH"] = os.pathsep.join([p for p in sys.path if p] + [env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-            try:
-                self._p = subprocess.Popen(
-                    [sys.executable, "-c", f"from adaptformer.data.demos import _worker_main; _worker_main({theirs.fileno()})"],
-                    pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=env,
-                )
-            finally:
-                theirs.close()
-            self.conn = Connection(ours.detach())
-        else:
-            ctx = mp.get_context(start_method)
-            self.conn, child = ctx.Pipe()
-            self._p = ctx.Process(target=_worker_loop, args=(child,), daemon=True, name="adaptformer-demos")
-            self._p.start()
-            child.close()
-
-    def exitcode(self) -> int | None:
-        p = self._p
-        return p.poll() if hasattr(p, "poll") else p.exitcode
-
-    def wait(self, timeout: float | None) -> None:
-        p = self._p
-        if hasattr(p, "poll"):
-            import subprocess
-
-            try:
-                p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                pass
-        else:
-            p.join(timeout)
-
-    def kill(self) -> None:
-        if self.exitcode() is None:
-            self._p.kill()
-        self.wait(None)
-        self.conn.close()
+    def Process(self, *args, **kwargs):  # the name ProcessPoolExecutor calls
+        p = _WorkerProcess(*args, **kwargs)
+        self.started.append(p)
+        return p
 
 
-class _Workers:
-    """Worker processes, each behind its own connection. No lock is shared between processes, so
-    stopping them (kill, wait) cannot block on a lock a stopped worker held, as ``multiprocessing.Pool``'s
-    terminate can; jobs come back in the order they were given, whatever the worker order."""
+class _Pool:
+    """``n`` worker processes (a ``ProcessPoolExecutor``) running ``_one``; results in job order."""
 
-    def __init__(self, n: int, start_method: str, stall_timeout: float, depth: int = 2):
-        if start_method not in START_METHODS:
-            raise DemosError(f"start_method must be one of {START_METHODS}, got {start_method!r}")
+    def __init__(self, n: int, stall_timeout: float):
+        self.context = _Context()
+        self.executor = ProcessPoolExecutor(n, mp_context=self.context, initializer=_worker_init)
+        self.window = 2 * n  # jobs in flight
         self.stall_timeout = stall_timeout
-        self.depth = depth
-        self.procs: list[_Proc] = []
-        try:
-            for _ in range(n):
-                self.procs.append(_Proc(start_method))
-        except BaseException:
-            self.kill()
-            raise
-
-    def _died(self, i: int) -> WorkerError:
-        self.procs[i].wait(2)
-        return WorkerError(
-            f"a demonstration worker process died (exit code {self.procs[i].exitcode()}); "
-            f"rerun with --workers 1 to see the error"
-        )
 
     def imap(self, jobs):
-        """Results of ``jobs`` (an iterable, read lazily), in order; an exception raised by a job is
-        raised here. At most ``depth`` jobs per worker are in flight."""
-        from multiprocessing.connection import wait
-
+        """Results of ``jobs`` (read lazily), in order; an exception raised by a job is raised here,
+        a worker that died, or no result for ``stall_timeout`` seconds, is a ``WorkerError``."""
         jobs = iter(jobs)
-        conns = [p.conn for p in self.procs]
-        pending: dict[int, Any] = {}  # index -> job, handed out
-        owner: dict[int, int] = {}  # index -> worker
-        load = [0] * len(self.procs)
-        done: dict[int, tuple] = {}
-        next_idx = next_out = 0
-        exhausted = False
-        while True:
-            while not exhausted and min(load) < self.depth:
+        pending: deque = deque()
+        try:
+            while True:
+                while len(pending) < self.window and (job := next(jobs, None)) is not None:
+                    pending.append(self.executor.submit(_one, job))
+                if not pending:
+                    return
+                fut = pending.popleft()
                 try:
-                    job = next(jobs)
-                except StopIteration:
-                    exhausted = True
-                    break
-                w = load.index(min(load))
-                try:
-                    conns[w].send((next_idx, job))
-                except OSError:
-                    raise self._died(w) from None
-                pending[next_idx], owner[next_idx] = job, w
-                load[w] += 1
-                next_idx += 1
-            while next_out in done:
-                ok, value = done.pop(next_out)
-                next_out += 1
-                if not ok:
-                    raise value
+                    value = fut.result(timeout=self.stall_timeout)
+                except TimeoutError:
+                    if fut.done():  # the job's own TimeoutError
+                        raise
+                    raise WorkerError(f"no demonstration worker answered for {self.stall_timeout:.0f} s; "
+                                      f"rerun with --workers 1") from None
                 yield value
-            if exhausted and not pending:
-                return
-            ready = wait(conns, timeout=self.stall_timeout)
-            if not ready:
-                raise WorkerError(
-                    f"no demonstration worker answered for {self.stall_timeout:.0f} s (waiting on job "
-                    f"{pending.get(next_out)!r}); rerun with --workers 1"
-                )
-            for r in ready:
-                try:
-                    idx, ok, value = r.recv()
-                except (EOFError, OSError):  # the worker's end closed: it exited
-                    raise self._died(conns.index(r)) from None
-                load[owner.pop(idx)] -= 1
-                pending.pop(idx)
-                done[idx] = (ok, value)
+        except BrokenProcessPool:
+            self.executor.shutdown(wait=True)  # the pool has ended the other workers: all exit codes are in
+            raise WorkerError(f"a demonstration worker process died (exit code {self._exit_code()}); "
+                              f"rerun with --workers 1 to see the error") from None
 
-    def close(self) -> None:
-        """Ask the workers to exit after their current job, reading (and dropping) the results still
-        on their way, which a worker blocked on a full socket could not otherwise send; kill the
-        ones still running after 5 s."""
-        from multiprocessing.connection import wait
+    def _exit_code(self) -> int | str:
+        """The dead worker's exit code; the pool ends the others with SIGTERM once it sees one die."""
+        codes = [p.exitcode for p in self.context.started if p.exitcode is not None]
+        return next((c for c in codes if c != -signal.SIGTERM), codes[0] if codes else "unknown")
 
-        for p in self.procs:
-            try:
-                p.conn.send(None)
-            except OSError:
-                pass
-        open_conns = [p.conn for p in self.procs]
-        deadline = time.monotonic() + 5
-        while open_conns and deadline > time.monotonic():
-            for c in wait(open_conns, timeout=max(0.0, deadline - time.monotonic())):
-                try:
-                    c.recv()
-                except (EOFError, OSError):  # the worker has exited
-                    open_conns.remove(c)
-        self.kill()
-
-    def kill(self) -> None:
-        for p in self.procs:
-            p.kill()
-        self.procs = []
-
-
-def _start_workers(n: int, start_method: str, stall_timeout: float) -> _Workers:
-    """Start the workers with SIGINT ignored, which a spawned worker keeps from its first instruction:
-    Ctrl-C (sent to the whole terminal process group) is the parent's to handle."""
-    if threading.current_thread() is not threading.main_thread():
-        return _Workers(n, start_method, stall_timeout)
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        return _Workers(n, start_method, stall_timeout)
-    finally:
-        signal.signal(signal.SIGINT, old)
+    def close(self, now: bool) -> None:
+        """Stop the workers: after their current episode, or with ``now`` (an error, Ctrl-C, SIGTERM)
+        killed at once. Either way the jobs not started are cancelled."""
+        if now:
+            for p in self.context.started:
+                if p.pid is not None:  # started
+                    p.kill()
+                    p.join()
+        self.executor.shutdown(wait=True, cancel_futures=True)
 
 
 def collect_episodes(
@@ -296,16 +182,14 @@ def collect_episodes(
     workers: int = 2,
     progress: bool = True,
     max_steps: int | None = None,
-    start_method: str | None = None,
     max_attempts: int | None = None,
     stall_timeout: float = 600.0,
 ) -> tuple[list[Any], int]:
     """The first ``episodes`` kept episodes over seeds ``seed, seed+1, ...``, and the number of
     seeds tried up to the last kept one. Identical for any ``workers``.
 
-    With ``workers > 1`` the episodes run in worker processes (``start_method``, one of
-    ``START_METHODS``; default a fresh interpreter each, safe in a parent that runs threads, as torch
-    does); a worker that dies, or none answering for ``stall_timeout`` seconds, is a ``WorkerError``."""
+    With ``workers > 1`` the episodes run in spawned worker processes; a worker that dies, or no
+    result for ``stall_timeout`` seconds, is a ``WorkerError``. SIGTERM is a ``DemosTerminated``."""
     from tqdm import tqdm
 
     max_attempts = max_attempts or max(200, 20 * episodes)
@@ -323,7 +207,7 @@ def collect_episodes(
                 # SIGTERM becomes an exception, so the finally below stops the workers (killed
                 # outright, the parent would leave them running)
                 old_term = signal.signal(signal.SIGTERM, _terminate)
-            pool = _start_workers(workers, start_method or DEFAULT_START_METHOD, stall_timeout)
+            pool = _Pool(workers, stall_timeout)
             results = pool.imap(jobs)
         else:
             results = map(_one, jobs)
@@ -343,10 +227,7 @@ def collect_episodes(
     finally:
         bar.close()
         if pool is not None:
-            if finished:
-                pool.close()
-            else:  # an error, Ctrl-C or SIGTERM: stop the workers now
-                pool.kill()
+            pool.close(now=not finished)
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
     return kept, tried
@@ -413,7 +294,6 @@ def generate_demos(
     *,
     max_steps: int | None = None,
     overwrite: bool = False,
-    start_method: str | None = None,
 ) -> Path:
     """Generate ``episodes`` expert demonstrations of ``env_id`` and write them atomically.
 
@@ -436,7 +316,7 @@ def generate_demos(
         check_expert(env_id, expert)  # here, not in each worker
         records, tried = collect_episodes(
             env_id, episodes, expert, seed, workers=workers, progress=progress,
-            max_steps=max_steps, start_method=start_method,
+            max_steps=max_steps,
         )
     except ExpertError as e:
         raise DemosError(str(e).splitlines()[0]) from None

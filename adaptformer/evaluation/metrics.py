@@ -1,8 +1,8 @@
 """Episode metrics: success (mean / spread over groups), length vs the BFS optimum, SPL, stalling.
 
-Success alone misleads (random wandering succeeds ~50% of the time in GoToLocalS8N7, DESIGN.md),
-so every summary carries the mean successful length against the BFS optimum on the same map and
-start, and SPL (success weighted by optimal / max(optimal, actual) path length).
+Success alone misleads (the ``random`` expert's 100-step walk succeeds on 59% of GoToLocalS8N7's
+maps, seeds 0-399), so every summary carries the mean successful length against the BFS optimum
+on the same map and start, and SPL (success weighted by optimal / max(optimal, actual) path length).
 """
 
 from __future__ import annotations

@@ -81,12 +81,13 @@ def write_report(results: dict, out_dir, meta: dict | None = None) -> dict[str, 
         summaries[name], episodes[name] = _row_summary(v)
     payload = {"meta": meta or {}, "summaries": summaries, "episodes": episodes}
     paths = {"json": out / "results.json", "markdown": out / "results.md"}
-    atomic_write_text(paths["json"], json.dumps(payload, indent=2, default=_json_default) + "\n")
+    atomic_write_text(paths["json"], json.dumps(payload, indent=2, default=json_default) + "\n")
     atomic_write_text(paths["markdown"], markdown_table(summaries))
     return paths
 
 
-def _json_default(o):
+def json_default(o):
+    """``json.dumps``'s ``default``: numpy scalars and arrays as Python numbers and lists, paths as strings."""
     try:
         import numpy as np
 
@@ -99,6 +100,9 @@ def _json_default(o):
     if isinstance(o, Path):
         return str(o)
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+_json_default = json_default  # the name adaptformer.evaluation.benchmark imports
 
 
 def save_gif(frames, path, fps: int = 4) -> Path:
