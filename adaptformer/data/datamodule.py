@@ -10,6 +10,7 @@ from pathlib import Path
 import lightning.pytorch as pl
 import numpy as np
 import torch
+from lightning.pytorch.utilities import rank_zero_info
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from .storage import check_metadata, dataset_path, load_dataset
@@ -93,14 +94,17 @@ class _ResumableLoader(DataLoader):
 
 
 class AdaptformerDataModule(pl.LightningDataModule):
-    """Demonstrations of one suite level, cut into windows of ``horizon`` steps.
+    """Demonstrations of one level, cut into windows of ``horizon`` steps.
 
-    ``fit`` on a dataset that does not exist yet generates it first (``prepare_data``).
+    The data is either a dataset the project generates (``env``, ``episodes``, ``expert``, ``seed`` name it;
+    ``fit`` on one that does not exist yet generates it first, in ``prepare_data``) or, with ``dataset``,
+    any Minari dataset: adaptformer's own or one in the BabyAI / MiniGrid full-grid layout
+    (``data/external.py``), checked when the module is made.
     """
 
     def __init__(
         self,
-        env: str,
+        env: str | None = None,
         episodes: int = 500,
         expert: str = "bot",
         seed: int = 0,
@@ -111,10 +115,12 @@ class AdaptformerDataModule(pl.LightningDataModule):
         data_root: str | None = None,
         max_mission_len: int = 32,
         max_clauses: int = 4,
+        dataset: str | None = None,
     ):
         """
         Args:
-            env: suite level whose demonstrations are used, e.g. GoToObjMazeS4 (see `adaptformer envs`).
+            env: suite level whose demonstrations are generated and used, e.g. GoToObjMazeS4 (see `adaptformer
+                envs`); not used with ``dataset``.
             episodes: number of demonstration episodes (generated on first use if missing).
             expert: demonstrator: bot (BabyAI bot), bfs (shortest paths) or random (random walk).
             seed: first demonstration seed (episode i uses seed+i) and seed of the train/val split.
@@ -125,6 +131,10 @@ class AdaptformerDataModule(pl.LightningDataModule):
             data_root: dataset root folder (default: $ADAPTFORMER_DATA or ./data/datasets).
             max_mission_len: mission tokens kept per mission and per clause (0-padded; longer ones are cut).
             max_clauses: mission clauses kept (test missions may have more clauses than the demos).
+            dataset: a Minari dataset id (under $MINARI_DATASETS_PATH or ~/.minari/datasets, e.g.
+                minigrid/BabyAI-GoToLocal/optimal-fullobs-v0) or a dataset folder, to train on instead of a
+                generated dataset (``env``, ``episodes`` and ``expert`` are then not used; ``seed`` still
+                seeds the train/val split).
         """
         super().__init__()
         if episodes < 1:
@@ -136,6 +146,17 @@ class AdaptformerDataModule(pl.LightningDataModule):
         if not 0.0 <= val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
         self.save_hyperparameters()
+        self.dataset = dataset
+        self.source = None  # the checked external dataset (data/external.py DatasetSource)
+        if dataset is not None:
+            from .external import open_dataset
+
+            self.source = open_dataset(dataset)  # a partial-view or foreign dataset: one line, here
+            env = self.source.env_id
+            self.hparams["env"] = env  # checkpoints name the level the data was recorded on
+        elif env is None:
+            raise ValueError("set data.env (a suite level whose demonstrations are generated, e.g. GoToLocalS8N7) "
+                             "or data.dataset (a Minari dataset id or folder)")
         self.env = env
         self.episodes = int(episodes)
         self.expert = expert
@@ -158,14 +179,19 @@ class AdaptformerDataModule(pl.LightningDataModule):
     # ------------------------------------------------------------------ model-facing sizes
 
     @property
-    def env_name(self) -> str:
+    def env_name(self) -> str | None:
+        """The suite level of a generated dataset; with ``dataset``, the level it records (None if unrecorded)."""
+        if self.source is not None:
+            return self.env
         from adaptformer.envs import short_name
 
         return short_name(self.env)
 
     @property
     def dataset_path(self) -> Path:
-        """Folder of the dataset this module reads (it may not exist before ``prepare_data``)."""
+        """Folder of the dataset this module reads (a generated one may not exist before ``prepare_data``)."""
+        if self.source is not None:
+            return self.source.path
         return dataset_path(self.env_name, self.expert, self.episodes, self.seed, self.data_root)
 
     @property
@@ -188,6 +214,8 @@ class AdaptformerDataModule(pl.LightningDataModule):
     @property
     def grid_shape(self) -> tuple[int, int]:
         """``(W, H)`` of the level's grid: from the dataset if it exists, else from the env."""
+        if self._grid_shape is None and self.source is not None:
+            self._grid_shape = tuple(self.source.grid_shape)
         if self._grid_shape is None:
             path = self.dataset_path
             if path.exists():
@@ -212,6 +240,8 @@ class AdaptformerDataModule(pl.LightningDataModule):
     # ------------------------------------------------------------------ Lightning hooks
 
     def prepare_data(self) -> None:
+        if self.source is not None:
+            return  # checked when the module was made
         from .demos import ensure_dataset
 
         ensure_dataset(self.env_name, self.episodes, self.expert, self.seed, self.data_root,
@@ -220,10 +250,15 @@ class AdaptformerDataModule(pl.LightningDataModule):
     def setup(self, stage: str | None = None) -> None:
         if self.train_set is not None:
             return
-        episodes, meta = load_dataset(
-            self.dataset_path, self.env_name,
-            expected={"expert": self.expert, "seed": self.seed, "episodes": self.episodes},
-        )
+        if self.source is not None:
+            episodes, meta = self.source.load()
+            rank_zero_info(f"training data: {self.source.describe()}; data.env, data.episodes and data.expert "
+                           f"name generated datasets and are not used with data.dataset")
+        else:
+            episodes, meta = load_dataset(
+                self.dataset_path, self.env_name,
+                expected={"expert": self.expert, "seed": self.seed, "episodes": self.episodes},
+            )
         self.metadata = meta
         self._tokenizer = MissionTokenizer.from_dict(meta["tokenizer"])
         self._grid_shape = (int(meta["grid_size"][0]), int(meta["grid_size"][1]))

@@ -1,5 +1,8 @@
 """Gymnasium registration of the suite (namespace ``Adaptformer/``) and ``make_env``.
 
+``make_env`` also makes registered gymnasium MiniGrid / BabyAI ids (``BabyAI-GoToLocal-v0``), with the
+suite's start-pose option (``envs.external``); :func:`resolve_env` names either kind.
+
 Seeds: training demonstrations use seeds ``TRAIN_SEED_BASE + i``; evaluation maps use
 ``EVAL_SEED_BASE + i`` (``EVAL_SEED_BASE = 1_000_000``), so the two ranges never overlap as
 long as fewer than a million training maps are drawn.
@@ -109,6 +112,40 @@ def short_name(env_id: str) -> str:
     )
 
 
+def is_suite(env_id: str) -> bool:
+    """Whether ``env_id`` names a level of the suite (short name or full id)."""
+    try:
+        short_name(env_id)
+    except UnknownEnvError:
+        return False
+    return True
+
+
+def resolve_env(env_id: str) -> str:
+    """The name commands use for a level: the suite's short name, or a registered gymnasium MiniGrid /
+    BabyAI id as given (``BabyAI-GoToLocal-v0``). One-line :class:`UnknownEnvError` for anything else."""
+    try:
+        return short_name(env_id)
+    except UnknownEnvError as err:
+        suite_error = str(err)
+    from adaptformer.envs.external import close_minigrid_ids, is_minigrid_id
+
+    s = str(env_id).strip()
+    if is_minigrid_id(s):
+        return s
+    if s in gym.registry:
+        raise UnknownEnvError(f"{s!r} is a gymnasium id but not a MiniGrid / BabyAI level: only grid levels "
+                              f"can be planned in; run `adaptformer envs` for the suite, or pass a BabyAI-* / MiniGrid-* id")
+    gym_like = s.startswith(("BabyAI-", "MiniGrid-"))
+    close = close_minigrid_ids(s) if gym_like or "did you mean" not in suite_error else []
+    if close:
+        raise UnknownEnvError(f"unknown environment {s!r}: did you mean {', '.join(close)}? (suite names: "
+                              f"`adaptformer envs`; any registered BabyAI-* / MiniGrid-* id works too)")
+    raise UnknownEnvError(suite_error.replace("run `adaptformer envs` to list all registered names",
+                                              "run `adaptformer envs` for the suite, or pass a registered "
+                                              "BabyAI-* / MiniGrid-* gymnasium id"))
+
+
 def make_level(level: str, stochastic: float = 0.0, **kwargs) -> gym.Env:
     """The registered ids' entry point: the level class ``level`` ("module:Class") made with kwargs,
     wrapped in :class:`StochasticActionWrapper` when ``stochastic`` > 0, so that
@@ -139,14 +176,19 @@ def register_all() -> None:
 
 
 def make_env(env_id: str, stochastic: float = 0.0, **kwargs) -> gym.Env:
-    """Make a suite environment from its short name or full id.
+    """Make a suite environment from its short name or full id, or a registered gymnasium MiniGrid /
+    BabyAI level from its id (as an ``envs.external.ExternalLevel``).
 
     ``stochastic`` in [0, 1] wraps it in :class:`StochasticActionWrapper` (p = stochastic) when
     positive; ``kwargs`` go to the level constructor (e.g. ``num_goals=3``, ``blockers=2``,
     ``max_steps=100``, ``render_mode="rgb_array"``).
     """
     p = _probability(stochastic)
-    name = short_name(env_id)
+    name = resolve_env(env_id)
+    if name not in ENV_INFO:
+        from adaptformer.envs.external import make_external
+
+        return make_external(name, stochastic=p, **kwargs)
     register_all()
     env = gym.make(full_id(name), disable_env_checker=True, **kwargs)
     if p > 0:

@@ -4,6 +4,9 @@
 * instruction rows: 3 seeds x 50 environment initialisations (150 maps); mean and std over seeds;
 * the random-walk row (MultiRoomN2S4): 150 runs, one per map from the level's own start.
 
+A registered gymnasium MiniGrid / BabyAI level (``BabyAI-GoToLocal-v0``) is planned in under the
+protocol its caller names (``protocol=``), trajectory by default.
+
 Test maps start at ``EVAL_SEED_BASE`` (disjoint from training seeds); validation rollouts use
 ``VAL_SEED_BASE`` (between the two) so model selection never sees the test maps.
 """
@@ -13,7 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from adaptformer.envs import ENV_INFO, EVAL_SEED_BASE, short_name
+from adaptformer.envs import ENV_INFO, EVAL_SEED_BASE
+from adaptformer.envs.registry import resolve_env
 from adaptformer.evaluation.metrics import summarize
 from adaptformer.evaluation.report import save_gif, write_report
 from adaptformer.evaluation.rollout import run_episodes
@@ -22,6 +26,7 @@ VAL_SEED_BASE = EVAL_SEED_BASE // 2  # held-out validation maps: neither trainin
 SEED_BLOCK = 10_000  # instruction rows: seed block s uses maps base + s * SEED_BLOCK + i
 # protocols grouped by map -> (maps, starts per map) by default; "runs": each map from the level's own start
 MAP_PROTOCOLS = {"trajectory": (50, 5), "runs": (150, 1)}
+PROTOCOLS = ("trajectory", "instruction", "runs")
 
 
 @dataclass(frozen=True)
@@ -31,12 +36,24 @@ class EpisodeSpec:
     group: int  # map (trajectory) or seed block (instruction) the spread is taken over
 
 
+def row_protocol(env_id: str, protocol: str | None = None) -> str:
+    """The protocol of a row: ``protocol`` when given, else the suite level's own (trajectory for a level
+    outside the suite)."""
+    if protocol is not None:
+        if protocol not in PROTOCOLS:
+            raise ValueError(f"unknown protocol {protocol!r}: choose one of {', '.join(PROTOCOLS)}")
+        return protocol
+    name = resolve_env(env_id)
+    return ENV_INFO[name].protocol if name in ENV_INFO else "trajectory"
+
+
 def protocol_specs(env_id: str, n_maps: int | None = None, n_starts: int | None = None,
                    n_seeds: int | None = None, episodes: int | None = None,
-                   seed_base: int = EVAL_SEED_BASE) -> list[EpisodeSpec]:
+                   seed_base: int = EVAL_SEED_BASE, protocol: str | None = None) -> list[EpisodeSpec]:
     """Episodes of one table row. Trajectory: n_maps (50) x n_starts (5), grouped by map.
-    Instruction: n_seeds (3) x episodes (50) maps from the level's own start, grouped by seed."""
-    proto = ENV_INFO[short_name(env_id)].protocol
+    Instruction: n_seeds (3) x episodes (50) maps from the level's own start, grouped by seed.
+    ``protocol`` overrides the row's own (see ``row_protocol``)."""
+    proto = row_protocol(env_id, protocol)
     if proto in MAP_PROTOCOLS:
         default_maps, default_starts = MAP_PROTOCOLS[proto]
         n_maps = default_maps if n_maps is None else n_maps
@@ -72,25 +89,27 @@ def _gather_objects(obj, world: int) -> list:
 def evaluate(planner, env_ids, stochastic: float = 0.0, out_dir=None, n_maps: int | None = None,
              n_starts: int | None = None, n_seeds: int | None = None, episodes: int | None = None,
              batch_envs: int = 50, record: int = 0, progress: bool = True, seed_base: int = EVAL_SEED_BASE,
-             meta: dict | None = None, rank: int = 0, world: int = 1) -> dict:
+             meta: dict | None = None, rank: int = 0, world: int = 1, protocol: str | None = None) -> dict:
     """Run the protocol on each env id; returns row name -> summary, writes a report if out_dir.
 
     With ``world > 1`` (an initialised torch.distributed group, e.g. from Lightning Fabric) each rank
     plans the maps of its shard (``shard_specs``), the episode records are gathered, and every rank
     returns the same summaries; only rank 0 writes the report. Because the planner's random streams
-    are keyed by episode, the figures equal a single-process run exactly.
+    are keyed by episode, the figures equal a single-process run exactly. ``protocol`` overrides every
+    row's own (``row_protocol``).
     """
     rows = {}
     for env_id in env_ids:
-        specs = protocol_specs(env_id, n_maps, n_starts, n_seeds, episodes, seed_base)
-        name = short_name(env_id) + (f" (stochastic {stochastic:g})" if stochastic else "")
+        specs = protocol_specs(env_id, n_maps, n_starts, n_seeds, episodes, seed_base, protocol)
+        label = resolve_env(env_id)
+        name = label + (f" (stochastic {stochastic:g})" if stochastic else "")
         mine = shard_specs(specs, rank, world)
         res = run_episodes(planner, env_id, [specs[i] for i in mine], stochastic=stochastic,
                            batch_envs=batch_envs, record=[i < record for i in mine], progress=progress)
         if out_dir is not None:
             for r in res:
                 if r.frames:
-                    save_gif(r.frames, Path(out_dir) / "gifs" / f"{short_name(env_id)}_{r.seed}_{r.start_index}.gif")
+                    save_gif(r.frames, Path(out_dir) / "gifs" / f"{label.replace('/', '_')}_{r.seed}_{r.start_index}.gif")
         for r in res:
             r.frames = None  # saved above; never sent between ranks
         ordered: list = [None] * len(specs)

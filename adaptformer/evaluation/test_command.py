@@ -1,4 +1,5 @@
-"""`adaptformer test --ckpt PATH`: plan with a trained checkpoint in the env suite under the paper's protocol."""
+"""`adaptformer test --ckpt PATH`: plan with a trained checkpoint in the env suite under the paper's protocol,
+or in any registered BabyAI / MiniGrid level under the protocol a flag names."""
 
 from __future__ import annotations
 
@@ -13,6 +14,10 @@ trajectory rows 50 maps x 5 start positions (mean and std over maps), instructio
 150 runs from the level's own start. Maps come from evaluation seeds,
 disjoint from training seeds. Writes results.json and results.md to --out.
 
+--env also takes registered gymnasium MiniGrid / BabyAI ids (BabyAI-GoToLocal-v0, ...), planned in under
+--protocol (trajectory by default: maps x start positions; instruction: seeds x initialisations), with
+the BFS optimum where the search supports the level's mission.
+
 --devices N (and --num-nodes M) shard the maps across N x M processes through Lightning
 Fabric's DDP strategy; the figures equal a single-process run exactly."""
 
@@ -21,7 +26,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="adaptformer test", description=DESCRIPTION)
     p.add_argument("--ckpt", required=True, help="checkpoint file (.ckpt) or a run folder holding one")
     p.add_argument("--env", action="append", default=None, metavar="ID",
-                   help="env to plan in (repeatable); default: the test rows of the level the model was trained on")
+                   help="env to plan in (repeatable): a suite name or a registered BabyAI-* / MiniGrid-* id; "
+                        "default: the test rows of the level the model was trained on")
+    p.add_argument("--protocol", choices=("trajectory", "instruction", "runs"), default=None,
+                   help="trajectory: --episodes maps x --starts starts (spread over maps); instruction: --seeds "
+                        "seeds x --episodes initialisations (spread over seeds); runs: one episode per map from "
+                        "the level's own start (default: a suite row's own, trajectory for other levels)")
     p.add_argument("--stochastic", type=float, default=0.0, metavar="P",
                    help="probability that a chosen left/right action is replaced by a uniform pick (0..1)")
     p.add_argument("--episodes", type=int, default=None, metavar="N",
@@ -58,12 +68,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def default_envs(train_env: str | None) -> list[str]:
-    """The evaluation rows of a training level (itself when it is its own test level)."""
-    from adaptformer.envs import ENV_INFO, short_name
+    """The evaluation rows of a training level (itself when it is its own test level, or outside the suite)."""
+    from adaptformer.envs import ENV_INFO
+    from adaptformer.envs.registry import resolve_env
 
     if train_env is None:
         raise ValueError("the checkpoint does not record its training env: pass --env ID")
-    train = short_name(train_env)
+    train = resolve_env(train_env)
+    if train not in ENV_INFO:
+        return [train]
     rows = [n for n, info in ENV_INFO.items() if info.train_level == train and info.split == "test"]
     return rows or [train]
 
@@ -134,8 +147,9 @@ def test_main(argv: list[str]) -> dict:
 
     import torch
 
-    from adaptformer.envs import EVAL_SEED_BASE, short_name
-    from adaptformer.evaluation.protocol import VAL_SEED_BASE, evaluate
+    from adaptformer.envs import EVAL_SEED_BASE
+    from adaptformer.envs.registry import resolve_env
+    from adaptformer.evaluation.protocol import VAL_SEED_BASE, evaluate, row_protocol
     from adaptformer.evaluation.report import markdown_table
     from adaptformer.planner.config import parse_overrides
     from adaptformer.training.checkpoint import load_module, resolve_checkpoint
@@ -146,7 +160,7 @@ def test_main(argv: list[str]) -> dict:
     out = Path(args.out) if args.out else default_out(ckpt)
     check_out(out, args.overwrite)  # before the rollouts: their work is never lost to a bad folder
     module = load_module(ckpt)
-    env_ids = [short_name(e) for e in args.env] if args.env else default_envs(module.train_env)
+    env_ids = [resolve_env(e) for e in args.env] if args.env else default_envs(module.train_env)
     for env_id in env_ids:
         check_env_fits(module, env_id)
 
@@ -167,9 +181,10 @@ def test_main(argv: list[str]) -> dict:
         planner, env_ids, stochastic=args.stochastic, out_dir=out, n_maps=args.episodes, n_starts=args.starts,
         n_seeds=args.seeds, batch_envs=args.batch_envs, record=args.record,
         progress=not args.no_progress and rank == 0, rank=rank, world=world,
-        seed_base=VAL_SEED_BASE if args.split == "val" else EVAL_SEED_BASE,
+        seed_base=VAL_SEED_BASE if args.split == "val" else EVAL_SEED_BASE, protocol=args.protocol,
         meta={"checkpoint": str(ckpt), "train_env": module.train_env, "goal_source": planner.goal_source,
-              "command": "adaptformer test " + " ".join(argv), "split": args.split},
+              "command": "adaptformer test " + " ".join(argv), "split": args.split,
+              "protocols": {e: row_protocol(e, args.protocol) for e in env_ids}},
     )
     seconds = time.perf_counter() - t0
     if rank != 0:
