@@ -1,4 +1,4 @@
-"""Demonstration generation throughput: episodes/s with 1 and 2 workers (subprocess and fork), in one run.
+"""Demonstration generation throughput: episodes/s with 1 and 2 workers (a spawn process pool), in one run.
 
     python perf/demos_throughput.py [--episodes-local 1000] [--episodes-maze 500]
 
@@ -36,10 +36,9 @@ def main(argv=None) -> int:
     collect_episodes(levels[0][0], 20, args.expert, 10_000, workers=1, progress=False)  # warm imports
     for env, n in levels:
         rates = {}
-        for workers, method in ((1, None), (2, "subprocess"), (2, "fork")):
-            secs = _time(lambda: collect_episodes(env, n, args.expert, 0, workers=workers, progress=False,
-                                                  start_method=method))
-            key = f"{workers}w" + (f"-{method}" if method else "")
+        for workers in (1, 2):
+            secs = _time(lambda: collect_episodes(env, n, args.expert, 0, workers=workers, progress=False))
+            key = f"{workers}w"
             rates[key] = n / secs
             print(f"{env:14s} collect  {key:13s} {n:5d} episodes in {secs:6.2f} s = {n / secs:7.1f} episodes/s")
         with tempfile.TemporaryDirectory() as d:
@@ -47,10 +46,10 @@ def main(argv=None) -> int:
                 secs = _time(lambda: generate_demos(env, n, args.expert, 0, os.path.join(d, str(workers)),
                                                     workers=workers, progress=False))
                 rates[f"gen{workers}"] = n / secs
-                print(f"{env:14s} generate {workers}w{'-subprocess' if workers > 1 else '':11s} {n:5d} episodes in {secs:6.2f} s "
+                print(f"{env:14s} generate {workers}w{'':11s} {n:5d} episodes in {secs:6.2f} s "
                       f"= {n / secs:7.1f} episodes/s (incl. Minari write)")
-        print(f"{env:14s} ratio 2w-subprocess/1w = {rates['2w-subprocess'] / rates['1w']:.2f}x, 2w-fork/1w = "
-              f"{rates['2w-fork'] / rates['1w']:.2f}x, generate 2w/1w = {rates['gen2'] / rates['gen1']:.2f}x")
+        print(f"{env:14s} ratio collect 2w/1w = {rates['2w'] / rates['1w']:.2f}x, "
+              f"generate 2w/1w = {rates['gen2'] / rates['gen1']:.2f}x")
     print(f"load average at end {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -102,7 +102,6 @@ def json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-_json_default = json_default  # the name adaptformer.evaluation.benchmark imports
 
 
 def save_gif(frames, path, fps: int = 4) -> Path:

@@ -13,7 +13,7 @@ from adaptformer.evaluation.benchmark import training
 from adaptformer.evaluation.benchmark.cache import cached_row, drop_aside, row_paths, set_aside, written_row
 from adaptformer.evaluation.benchmark.jobs import (OWN_PLANNER, STOCHASTIC_P, Job, Settings, TrainSpec,
                                                    config_seed, job_settings, planner_preset, protocol_used)
-from adaptformer.evaluation.report import _json_default, atomic_write_text
+from adaptformer.evaluation.report import atomic_write_text, json_default
 
 _MODULES: dict[str, object] = {}
 
@@ -101,7 +101,7 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
         if cached is None and not force and not row_file.exists():
             cached = written_row(out, job, want, digest, train_seed(job.train))
             if cached is not None:  # the row as written to --out (committed), now in the cache too
-                atomic_write_text(row_file, json.dumps(cached, indent=2, default=_json_default) + "\n")
+                atomic_write_text(row_file, json.dumps(cached, indent=2, default=json_default) + "\n")
         if cached is not None:
             log(f"{tag} cached {job.key} ({row_file}) [{elapsed(t0)}]")
             results[k] = cached
@@ -119,7 +119,7 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
                                       preset=planner_preset(job.planner), progress=progress)
         entry = make_entry(job, summary, info, time.perf_counter() - te, settings,
                            entry_command(job, settings, work, out))
-        atomic_write_text(row_file, json.dumps(entry, indent=2, default=_json_default) + "\n")
+        atomic_write_text(row_file, json.dumps(entry, indent=2, default=json_default) + "\n")
         log(f"{tag} {job.key}: success {100 * entry['success_mean']:.1f} ± {100 * entry['success_std']:.1f} % "
             f"over {entry['episodes']} episodes{_paper_note(entry)} [{elapsed(t0)}]")
         results[k] = entry

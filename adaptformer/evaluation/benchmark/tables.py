@@ -9,7 +9,7 @@ from pathlib import Path
 from adaptformer.evaluation import paper
 from adaptformer.evaluation.benchmark.cache import OUTPUT_JSON
 from adaptformer.evaluation.benchmark.jobs import DEMOS_ROW, METHODS, OWN_PLANNER
-from adaptformer.evaluation.report import _json_default, atomic_write_text
+from adaptformer.evaluation.report import atomic_write_text, json_default
 
 
 # ------------------------------------------------------------------ tables
@@ -213,7 +213,7 @@ def write_outputs(table: str, entries: list[dict], out: Path, command: str) -> l
     body = {"rows": entries, "command": command}
     if table == "2":
         body["summary"] = seed_summary(entries)  # over training seeds: means, standard errors, paired drops
-    payload = json.dumps(body, indent=2, default=_json_default) + "\n"
+    payload = json.dumps(body, indent=2, default=json_default) + "\n"
     if table == "1":
         paths = [out / OUTPUT_JSON[table], out / "table1.md"]
         md = table1_markdown(entries, command)
