@@ -224,7 +224,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         print(f"adaptformer: interrupted{hint}", file=sys.stderr)
         raise SystemExit(130)
     except SystemExit as exc:
-        if type(exc).__name__ == "DemosTerminated":  # while the fit generated its demonstrations
+        from adaptformer.data.demos import DemosTerminated
+
+        if isinstance(exc, DemosTerminated):  # while the fit generated its demonstrations
             print("adaptformer: stopped by SIGTERM while generating demonstrations; none were written, "
                   "the same command generates them", file=sys.stderr)
             raise SystemExit(143) from None
