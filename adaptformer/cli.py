@@ -18,6 +18,9 @@ commands:
   test      plan in the env suite:      adaptformer test --ckpt PATH [--env ID] [--stochastic 0.2]
   benchmark reproduce the paper:      adaptformer benchmark --table 1|2|demos|landscape [--rows ROW ...]
   demos     generate demonstrations:    adaptformer demos --env GoToObjMazeS4 --episodes 500 --expert bot
+  compare   tables of saved results:    adaptformer compare results/kc_val | PATH ... [--by env]
+  replay    trace saved episodes:       adaptformer replay PATH --trace key|doors|rooms|loops
+  probe     goals at every replan:      adaptformer probe --ckpt PATH --env ID --measure goals|subgoals
   envs      list the environment suite
   plugins   list the registered plug-ins, training and planner [PATTERN]
 
@@ -165,6 +168,24 @@ def _benchmark(argv: list[str]) -> None:
     benchmark_main(argv)
 
 
+def _compare(argv: list[str]) -> None:
+    from adaptformer.evaluation.compare import compare_main
+
+    compare_main(argv)
+
+
+def _replay(argv: list[str]) -> None:
+    from adaptformer.evaluation.replay import replay_main
+
+    replay_main(argv)
+
+
+def _probe(argv: list[str]) -> None:
+    from adaptformer.evaluation.probe import probe_main
+
+    probe_main(argv)
+
+
 def _demos(argv: list[str]) -> None:
     from adaptformer.data.demos import demos_main
 
@@ -192,7 +213,8 @@ def _union_cause(text: str, err: BaseException) -> str:
     return f"{where.removeprefix('- ').rstrip(':')}: {cause.replace('`', '').rstrip('.')}{hint}".strip(": ")
 
 
-COMMANDS = {"benchmark": _benchmark, "demos": _demos, "envs": _envs, "plugins": _plugins, "test": _test}
+COMMANDS = {"benchmark": _benchmark, "compare": _compare, "demos": _demos, "envs": _envs, "plugins": _plugins,
+            "probe": _probe, "replay": _replay, "test": _test}
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -213,7 +235,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         elif command in ("fit", "validate"):
             _lightning_cli([command, *rest])
         else:
-            raise CLIError(f"unknown command {command!r}; choose one of fit, validate, test, demos, envs, plugins, benchmark")
+            raise CLIError(f"unknown command {command!r}; choose one of fit, validate, {', '.join(sorted(COMMANDS))}")
     except argparse.ArgumentError as err:
         message = " ".join(str(err).split())
         print(f"adaptformer: error: {message}; run `adaptformer {command} --help` for the accepted options",

@@ -1,0 +1,159 @@
+"""`adaptformer probe`: what a checkpoint's planner conditions on at every replan, against the env.
+
+Runs the first --maps test maps (start 0, the episodes of `adaptformer test --episodes N`) one at a
+time with the checkpoint's planner (with --planner overrides) and, at every replan that set goal
+tokens, measures them against the env. Prints one line.
+
+  goals     the share of replans whose slot-0 goal is a remaining goal of the env (`remaining_goals`),
+            and whose goals hold one at all
+  subgoals  where the sub-goal lies (BFS over cells; walls, closed doors and objects block): on a
+            shortest path from the agent to the slot-0 goal, off it but nearer the goal than the agent,
+            the agent's own cell, or farther / unreachable; and the share of replans with a sub-goal
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+from collections import deque
+
+import numpy as np
+
+PASSABLE = {1, 3, 8, 10}  # object ids: empty, floor, goal square, the agent's own cell
+DOOR = 4
+
+
+def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan):
+    """Run the first `maps` test maps (start 0) one at a time with the checkpoint's planner and call
+    on_replan(env, state, mem) after every replan that set goal tokens: `state` is the one the replan
+    saw, `env` has not stepped yet, mem.goals / mem.subgoal are the tokens conditioned on.
+    Returns (planner, episodes, successes)."""
+    import torch
+
+    from adaptformer import envs
+    from adaptformer.evaluation.protocol import protocol_specs
+    from adaptformer.evaluation import episode_key
+    from adaptformer.planner.config import parse_overrides
+    from adaptformer.training.checkpoint import load_module, resolve_checkpoint
+
+    torch.set_num_threads(1)
+    module = load_module(resolve_checkpoint(ckpt))
+    planner = module.make_planner(**parse_overrides(planner_flags))
+    specs = protocol_specs(env_id, n_maps=maps, n_starts=1)[:maps]
+    use_oracle, successes = planner.goal_source == "oracle", 0
+    for spec in specs:
+        env = envs.make_env(env_id)
+        with contextlib.redirect_stdout(io.StringIO()):
+            envs.reset_with_start(env, spec.seed, spec.start_index)
+        state, mem = envs.extract_state(env), planner.new_episode(episode_key(spec.seed, spec.start_index))
+        while True:
+            before = mem.replans
+            oracle = [envs.remaining_goals(env)] if use_oracle else None  # as the rollouts give it
+            action = int(planner.act([state], [mem], oracle)[0])
+            if mem.replans > before and mem.goals is not None:
+                on_replan(env, state, mem)
+            _, reward, term, trunc, _ = env.step(action)
+            state = envs.extract_state(env)
+            if term or trunc:
+                successes += int(reward > 0)
+                break
+        env.close()
+    return planner, len(specs), successes
+
+
+def distances(grid: np.ndarray, source: tuple[int, int]) -> np.ndarray:
+    """BFS steps from source to every cell over passable cells (open doors pass); -1 unreachable.
+    grid: (W, H, 3) object, colour, state ids."""
+    W, H = grid.shape[:2]
+    free = np.isin(grid[..., 0], list(PASSABLE)) | ((grid[..., 0] == DOOR) & (grid[..., 2] == 0))
+    dist = np.full((W, H), -1, dtype=np.int64)
+    dist[source] = 0
+    queue = deque([source])
+    while queue:
+        x, y = queue.popleft()
+        for nx, ny in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)):
+            if 0 <= nx < W and 0 <= ny < H and dist[nx, ny] < 0 and free[nx, ny]:
+                dist[nx, ny] = dist[x, y] + 1
+                queue.append((nx, ny))
+    return dist
+
+
+def classify(grid: np.ndarray, agent, goal, sub) -> str:
+    """'own' | 'path' | 'nearer' | 'farther': where one replan's sub-goal lies (module docstring)."""
+    agent, goal, sub = (tuple(int(v) for v in c) for c in (agent, goal, sub))
+    if sub == agent:
+        return "own"
+    to_goal = distances(grid, goal)
+    d_ag, d_sg = int(to_goal[agent]), int(to_goal[sub])
+    if d_ag < 0 or d_sg < 0:
+        return "farther"
+    d_as = int(distances(grid, agent)[sub])
+    if d_as >= 0 and d_as + d_sg == d_ag:
+        return "path"
+    return "nearer" if d_sg < d_ag else "farther"
+
+
+def probe_goals(args) -> str:
+    from adaptformer import envs
+
+    counts = {"replans": 0, "slot0": 0, "anywhere": 0}
+
+    def on_replan(env, state, mem):
+        true = {tuple(int(v) for v in g) for g in envs.remaining_goals(env)}
+        goals = [tuple(int(v) for v in g) for g in mem.goals if g[0] >= 0]
+        counts["replans"] += 1
+        counts["slot0"] += int(bool(goals) and goals[0] in true)
+        counts["anywhere"] += int(any(g in true for g in goals))
+
+    planner, episodes, successes = replan_episodes(args.ckpt, args.env, args.maps, args.planner, on_replan)
+    n = counts["replans"]
+    if not n:
+        return f"{args.env}: no replans with goals (goal_source {planner.goal_source!r})"
+    return (f"{args.env}: {episodes} episodes, {successes} successes, {n} replans; slot-0 goal is a remaining "
+            f"goal in {counts['slot0'] / n:.1%}, some goal is in {counts['anywhere'] / n:.1%}")
+
+
+def probe_subgoals(args) -> str:
+    counts = {"own": 0, "path": 0, "nearer": 0, "farther": 0}
+    seen = {"replans": 0, "with_sub": 0}
+
+    def on_replan(env, state, mem):
+        goals = [g for g in mem.goals if g[0] >= 0]  # the tokens the replan conditioned on
+        seen["replans"] += 1
+        sub = mem.subgoal
+        if goals and sub is not None and sub[0] >= 0:
+            seen["with_sub"] += 1
+            counts[classify(state["grid"], state["pos"], goals[0], sub)] += 1
+
+    planner, episodes, successes = replan_episodes(args.ckpt, args.env, args.maps, args.planner, on_replan)
+    n, k = seen["replans"], seen["with_sub"]
+    if not k:
+        return f"{args.env}: {n} replans, none with a goal and a sub-goal (goal_source {planner.goal_source!r})"
+    share = {c: v / k for c, v in counts.items()}
+    return (f"{args.env}: {episodes} episodes, {successes} successes, {n} replans, {k / n:.1%} with a sub-goal; "
+            f"of those the sub-goal is on a shortest path to the slot-0 goal in {share['path']:.1%}, off it but "
+            f"nearer the goal than the agent in {share['nearer']:.1%}, the agent's own cell in {share['own']:.1%}, "
+            f"farther or unreachable in {share['farther']:.1%}")
+
+
+MEASURES = {"goals": probe_goals, "subgoals": probe_subgoals}
+
+
+def probe_main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="adaptformer probe", description=__doc__.split("\n\n")[0],
+                                epilog=__doc__.split("\n\n", 2)[2],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--ckpt", required=True, help="checkpoint file (.ckpt) or a run folder holding one")
+    p.add_argument("--env", required=True, metavar="ID", help="env to plan in")
+    p.add_argument("--measure", required=True, choices=sorted(MEASURES), help="what to measure (below)")
+    p.add_argument("--maps", type=int, default=10, help="test maps, one start each (default 10)")
+    p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
+                   help="any PlannerConfig field, as in `adaptformer test` (repeatable)")
+    args = p.parse_args(argv)
+    if args.maps < 1:
+        raise ValueError(f"--maps must be >= 1, got {args.maps}")
+    from adaptformer.envs import short_name
+
+    short_name(args.env)  # an unknown env: one line with the closest names, before the checkpoint is read
+    print(MEASURES[args.measure](args))

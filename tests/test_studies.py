@@ -1,0 +1,213 @@
+"""The study commands on small synthetic results: `adaptformer compare` (tables from results.json /
+table1.json files and a study's compare.yaml), `adaptformer replay` (traces of saved episodes) and
+`adaptformer probe` (goal tokens at every replan), and their one-line errors for bad inputs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adaptformer.cli import main
+
+
+def _episode(seed: int, success: bool, env: str = "GoToObjMazeS4G2", length: int = 10, start: int = 0) -> dict:
+    return {"env_id": env, "seed": seed, "start_index": start, "group": seed, "success": success, "length": length,
+            "optimal_length": 5, "stalls": 2, "noops": 1, "turns_wasted": 1, "reward": float(success),
+            "mission": "go to the red ball", "actions": [0] * length}
+
+
+def _results(folder: Path, successes: list[bool], env: str = "GoToObjMazeS4G2", command: str = "adaptformer test x",
+             split: str = "val", stochastic: float = 0.0) -> Path:
+    """A results.json as `adaptformer test` writes it: one map per episode, its summary computed here."""
+    from types import SimpleNamespace
+
+    from adaptformer.evaluation.metrics import summarize
+
+    eps = [_episode(500_000 + i, ok, env) for i, ok in enumerate(successes)]
+    name = env if not stochastic else f"{env} (stochastic {stochastic:g})"
+    folder.mkdir(parents=True, exist_ok=True)
+    meta = {"command": f"{command} --out {folder}", "split": split, "stochastic": stochastic}
+    data = {"meta": meta, "summaries": {name: summarize([SimpleNamespace(**e) for e in eps])}, "episodes": {name: eps}}
+    (folder / "results.json").write_text(json.dumps(data))
+    return folder
+
+
+def _run(args, capsys) -> str:
+    main(args)
+    return capsys.readouterr().out
+
+
+def _error(args, capsys) -> str:
+    """The one stderr line of a command that fails on its input (exit code 2)."""
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert exc.value.code == 2 and len(lines) == 1 and lines[0].startswith("adaptformer: error: "), err
+    return lines[0]
+
+
+def _table_rows(text: str) -> dict[str, list[str]]:
+    """First cell -> the other cells of each markdown table row."""
+    rows = {}
+    for line in text.splitlines():
+        if line.startswith("| ") and not line.startswith("|---"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            rows[cells[0]] = cells[1:]
+    return rows
+
+
+def test_compare_paths_by_setting(tmp_path, capsys):
+    a = _results(tmp_path / "a", [True, False, True, True], command="adaptformer test --ckpt A")
+    b = _results(tmp_path / "b", [False, False, True, False], command="adaptformer test --ckpt B")
+    rows = _table_rows(_run(["compare", str(a), str(b / "results.json")], capsys))
+    assert rows[str(a)][:2] == ["75.0", "4"] and rows[str(b)][:2] == ["25.0", "4"]
+    assert rows[str(a)][-1] == "`adaptformer test --ckpt A`"  # the command, without its --out
+    # a folder without results of its own: one entry per sub-folder holding one
+    rows = _table_rows(_run(["compare", str(tmp_path), "--digits", "0"], capsys))
+    assert rows["a"][0] == "75" and rows["b"][0] == "25"
+
+
+def test_compare_by_env_with_paper_and_table1(tmp_path, capsys):
+    _results(tmp_path / "det", [True, True, False, True], env="GoToLocalS8N7G2", split="test")
+    _results(tmp_path / "noisy", [True, False], env="GoToLocalS8N7G2", split="test", stochastic=0.2)
+    rows = [{"env": "GoToLocalS8N7G2", "method": m, "stochastic": False, "success_mean": v, "episodes": 250,
+             "command": f"adaptformer benchmark --methods {m}"} for m, v in (("leap", 0.5), ("adaptformer", 0.9))]
+    (tmp_path / "t1").mkdir()
+    (tmp_path / "t1" / "table1.json").write_text(json.dumps({"rows": rows}))
+    (tmp_path / "compare.yaml").write_text(
+        "by: env\npaper: [adaptformer, leap]\nepisodes: true\nentries:\n"
+        "  - {label: ours, paths: [det, noisy]}\n  - {label: LEAP, path: t1, method: leap}\n")
+    out = _run(["compare", str(tmp_path)], capsys).splitlines()
+    assert out[0] == "| row | actions | ours | LEAP | paper (Ours / LEAP) | episodes |"
+    assert out[2:] == ["| GoToLocalS8N7G2 | deterministic | 75.0 | 50.0 | 98/88 | 4 |",
+                       "| GoToLocalS8N7G2 | stochastic 0.2 | 50.0 | - | 98/95 | 2 |"]
+
+
+def test_study_pairs_first_maps_and_out(tmp_path, capsys):
+    _results(tmp_path / "base", [True, False, False, True, False])
+    _results(tmp_path / "new", [True, True, True, False, False])
+    (tmp_path / "compare.yaml").write_text(
+        "title: A study\ntables:\n"
+        "  - count: maps\n    entries:\n      - {path: base, label: without}\n      - {path: new, label: with}\n"
+        "    pairs:\n      - {a: base, b: new}\n"
+        "  - intro: The first 2 maps.\n    columns: [success, episodes]\n"
+        "    entries:\n      - {path: new, label: with, maps: 2}\n")
+    out_file = tmp_path / "table.md"
+    out = _run(["compare", str(tmp_path / "compare.yaml"), "--out", str(out_file)], capsys)
+    assert out_file.read_text() == out and out.startswith("# A study\n")
+    rows = _table_rows(out)
+    assert out.splitlines()[2].startswith("| planner setting | success % (5 maps) | SPL |")
+    assert rows["without"][0] == "40.0"
+    assert "- GoToObjMazeS4G2: 5 episodes, with against without: won 2, lost 1" in out.splitlines()
+    assert rows["with"] == ["100.0", "2"]  # the second table: maps 500000 and 500001, both successes
+
+
+def test_compare_errors_are_one_line(tmp_path, capsys):
+    missing = tmp_path / "nothing" / "results.json"
+    assert f"{missing} does not exist" in _error(["compare", str(missing)], capsys)
+    bad = tmp_path / "bad" / "results.json"
+    bad.parent.mkdir()
+    bad.write_text('{"summaries": ')
+    assert "is not valid JSON" in _error(["compare", str(bad)], capsys)
+    other = tmp_path / "other.json"
+    other.write_text('{"x": 1}')
+    assert "holds neither `summaries`" in _error(["compare", str(other)], capsys)
+    (tmp_path / "empty").mkdir()
+    assert "holds no results.json or table1.json" in _error(["compare", str(tmp_path / "empty")], capsys)
+    study = tmp_path / "study"
+    _results(study / "a", [True])
+    (study / "compare.yaml").write_text("entries:\n  - {path: a, colour: red}\n")
+    assert "unknown key(s) ['colour']" in _error(["compare", str(study)], capsys)
+    (study / "compare.yaml").write_text("entries:\n  - {path: a}\npairs:\n  - {a: a, b: z}\n")
+    assert "each must name an entry" in _error(["compare", str(study)], capsys)
+    (study / "compare.yaml").write_text("entries: [\n")
+    assert "is not valid YAML" in _error(["compare", str(study)], capsys)
+    (study / "compare.yaml").write_text("entries:\n  - {path: a}\n")
+    assert "edit it instead" in _error(["compare", str(study), "--by", "env"], capsys)
+
+
+def _multiroom(folder: Path) -> Path:
+    """Two MultiRoom runs: four left turns in place (a turn loop), and two right turns."""
+    eps = [{**_episode(3, False, "MultiRoomN2S4", 4), "actions": [0, 0, 0, 0]},
+           {**_episode(4, True, "MultiRoomN2S4", 2), "actions": [1, 1]}]
+    folder.mkdir(parents=True, exist_ok=True)
+    data = {"meta": {}, "summaries": {"MultiRoomN2S4": {"episodes": 2}}, "episodes": {"MultiRoomN2S4": eps}}
+    (folder / "results.json").write_text(json.dumps(data))
+    return folder
+
+
+def test_replay_traces(tmp_path, capsys):
+    folder = _multiroom(tmp_path / "mr")
+    loops = _run(["replay", str(folder), "--trace", "loops"], capsys).splitlines()
+    assert loops[0] == "successful runs: 1, 0 with a loop, 0.0 loops per run"
+    assert loops[1] == "failed runs: 1, 1 with a loop, 1.0 loops per run"
+    assert loops[2].startswith("longest stay in one cell of a failed run: 4 steps (seed 3,")
+    rooms = _run(["replay", str(folder / "results.json"), "--trace", "rooms"], capsys)
+    assert rooms.startswith("2 runs; success: 1, failed: door ")
+    doors = _run(["replay", str(folder), "--trace", "doors"], capsys)
+    assert doors.startswith("2 runs; failed: 1, ")
+
+
+def test_replay_errors_are_one_line(tmp_path, capsys):
+    assert "does not exist" in _error(["replay", str(tmp_path / "none"), "--trace", "loops"], capsys)
+    folder = _multiroom(tmp_path / "mr")
+    assert "no episodes of KeyCorridorS3R3, only of MultiRoomN2S4" in _error(
+        ["replay", str(folder), "--trace", "key", "--env", "KeyCorridorS3R3"], capsys)
+    two = _results(tmp_path / "two", [True], env="GoToObjMazeS4G1")
+    data = json.loads((two / "results.json").read_text())
+    data["episodes"]["GoToObjMazeS4G2"] = data["episodes"]["GoToObjMazeS4G1"]
+    (two / "results.json").write_text(json.dumps(data))
+    assert "pass --env with one of them" in _error(["replay", str(two), "--trace", "doors"], capsys)
+
+
+def test_subgoal_classify_on_a_corridor():
+    from adaptformer.evaluation.probe import classify, distances
+
+    grid = np.zeros((6, 4, 3), dtype=np.int64)
+    grid[..., 0] = 2  # walls
+    grid[1:5, 1, 0] = 1  # corridor (1, 1) .. (4, 1)
+    grid[1, 2, 0] = 1  # a dead end below its first cell
+    assert distances(grid, (1, 1))[4, 1] == 3 and distances(grid, (1, 1))[0, 0] == -1
+    assert classify(grid, (1, 1), (4, 1), (3, 1)) == "path"
+    assert classify(grid, (1, 1), (4, 1), (1, 1)) == "own"
+    assert classify(grid, (2, 1), (4, 1), (1, 2)) == "farther"
+    grid[3, 1, 0] = 2  # the corridor walled off: the goal is unreachable
+    assert classify(grid, (1, 1), (4, 1), (2, 1)) == "farther"
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(data_root, tmp_path_factory) -> Path:
+    from conftest import make_datamodule, make_module, make_trainer
+
+    dm = make_datamodule(data_root)
+    m = make_module(vocab_size=dm.vocab_size)
+    run = tmp_path_factory.mktemp("probe_ckpt")
+    trainer = make_trainer(limit_train_batches=2, default_root_dir=str(run))
+    trainer.fit(m, datamodule=dm)
+    trainer.save_checkpoint(run / "tiny.ckpt", weights_only=False)
+    return run / "tiny.ckpt"
+
+
+def test_probe_oracle_goals_are_remaining_goals(tiny_ckpt, capsys):
+    import torch
+
+    threads = torch.get_num_threads()
+    try:
+        out = _run(["probe", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--measure", "goals",
+                    "--maps", "1", "--planner", "goal_source=oracle"], capsys)
+    finally:
+        torch.set_num_threads(threads)
+    # the oracle conditions on the env's own remaining goals, so every replan's slot 0 is one
+    assert out.startswith("GoToLocalS8N7G2: 1 episodes, ") and out.rstrip().endswith(
+        "slot-0 goal is a remaining goal in 100.0%, some goal is in 100.0%"), out
+
+
+def test_probe_errors_are_one_line(tmp_path, capsys):
+    assert "--maps must be >= 1" in _error(["probe", "--ckpt", "x.ckpt", "--env", "GoToLocalS8N7G2", "--measure",
+                                            "goals", "--maps", "0"], capsys)
+    line = _error(["probe", "--ckpt", "x.ckpt", "--env", "Nowhere", "--measure", "goals"], capsys)
+    assert "unknown environment 'Nowhere'" in line
