@@ -29,6 +29,8 @@ import json
 import statistics
 from pathlib import Path
 
+from adaptformer.evaluation.replay import STAGES, load_episodes, room_counts
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
@@ -60,47 +62,11 @@ def row(path: Path) -> dict | None:
 
 
 def stages(path: Path) -> dict:
-    """Counts of success / failure stage over the runs of one evaluation, from replaying its actions."""
-    from minigrid.core.world_object import Door
-
-    from adaptformer.envs import make_env, reset_with_start
-
-    out: dict[str, int] = {}
-    for e in json.loads(path.read_text())["episodes"]["MultiRoomN2S4"]:
-        env = make_env("MultiRoomN2S4")
-        reset_with_start(env, e["seed"], e["start_index"])
-        u = env.unwrapped
-        doors = [(i, j) for i in range(u.width) for j in range(u.height) if isinstance(u.grid.get(i, j), Door)]
-
-        def room(p):
-            for k, r in enumerate(u.rooms):
-                (x, y), (w, h) = r.top, r.size
-                if x < p[0] < x + w - 1 and y < p[1] < y + h - 1:
-                    return k
-            return None
-
-        first, opened, through, faced = room(u.agent_pos), False, False, False
-        for a in e["actions"]:
-            faced |= isinstance(u.grid.get(*u.front_pos), Door)
-            env.step(a)
-            opened |= any(u.grid.get(*d).is_open for d in doors)
-            here = room(u.agent_pos)
-            through |= here is not None and here != first
-        env.close()
-        if e["success"]:
-            key = "success"
-        elif through:
-            key = "failed: in the second room, goal not reached"
-        elif opened:
-            key = "failed: door opened, never passed"
-        else:
-            key = "failed: door closed, " + ("faced" if faced else "never faced")
-        out[key] = out.get(key, 0) + 1
-    return out
+    """Runs per end stage of one evaluation, from replaying its actions (`adaptformer replay --trace rooms`)."""
+    return room_counts(load_episodes(path, "MultiRoomN2S4")[1])
 
 
-KEYS = ["success", "failed: door closed, never faced", "failed: door closed, faced",
-        "failed: door opened, never passed", "failed: in the second room, goal not reached"]
+KEYS = list(STAGES)
 
 
 def logged_val(metrics: Path) -> dict[int, float]:
