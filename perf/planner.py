@@ -77,7 +77,7 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    from adaptformer.evaluation.rollout import run_episodes
+    from adaptformer.planner.rollout import run_episodes
 
     make_planner, model = build(args)
     specs = [(1_000_000 + i, 0) for i in range(args.envs)]

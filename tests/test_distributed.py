@@ -89,7 +89,7 @@ def test_sharded_rollouts_equal_single_process_episode_for_episode():
     import contextlib
     import io
 
-    from adaptformer.evaluation.rollout import run_episodes
+    from adaptformer.planner.rollout import run_episodes
     from adaptformer.training.planner_callback import PlannerCallback, build_planner
     from conftest import make_module
 

@@ -10,7 +10,7 @@ import torch
 from adaptformer.evaluation.metrics import group_mean_std, spl, stalling_actions, summarize, wasted_turns
 from adaptformer.evaluation.protocol import VAL_SEED_BASE, protocol_specs
 from adaptformer.evaluation.report import save_gif, write_report
-from adaptformer.evaluation.rollout import EpisodeResult
+from adaptformer.planner.rollout import EpisodeResult
 
 
 def ep(success, length, optimal, group, stalls=0):
@@ -92,7 +92,7 @@ def test_save_gif(tmp_path):
 
 
 def test_rollout_records_frames_and_optimum():
-    from adaptformer.evaluation.rollout import run_episodes
+    from adaptformer.planner.rollout import run_episodes
     from adaptformer.model.transformer import EnergyTransformer, ModelConfig
     from adaptformer.planner import GibbsPlanner, PlannerConfig
 
@@ -152,7 +152,7 @@ def test_the_optimum_is_of_the_level_the_episode_ran_and_search_failures_are_cou
     the level's default; a search that raises leaves the episode without an optimum, counted and
     reported, never silently dropped."""
     import adaptformer.envs as envs
-    from adaptformer.evaluation import rollout
+    from adaptformer.planner import rollout
     from adaptformer.evaluation.metrics import summarize
     from adaptformer.evaluation.report import markdown_table
 

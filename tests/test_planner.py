@@ -391,7 +391,7 @@ def test_the_flags_of_old_name_the_plug_in_that_replaces_them(flag, plugin):
 def test_augmentation_rollout_never_reads_the_oracle(model, ga, monkeypatch):
     import adaptformer.envs as envs
     import adaptformer.envs.state as state
-    from adaptformer.evaluation.rollout import run_episodes
+    from adaptformer.planner.rollout import run_episodes
 
     def boom(env):
         raise AssertionError("the Adaptformer path read the oracle")
@@ -405,7 +405,7 @@ def test_augmentation_rollout_never_reads_the_oracle(model, ga, monkeypatch):
 
 def test_oracle_rollout_reads_the_oracle(model, monkeypatch):
     import adaptformer.envs as envs
-    from adaptformer.evaluation.rollout import run_episodes
+    from adaptformer.planner.rollout import run_episodes
 
     calls = []
     real = envs.remaining_goals
@@ -416,7 +416,7 @@ def test_oracle_rollout_reads_the_oracle(model, monkeypatch):
 
 
 def test_rollouts_deterministic_and_batch_invariant(model, ga):
-    from adaptformer.evaluation.rollout import run_episodes
+    from adaptformer.planner.rollout import run_episodes
 
     specs = [(1_000_000 + i, i % 2) for i in range(3)]
     kw = dict(progress=False, optimal=False, env_kwargs={"max_steps": 10})
@@ -518,7 +518,7 @@ def test_plans_equal_the_planner_that_scores_every_copy_of_every_chain(model, ga
 
 def test_rollouts_equal_the_planner_that_scores_every_copy(model, ga, monkeypatch):
     """The same episodes, action for action, with the exploration settings of Table 1's rows."""
-    from adaptformer.evaluation.rollout import run_episodes
+    from adaptformer.planner.rollout import run_episodes
 
     specs = [(1_000_000 + i, 0) for i in range(3)]
     kw = dict(progress=False, optimal=False, env_kwargs={"max_steps": 12})

@@ -7,6 +7,7 @@ Importing this package registers every level under the gymnasium namespace ``Ada
 from adaptformer.envs.registry import (
     ENV_INFO,
     EVAL_SEED_BASE,
+    VAL_SEED_BASE,
     G_MAX,
     NAMESPACE,
     TRAIN_SEED_BASE,
@@ -34,7 +35,7 @@ from adaptformer.envs.experts import (
 register_all()
 
 __all__ = [
-    "ENV_INFO", "EVAL_SEED_BASE", "G_MAX", "NAMESPACE", "TRAIN_SEED_BASE", "EnvInfo",
+    "ENV_INFO", "EVAL_SEED_BASE", "G_MAX", "NAMESPACE", "TRAIN_SEED_BASE", "VAL_SEED_BASE", "EnvInfo",
     "UnknownEnvError", "full_id", "list_envs", "make_env", "register_all", "short_name",
     "extract_state", "remaining_goal_groups", "remaining_goals", "StochasticActionWrapper",
     "reset_with_start", "EXPERTS", "EpisodeRecord", "ExpertError", "bfs_optimal_length",

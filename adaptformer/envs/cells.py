@@ -66,3 +66,36 @@ def local_situation(state: dict) -> tuple:
 def same_state(a: dict, b: dict) -> bool:
     """Two ``extract_state`` dicts with the same pose, carried object and grid (an action did nothing)."""
     return pose(a) == pose(b) and np.array_equal(a["grid"], b["grid"])
+
+
+# ------------------------------------------------------------------ stalling actions of an episode
+LEFT, RIGHT = 0, 1
+
+
+def wasted_turns(actions) -> int:
+    """Turns in place beyond the fewest that give the same net rotation, summed over turn runs.
+
+    A run of consecutive left/right actions with net rotation r (mod 4) needs 0, 1 or 2 turns
+    (r = 0, 1 or 3, 2); every extra turn in the run is a stalling action (e.g. left-right, or
+    three lefts instead of one right).
+    """
+    total, run, net = 0, 0, 0
+
+    def close(run, net):
+        r = net % 4
+        return run - (0 if r == 0 else 2 if r == 2 else 1)
+
+    for a in actions:
+        a = int(a)
+        if a in (LEFT, RIGHT):
+            run += 1
+            net += 1 if a == RIGHT else -1
+        else:
+            total += close(run, net)
+            run, net = 0, 0
+    return total + close(run, net)
+
+
+def stalling_actions(actions, noops) -> int:
+    """Stalling actions of one episode: steps that left the state unchanged + wasted turns."""
+    return int(sum(bool(n) for n in noops)) + wasted_turns(actions)

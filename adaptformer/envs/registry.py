@@ -20,6 +20,7 @@ from adaptformer.envs.wrappers import StochasticActionWrapper
 NAMESPACE = "Adaptformer"
 TRAIN_SEED_BASE = 0
 EVAL_SEED_BASE = 1_000_000
+VAL_SEED_BASE = EVAL_SEED_BASE // 2  # held-out validation maps: neither training nor test seeds
 G_MAX = 4
 
 _L = "adaptformer.envs.levels:"

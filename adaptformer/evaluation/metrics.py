@@ -12,37 +12,7 @@ from collections import defaultdict
 
 import numpy as np
 
-LEFT, RIGHT = 0, 1
-
-
-def wasted_turns(actions) -> int:
-    """Turns in place beyond the fewest that give the same net rotation, summed over turn runs.
-
-    A run of consecutive left/right actions with net rotation r (mod 4) needs 0, 1 or 2 turns
-    (r = 0, 1 or 3, 2); every extra turn in the run is a stalling action (e.g. left-right, or
-    three lefts instead of one right).
-    """
-    total, run, net = 0, 0, 0
-
-    def close(run, net):
-        r = net % 4
-        return run - (0 if r == 0 else 2 if r == 2 else 1)
-
-    for a in actions:
-        a = int(a)
-        if a in (LEFT, RIGHT):
-            run += 1
-            net += 1 if a == RIGHT else -1
-        else:
-            total += close(run, net)
-            run, net = 0, 0
-    return total + close(run, net)
-
-
-def stalling_actions(actions, noops) -> int:
-    """Stalling actions of one episode: steps that left the state unchanged + wasted turns."""
-    return int(sum(bool(n) for n in noops)) + wasted_turns(actions)
-
+from adaptformer.envs.cells import stalling_actions, wasted_turns  # noqa: F401  (re-exported)
 
 def spl(success, optimal, length) -> float:
     """Success weighted by path length: mean of S_i * l_i / max(l_i, p_i) (l optimum, p actual).

@@ -16,13 +16,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from adaptformer.envs import ENV_INFO, EVAL_SEED_BASE
+from adaptformer.envs import ENV_INFO, EVAL_SEED_BASE, VAL_SEED_BASE
 from adaptformer.envs.registry import resolve_env
 from adaptformer.evaluation.metrics import summarize
 from adaptformer.evaluation.report import save_gif, write_report
-from adaptformer.evaluation.rollout import run_episodes
+from adaptformer.planner.rollout import run_episodes
 
-VAL_SEED_BASE = EVAL_SEED_BASE // 2  # held-out validation maps: neither training nor test seeds
 SEED_BLOCK = 10_000  # instruction rows: seed block s uses maps base + s * SEED_BLOCK + i
 # protocols grouped by map -> (maps, starts per map) by default; "runs": each map from the level's own start
 MAP_PROTOCOLS = {"trajectory": (50, 5), "runs": (150, 1)}

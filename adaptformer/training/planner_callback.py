@@ -32,7 +32,7 @@ import lightning as L
 import torch
 from torchmetrics import MeanMetric
 
-from adaptformer.evaluation.rollout import run_episodes
+from adaptformer.planner.rollout import run_episodes
 
 
 def build_planner(pl_module, **overrides):
@@ -74,7 +74,7 @@ class PlannerCallback(L.Callback):
                  seed_base: int | None = None, max_steps: int | None = None, planner: dict | None = None,
                  start_epoch: int = 1):
         super().__init__()
-        from adaptformer.evaluation.protocol import VAL_SEED_BASE
+        from adaptformer.envs import VAL_SEED_BASE
 
         self.env_ids = [env_ids] if isinstance(env_ids, str) else list(env_ids)
         self.n_maps, self.n_starts = int(n_maps), int(n_starts)

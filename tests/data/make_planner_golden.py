@@ -80,7 +80,7 @@ CASES = {
 
 
 def rollouts(planner_settings: dict, env: str, stochastic: float, legacy: bool) -> list[list[int]]:
-    from adaptformer.evaluation.rollout import run_episodes
+    from adaptformer.planner.rollout import run_episodes
     from adaptformer.training.checkpoint import load_module
 
     module = load_module(CKPT)

@@ -18,7 +18,7 @@ import numpy as np
 
 from adaptformer import envs as envs_mod
 from adaptformer import shorten
-from adaptformer.evaluation.metrics import stalling_actions, wasted_turns
+from adaptformer.envs.cells import stalling_actions, wasted_turns
 from adaptformer.envs.cells import same_state
 
 _OPTIMAL_CACHE: dict[tuple, tuple[int | None, str | None]] = {}
