@@ -10,6 +10,7 @@ from torch.func import functional_call
 from plugins.registry import Plugin, register_plugin
 
 N_DIRECTIONS = 4
+FAKES = ("masked", "plan")  # what a generated state sequence is (see __init__)
 
 
 @register_plugin("discriminator")
@@ -17,8 +18,15 @@ class StateDiscriminator(Plugin):
     """State discriminator (GAN): keeps predicted state sequences in the demonstrations' distribution."""
 
     def __init__(self, grid_size: int = 10, horizon: int = 8, hidden: int = 256, lambda2: float = 0.1,
-                 lr: float = 2e-4, non_saturating: bool = False, gumbel_tau: float = 1.0):
+                 lr: float = 2e-4, non_saturating: bool = False, gumbel_tau: float = 1.0, fakes: str = "masked"):
         super().__init__()
+        if fakes not in FAKES:
+            raise ValueError(f"discriminator fakes must be one of {', '.join(FAKES)}, got {fakes!r}")
+        # "masked": the demonstration window with the one step each masked copy predicts replaced by a
+        # sample (a fake differs from its real window at the masked steps only); "plan": every state
+        # after s_0 sampled from the pass the planner starts from (s_0 known, everything else masked),
+        # the model's own multi-step state sequence
+        self.fakes = fakes
         self.grid_size, self.horizon = grid_size, horizon
         self.lambda2 = float(lambda2)  # weight of the generator term in the policy loss
         self.lr = float(lr)  # for the discriminator's own optimizer (configure_optimizer)
@@ -65,6 +73,20 @@ class StateDiscriminator(Plugin):
         valid = real[..., -1:]  # (B, T, 1)
         states = covered * predicted + (1 - covered) * real[..., :-1]
         return torch.cat([states, valid], -1) * valid  # padding steps stay zero, as in real
+
+    def encode_plan(self, out, real: torch.Tensor) -> torch.Tensor:
+        """Fake sequences (B, T, F) from the planner's first pass (s_0 known, every later token masked):
+        s_0 real, every later state a straight-through Gumbel-softmax sample of the state heads."""
+        sample = torch.cat([
+            F.gumbel_softmax(out.x_logits, tau=self.gumbel_tau, hard=True),
+            F.gumbel_softmax(out.y_logits, tau=self.gumbel_tau, hard=True),
+            F.gumbel_softmax(out.dir_logits, tau=self.gumbel_tau, hard=True),
+        ], -1)  # (B, T, F-1)
+        first = torch.zeros_like(sample[..., :1])
+        first[:, 0] = 1.0
+        valid = real[..., -1:]  # (B, T, 1)
+        states = first * real[..., :-1] + (1 - first) * sample
+        return torch.cat([states, valid], -1) * valid
 
     def logits(self, seq: torch.Tensor, params: dict | None = None) -> torch.Tensor:
         """(B, T, F) -> (B,) logit of "real"; windows shorter than the horizon are zero-padded."""

@@ -242,3 +242,35 @@ def test_clauses_sharing_a_peak_still_propose_one_goal_each():
     ctx1 = {"grid_shape": (W, H), "clause_mask": torch.tensor([[True, False, False]])}
     goals1, _ = ga._propose(logits, torch.zeros(1, W * H), ctx1, 4)
     assert goals1[0].tolist() == [[1, 1], [-1, -1], [-1, -1], [-1, -1]]  # one clause: b is below the threshold
+
+
+def test_plan_fakes_sample_every_state_after_the_first_from_the_planners_pass():
+    """fakes="plan": s_0 is the real state, every later valid state a one-hot sample of the pass with
+    s_0 known and everything else masked, padding empty; the generator's gradient reaches the state
+    heads through every step. An unknown kind of fake is refused in one line."""
+    torch.manual_seed(0)
+    cfg = ModelConfig(grid_size=8, horizon=6, d_model=32, n_layers=1, n_heads=2, vocab_size=20, cnn_channels=8)
+    model = EnergyTransformer(cfg)
+    disc = StateDiscriminator(grid_size=8, horizon=6, hidden=32, fakes="plan")
+    pos, direction = random_walks(4, 6, 8, torch.Generator().manual_seed(1))
+    valid = torch.ones(4, 6, dtype=torch.bool)
+    valid[0, 4:] = False
+    batch = {
+        "grid": torch.zeros(4, 8, 8, 3, dtype=torch.long), "pos": pos, "direction": direction,
+        "carrying": torch.zeros(4, 6, dtype=torch.long), "actions": torch.zeros(4, 6, dtype=torch.long),
+        "rtg": torch.zeros(4, 6), "valid": valid, "mission": torch.ones(4, 3, dtype=torch.long),
+    }
+    everything = torch.ones_like(valid)
+    first = torch.zeros_like(valid)
+    first[:, 0] = True
+    out = model({**batch, "valid": everything}, everything, state_visible=first)
+    real = disc.encode_states(pos, direction, valid)
+    fake = disc.encode_plan(out, real)
+    assert fake.shape == real.shape
+    assert torch.equal(fake[:, 0], real[:, 0]) and torch.equal(fake[0, 4:], torch.zeros_like(fake[0, 4:]))
+    assert torch.equal(fake[..., :-1].sum(-1), 3.0 * valid)  # three one-hots per valid step
+    assert not torch.equal(fake[:, 1:], real[:, 1:])  # the later steps are the model's, not the demos'
+    disc.generator_loss(fake).backward()
+    assert model.x_head.weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="fakes must be one of masked, plan, got 'rollout'"):
+        StateDiscriminator(fakes="rollout")

@@ -391,3 +391,15 @@ def test_subgoal_dropout_is_the_default_and_draws_nothing_without_goal_tokens(da
     for kw in ({"use_goal_conditioning": False, "goal_source": "none"}, {"use_subgoal": False}):
         assert torch.equal(*nlls(**kw)), kw
     assert not torch.equal(*nlls())  # with goal tokens the default does hide sub-goals
+
+
+@pytest.mark.parametrize("plan_loss_weight", [1.0, 0.0])
+def test_plan_fakes_train_the_discriminator_on_the_planners_pass(data_root, plan_loss_weight):
+    """discriminator {fakes: plan} trains (both optimizers step, D moves) with and without the plan
+    loss: without it the planner's pass still runs, for the fakes alone."""
+    plugins = {**TINY_PLUGINS, "discriminator": {**TINY_PLUGINS["discriminator"], "fakes": "plan"}}
+    m, trainer, steps = _fit(data_root, plugins, plan_loss_weight=plan_loss_weight)
+    assert len(steps) == 3 and trainer.global_step == 6
+    assert all(math.isfinite(s["train/g_loss_step"]) and math.isfinite(s["train/d_loss_step"]) for s in steps)
+    after, before = m.state_dict(), m.initial_state
+    assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("plugins.discriminator"))

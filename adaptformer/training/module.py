@@ -183,8 +183,9 @@ class AdaptformerModule(pl.LightningModule):
         entropy = (self.model.action_entropy(out, measure, training=training) * sel).sum() / n
         state_nll = self._state_nll(out, copies, sel) / n
         losses = {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
-        if self.hparams.plan_loss_weight > 0:
-            losses.update(self._plan_losses(batch, training))
+        disc = self.plugin("discriminator")
+        if self.hparams.plan_loss_weight > 0 or (disc is not None and disc.fakes == "plan"):
+            losses.update(self._plan_losses(batch, training))  # (its pass also makes the "plan" fakes)
         return losses
 
     def _count(self, sel: torch.Tensor, training: bool) -> torch.Tensor:
@@ -228,7 +229,7 @@ class AdaptformerModule(pl.LightningModule):
         plan_state_nll = plan_state_nll + F.cross_entropy(out.togo_logits[:, 0], togo0)
         with torch.no_grad():
             acc0 = (out.action_mean[:, 0].argmax(-1) == batch["actions"][:, 0]).float().mean()
-        return {"plan_nll": plan_nll, "plan_state_nll": plan_state_nll, "plan_acc0": acc0}
+        return {"plan_nll": plan_nll, "plan_state_nll": plan_state_nll, "plan_acc0": acc0, "plan_out": out}
 
     @staticmethod
     def _prefixed(logs: dict[str, Any]) -> dict[str, Any]:
@@ -268,7 +269,10 @@ class AdaptformerModule(pl.LightningModule):
             fake = real = None
             if disc is not None:
                 real = disc.encode_states(batch["pos"], batch["direction"], batch["valid"])  # (B, T, F)
-                fake = disc.encode_predictions(losses["out"], losses["mask"], real)  # (B, T, F), differentiable
+                if disc.fakes == "plan":  # every state after s_0 from the planner's first pass
+                    fake = disc.encode_plan(losses["plan_out"], real)  # (B, T, F), differentiable
+                else:
+                    fake = disc.encode_predictions(losses["out"], losses["mask"], real)  # (B, T, F), differentiable
                 g_loss = disc.generator_loss(fake)
                 loss = loss + g_loss
                 logs["train/g_loss"] = g_loss.detach()
