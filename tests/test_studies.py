@@ -211,3 +211,30 @@ def test_probe_errors_are_one_line(tmp_path, capsys):
                                             "goals", "--maps", "0"], capsys)
     line = _error(["probe", "--ckpt", "x.ckpt", "--env", "Nowhere", "--measure", "goals"], capsys)
     assert "unknown environment 'Nowhere'" in line
+
+
+def test_probe_actions_is_the_distribution_step_0_is_sampled_from(tiny_ckpt, capsys):
+    """The action probabilities of a pass: E softmax(z) for the Gaussian head (a proper distribution,
+    entropy within [0, ln 6]); the categorical head's softmax(mu); the command reports every replan."""
+    import math
+    import types
+
+    import torch
+
+    from adaptformer.evaluation.probe import step0_action_probs
+
+    mu = torch.tensor([[[4.0, 0.0, 0.0, 0.0, 0.0, 0.0]]])
+    cat = step0_action_probs(types.SimpleNamespace(action_mean=mu, action_logvar=None))
+    assert torch.allclose(cat, torch.softmax(mu[:, 0].double(), -1))
+    wide = step0_action_probs(types.SimpleNamespace(action_mean=mu, action_logvar=torch.full_like(mu, 4.0)))
+    assert torch.allclose(wide.sum(-1), torch.ones(1, dtype=torch.float64))
+    assert wide[0, 0] < cat[0, 0]  # logit noise moves mass to the other actions
+    threads = torch.get_num_threads()
+    try:
+        out = _run(["probe", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--measure", "actions",
+                    "--maps", "1"], capsys)
+    finally:
+        torch.set_num_threads(threads)
+    assert out.startswith("GoToLocalS8N7G2: 1 episodes, ") and "replans; step-0 action entropy " in out, out
+    h = float(out.split("step-0 action entropy ")[1].split(" nats")[0])
+    assert 0.0 <= h <= math.log(6) + 1e-6 and "toggle" in out

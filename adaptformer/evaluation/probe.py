@@ -9,6 +9,11 @@ tokens, measures them against the env. Prints one line.
   subgoals  where the sub-goal lies (BFS over cells; walls, closed doors and objects block): on a
             shortest path from the agent to the slot-0 goal, off it but nearer the goal than the agent,
             the agent's own cell, or farther / unreachable; and the share of replans with a sub-goal
+  actions   the action distribution the planner samples step 0 of its first proposal from at every
+            replan (softmax of z ~ N(mu, sigma^2) for the Gaussian head, averaged over 256 draws of z;
+            softmax(mu) for the categorical head): its entropy in nats (ln 6 = 1.79 is uniform), the
+            mean probability of each action, and the share of replans giving pick up, drop or toggle
+            (the actions the demonstrations use rarely or never) more than 1 %
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ PASSABLE = {1, 3, 8, 10}  # object ids: empty, floor, goal square, the agent's o
 DOOR = 4
 
 
-def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan):
+def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan, setup=None):
     """Run the first `maps` test maps (start 0) one at a time with the checkpoint's planner and call
     on_replan(env, state, mem) after every replan that set goal tokens: `state` is the one the replan
     saw, `env` has not stepped yet, mem.goals / mem.subgoal are the tokens conditioned on.
@@ -40,6 +45,8 @@ def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan)
     torch.set_num_threads(1)
     module = load_module(resolve_checkpoint(ckpt))
     planner = module.make_planner(**parse_overrides(planner_flags))
+    if setup is not None:
+        setup(planner)
     specs = protocol_specs(env_id, n_maps=maps, n_starts=1)[:maps]
     use_oracle, successes = planner.goal_source == "oracle", 0
     for spec in specs:
@@ -137,7 +144,55 @@ def probe_subgoals(args) -> str:
             f"farther or unreachable in {share['farther']:.1%}")
 
 
-MEASURES = {"goals": probe_goals, "subgoals": probe_subgoals}
+def step0_action_probs(out, draws: int = 256, seed: int = 0):
+    """(B, 6) probabilities a step-0 action is drawn with from one model pass: E_z softmax(z) over
+    z ~ N(mu, sigma^2) (Gaussian head, `draws` draws), softmax(mu) for the categorical head."""
+    import torch
+
+    from adaptformer import N_ACTIONS
+
+    mu = out.action_mean[:, 0, :N_ACTIONS].double()  # (B, 6)
+    if getattr(out, "action_logvar", None) is None:
+        return torch.softmax(mu, -1)
+    std = (0.5 * out.action_logvar[:, 0, :N_ACTIONS].double()).exp()
+    g = torch.Generator(device=mu.device).manual_seed(seed)
+    eps = torch.randn((draws, *mu.shape), generator=g, dtype=mu.dtype, device=mu.device)
+    return torch.softmax(mu + std * eps, -1).mean(0)
+
+
+def probe_actions(args) -> str:
+    import torch
+
+    from adaptformer import ACTION_NAMES
+
+    probs = []
+
+    def setup(planner):  # record the first pass of every replan (all of its chains see the same input)
+        inner = planner._propose
+
+        def propose(batch, mask, keys, chain, it, ban=None):
+            out = inner(batch, mask, keys, chain, it, ban)
+            if it == 0:
+                probs.append(step0_action_probs(out)[:1].cpu())
+            return out
+
+        planner._propose = propose
+
+    planner, episodes, successes = replan_episodes(args.ckpt, args.env, args.maps, args.planner,
+                                                   lambda env, state, mem: None, setup=setup)
+    if not probs:
+        return f"{args.env}: {episodes} episodes, no replans"
+    p = torch.cat(probs)  # (R, 6)
+    entropy = -(p * p.clamp_min(1e-12).log()).sum(-1)
+    mean = p.mean(0)
+    rare = (p[:, 3:] > 0.01).any(-1).double().mean()
+    per_action = ", ".join(f"{name} {100 * float(v):.2f}" for name, v in zip(ACTION_NAMES, mean))
+    return (f"{args.env}: {episodes} episodes, {successes} successes, {len(p)} replans; step-0 action entropy "
+            f"{float(entropy.mean()):.3f} nats (min {float(entropy.min()):.3f}, max {float(entropy.max()):.3f}); "
+            f"mean probability %: {per_action}; pick up, drop or toggle above 1 % in {float(rare):.1%} of replans")
+
+
+MEASURES = {"goals": probe_goals, "subgoals": probe_subgoals, "actions": probe_actions}
 
 
 def probe_main(argv=None) -> None:
