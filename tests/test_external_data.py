@@ -106,6 +106,34 @@ def test_replayed_labels_equal_the_live_ones(env_id, tmp_path):
         assert any(r.carrying.max() > 0 for r in replayed)  # the carried object is derived, not assumed empty
 
 
+def test_goal_square_level_labels_equal_the_live_ones(tmp_path):
+    """A MiniGrid level whose mission is no BabyAI instruction (DoorKey: fetch the key, unlock, reach the goal
+    square), run by the BFS planner and written in the full-grid layout: the replay labels it as recorded live."""
+    import gymnasium as gym
+
+    from adaptformer.envs import bfs_plan
+    from adaptformer.envs.experts import _Recorder
+
+    records = []
+    for seed in (0, 1):
+        env = make_env("MiniGrid-DoorKey-5x5-v0")
+        env.reset(seed=seed)
+        plan = bfs_plan(env)
+        rec = _Recorder(env)
+        for a in plan:
+            rec.step(a)
+        records.append(rec.record("MiniGrid-DoorKey-5x5-v0", seed, True))
+    space = gym.spaces.Dict({"direction": gym.spaces.Discrete(4), "image": gym.spaces.Box(0, 255, (5, 5, 3), np.uint8),
+                             "mission": gym.spaces.Text(128)})
+    eps = [{"observations": {"image": r.grid, "direction": r.direction, "mission": [r.mission] * len(r.grid)},
+            "actions": r.actions, "rewards": r.rewards, "terminations": np.r_[np.zeros(len(r.actions) - 1, bool), True],
+            "truncations": np.zeros(len(r.actions), bool), "seed": r.seed} for r in records]
+    replayed, _ = open_dataset(_write(tmp_path, "tests/doorkey-v0", space, eps)).load()
+    assert all(r.carrying.max() > 0 and r.goals[0, 0, 0] >= 0 for r in replayed)
+    for a, b in zip(records, replayed):
+        assert _same(a, b) == [], a.seed
+
+
 def test_dataset_by_minari_id_and_folder(minari_root, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
     by_id, by_folder = open_dataset(LOCAL), open_dataset(minari_root / LOCAL / "data")
@@ -121,7 +149,7 @@ def _write(root: Path, dataset_id: str, obs_space, episodes, action_space=None) 
 
     from adaptformer.data.storage import _minari_root
 
-    bufs = [EpisodeBuffer(id=i, observations=e["observations"], actions=np.asarray(e["actions"]),
+    bufs = [EpisodeBuffer(id=i, seed=e.get("seed"), observations=e["observations"], actions=np.asarray(e["actions"]),
                           rewards=np.asarray(e["rewards"], np.float32), terminations=np.asarray(e["terminations"]),
                           truncations=np.asarray(e["truncations"]), infos={}) for i, e in enumerate(episodes)]
     with _minari_root(root), warnings.catch_warnings():
