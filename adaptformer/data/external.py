@@ -91,6 +91,7 @@ class DatasetSource:
         if self.kind == "adaptformer":
             return load_dataset(self.path)
         records, dropped = load_fullobs(self.path, self.env_id)
+        self.episodes = len(records)  # episodes of no action are skipped
         meta = {"layout": "fullobs", "dataset": str(self.path), "dataset_id": self.dataset_id, "env_id": self.env_id,
                 "episodes": len(records), "grid_size": list(self.grid_shape), "tokenizer": MissionTokenizer().to_dict(),
                 "successes": int(sum(r.success for r in records)), "done_steps_dropped": dropped}
