@@ -8,12 +8,13 @@ tables:
   demos: {planners: [config], train_seeds: [0]}
   landscape: {planners: [config], train_seeds: [0]}
 
-# Expected minutes of one training with its rows' evaluations (both planners), as one of two 1-thread
-# lanes on a 2-core CPU, from the recorded runs. Used only to start the longest first under --jobs N
-# and for the wall-time estimate of --dry-run; an ablation counts as adaptformer.
+# Expected minutes of one training with its rows' evaluations (both planners): the train_seconds and
+# eval_seconds recorded in results/table1.json, each job one of two 1-thread lanes on a 2-core CPU
+# with other work sharing the cores (an idle machine is faster). Used only to start the longest
+# first under --jobs N and for the wall-time estimate of --dry-run; an ablation counts as adaptformer.
 minutes:
-  maze: {adaptformer: 55, leap: 45, leap_no_gc: 33}
-  keycorridor: {adaptformer: 38, leap: 31, leap_no_gc: 22}
-  multiroom: {adaptformer: 25, leap: 4, leap_no_gc: 3}
-  seq: {adaptformer: 18, leap: 12, leap_no_gc: 10}
-  local: {adaptformer: 7, leap: 6, leap_no_gc: 6}
+  maze: {adaptformer: 105, leap: 58, leap_no_gc: 61}
+  keycorridor: {adaptformer: 65, leap: 53, leap_no_gc: 27}
+  multiroom: {adaptformer: 49, leap: 3, leap_no_gc: 2}
+  seq: {adaptformer: 29, leap: 19, leap_no_gc: 15}
+  local: {adaptformer: 11, leap: 8, leap_no_gc: 9}
