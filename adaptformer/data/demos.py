@@ -93,22 +93,23 @@ def _worker_init() -> None:
 
 class _WorkerProcess(mp.get_context("spawn").Process):
     """A spawned worker (a fresh interpreter: no lock of the parent's threads, torch's or Lightning's,
-    is inherited in whatever state a fork would copy). It starts with SIGINT ignored, which it keeps
+    is inherited in whatever state a fork would copy). It starts with SIGINT blocked (then ignored),
     from its first instruction, and without the parent's main script: spawn would otherwise run the
     caller's script again in each worker (a script without ``if __name__ == "__main__"`` would
     generate demonstrations in every worker); the workers need nothing of it."""
 
     def start(self):
         main = sys.modules["__main__"]
-        in_main_thread = threading.current_thread() is threading.main_thread()
-        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if in_main_thread else None
+        # SIGINT blocked (not ignored) in this thread while the worker is made: the worker inherits
+        # the blocked mask through fork and exec, so it never sees Ctrl-C, while a Ctrl-C that arrives
+        # meanwhile stays pending here (or goes to another thread) and still stops the parent
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         sys.modules["__main__"] = types.ModuleType("__main__")
         try:
             super().start()
         finally:
             sys.modules["__main__"] = main
-            if in_main_thread:
-                signal.signal(signal.SIGINT, old)
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 class _Context(type(mp.get_context("spawn"))):
