@@ -12,6 +12,7 @@ import torch.nn.functional as F
 from torch.nn.utils.rnn import pack_padded_sequence
 
 from adaptformer import DIR_VEC, N_ACTIONS, PAD_ACTION
+from adaptformer.model.passes import PassOptions, compiled_trunk, sdpa_layers
 
 # Keeps sigma^2 of the Gaussian logits in [e^-5, e^2]: a wider range lets the entropy bonus
 # (or the NLL) push log-variance to where the softmax saturates and gradients vanish.
@@ -133,6 +134,8 @@ class TextEncoder(nn.Module):
 class EnergyTransformer(nn.Module):
     """Masked bidirectional transformer over [map, mission, goals, sub-goal] + (s_t, a_t, R_t) tokens."""
 
+    passes = PassOptions()  # how forward runs; a planner sets its own for its passes (passes.using)
+
     def __init__(self, config: ModelConfig):
         super().__init__()
         self.config = cfg = config
@@ -173,6 +176,8 @@ class EnergyTransformer(nn.Module):
         # return-to-go at masked steps, as steps to go: R_t = 1 - k when the mission ends k steps
         # after t; k = horizon stands for "beyond this window". The planner reads it to size a plan.
         self.togo_head = nn.Linear(d, cfg.horizon + 1)
+        # the facing direction's (dx, dy); on the model's device, so a pass makes no host-to-device copy
+        self.register_buffer("dir_vec", torch.tensor(DIR_VEC), persistent=False)  # (4, 2)
 
     # ---------------------------------------------------------------- tokens
     def _cell_embed(self, xy: torch.Tensor) -> torch.Tensor:
@@ -186,7 +191,7 @@ class EnergyTransformer(nn.Module):
     def _relative(self, target: torch.Tensor, pos: torch.Tensor, direction: torch.Tensor):
         """Offset of target (B, 2) from the agent (B, T, 2) in the agent's frame -> (forward, right) indices (B, T)."""
         c = self.config.rel_goal_clip
-        dv = torch.tensor(DIR_VEC, device=pos.device)[direction]  # (B, T, 2)
+        dv = self.dir_vec[direction]  # (B, T, 2)
         off = target[:, None, :] - pos  # (B, T, 2)
         fwd = off[..., 0] * dv[..., 0] + off[..., 1] * dv[..., 1]  # (B, T)
         right = -off[..., 0] * dv[..., 1] + off[..., 1] * dv[..., 0]  # MiniGrid right_vec = (-dy, dx)
@@ -214,7 +219,7 @@ class EnergyTransformer(nn.Module):
         """
         W, H = batch["grid"].shape[1:3]
         pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
-        front = pos + torch.tensor(DIR_VEC, device=pos.device)[direction]  # (B, T, 2)
+        front = pos + self.dir_vec[direction]  # (B, T, 2)
         here = pos[..., 0].clamp(0, W - 1) * H + pos[..., 1].clamp(0, H - 1)  # (B, T) cell index x*H + y
         ahead = front[..., 0].clamp(0, W - 1) * H + front[..., 1].clamp(0, H - 1)  # (B, T)
         pick = lambda idx: cells.gather(1, idx[..., None].expand(-1, -1, cells.shape[-1]))  # noqa: E731
@@ -234,14 +239,24 @@ class EnergyTransformer(nn.Module):
         cells, map_tok, mission, has_mission = static if static is not None else self.encode_static(batch)
         local = self._local_features(cells, batch)  # (B, T, d)
         toks = [map_tok + self.type_embed.weight[0], mission + self.type_embed.weight[1]]
-        pad = [torch.zeros_like(has_mission), ~has_mission]
         if cfg.use_goal_conditioning:
             goals, subgoal = self._goals(batch)
             toks += list((self._cell_embed(goals) + self.type_embed.weight[2]).unbind(1))  # G x (B, d)
-            pad += list((goals[..., 0] < 0).unbind(1))
             toks.append(self._cell_embed(subgoal) + self.type_embed.weight[3])
-            pad.append(subgoal[:, 0] < 0)
+        pad = self._condition_pad(batch, has_mission)
+        keep = self.passes.keep
+        if keep is not None:  # tokens padded in every row are left out: masked keys, read by nothing
+            toks, pad = [toks[i] for i in keep], [pad[i] for i in keep]
         return torch.stack(toks, 1), torch.stack(pad, 1), local  # (B, Nc, d), (B, Nc), (B, T, d)
+
+    def _condition_pad(self, batch, has_mission) -> list:
+        """Per condition token (map, mission, goals..., sub-goal) (B,) bool, True where it is padding."""
+        pad = [torch.zeros_like(has_mission), ~has_mission]
+        if self.config.use_goal_conditioning:
+            goals, subgoal = self._goals(batch)
+            pad += list((goals[..., 0] < 0).unbind(1))
+            pad.append(subgoal[:, 0] < 0)
+        return pad
 
     def _step_tokens(self, batch, mask, local, state_visible=None):
         """One token per step (B, T, d): the sum of the s_t, a_t and R_t embeddings.
@@ -293,7 +308,16 @@ class EnergyTransformer(nn.Module):
         condition: precomputed `self.condition(...)` tokens for these rows (see `masked_forward`).
         state_visible (B, T) bool: masked steps whose state s_t stays visible (only a_t, R_t hidden),
         as for the current state at planning time. static: ``encode_static(batch)``, when already computed.
+        How the pass runs (attention kernel, compiled, bf16) is ``self.passes``.
         """
+        if self.passes.precision == "float32":
+            return self._forward(batch, mask, condition, state_visible, static)
+        with torch.autocast(batch["direction"].device.type, dtype=torch.bfloat16):
+            out = self._forward(batch, mask, condition, state_visible, static)
+        return ModelOutput(**{f.name: None if getattr(out, f.name) is None else getattr(out, f.name).float()
+                              for f in fields(out)})
+
+    def _forward(self, batch, mask, condition, state_visible, static) -> ModelOutput:
         check_compatible(self.config, batch["grid"].shape[1:3])
         B, T = batch["direction"].shape
         if T > self.config.horizon:
@@ -303,20 +327,23 @@ class EnergyTransformer(nn.Module):
         steps = self._step_tokens(batch, mask, local, state_visible)  # (B, T, d)
         x = torch.cat([cond, steps], 1)  # (B, Nc + T, d)
         pad = torch.cat([cond_pad, ~batch["valid"]], 1)  # (B, Nc + T)
-        h = self.ln_f(self.encoder(x, src_key_padding_mask=pad))  # (B, Nc + T, d)
-        h_state = h_action = h[:, cond.shape[1]:]  # (B, T, d): both heads read the step's token
-        return ModelOutput(
-            action_mean=self.action_mean_head(h_action),
-            action_logvar=(
-                self.action_logvar_head(h_action).clamp(LOGVAR_MIN, LOGVAR_MAX)
-                if self.action_logvar_head is not None else None
-            ),
-            x_logits=self.x_head(h_state),
-            y_logits=self.y_head(h_state),
-            dir_logits=self.dir_head(h_state),
-            togo_logits=self.togo_head(h_state),
-            hidden=h_action,
-        )
+        trunk = compiled_trunk(self) if self.passes.compile else self._trunk
+        mean, logvar, x_logits, y_logits, dir_logits, togo, hidden = trunk(x, pad, T)
+        return ModelOutput(action_mean=mean, action_logvar=logvar, x_logits=x_logits, y_logits=y_logits,
+                           dir_logits=dir_logits, togo_logits=togo, hidden=hidden)
+
+    def _trunk(self, x: torch.Tensor, pad: torch.Tensor, T: int) -> tuple:
+        """The encoder layers, final norm and heads over tokens x (B, L, d), pad (B, L), whose last T
+        are the steps -> (action mean, logvar or None, x, y, dir, steps-to-go logits, hidden (B, T, d))."""
+        if self.passes.attention == "sdpa" and not self.training:
+            h = sdpa_layers(self.encoder, x, pad)
+        else:
+            h = self.encoder(x, src_key_padding_mask=pad)  # (B, L, d)
+        h = self.ln_f(h)[:, x.shape[1] - T:]  # (B, T, d): both heads read the step's token
+        logvar = (self.action_logvar_head(h).clamp(LOGVAR_MIN, LOGVAR_MAX)
+                  if self.action_logvar_head is not None else None)
+        return (self.action_mean_head(h), logvar, self.x_head(h), self.y_head(h), self.dir_head(h),
+                self.togo_head(h), h)
 
     # ---------------------------------------------------------------- policy
     @staticmethod

@@ -1,5 +1,6 @@
 """Planner settings: Algorithm 2's own (horizon, K, |I|, S, ...), the two options beyond its text
-(``energy``, ``accept``), and the planner plug-ins by name (``plugins``)."""
+(``energy``, ``accept``), how the model runs its passes (``attention``, ``trim_padding``, ``compile``,
+``precision``: speed only) and the planner plug-ins by name (``plugins``)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from adaptformer.model.passes import ATTENTIONS, PRECISIONS
 from adaptformer.planner.goals import GOAL_SOURCES
 
 ENERGIES = ("per_step", "window")
@@ -46,15 +48,23 @@ class PlannerConfig:
     # per-sequence cost is lowest near 200 rows (perf/planner.py); None = one call
     max_rows: int | None = 256
     timing: bool = False  # accumulate model-call wall time in GibbsPlanner.stats (syncs CUDA)
+    # how the model runs the passes (adaptformer/model/passes.py, docs/planner.md "Speed"); the defaults
+    # are the computation of every recorded rollout, the others change floats in their last bits
+    attention: str = "fastpath"  # "sdpa": the layers with F.scaled_dot_product_attention (training's form)
+    trim_padding: bool = False  # leave out of a replan's passes the goal / sub-goal tokens no env of it has
+    compile: bool = False  # torch.compile the model's layers and heads (the first replans pay the compile)
+    precision: str = "float32"  # "bfloat16": autocast (for GPUs; a CPU without bf16 units runs slower)
     plugins: dict = field(default_factory=dict)  # planner plug-in name -> its arguments (plugins.planner)
 
     def __post_init__(self):
         for name, value, valid in (("goal_source", self.goal_source, GOAL_SOURCES), ("energy", self.energy, ENERGIES),
                                    ("accept", self.accept, ACCEPTS), ("execute", self.execute, ("first", "horizon")),
-                                   ("plan_length", self.plan_length, ("model", "horizon"))):
+                                   ("plan_length", self.plan_length, ("model", "horizon")),
+                                   ("attention", self.attention, ATTENTIONS),
+                                   ("precision", self.precision, PRECISIONS)):
             if value not in valid:
                 raise ValueError(f"planner {name} must be one of {valid}, got {value!r}")
-        for name in ("argmax", "timing"):
+        for name in ("argmax", "timing", "trim_padding", "compile"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"planner {name} must be true or false, got {getattr(self, name)!r}")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:

@@ -18,6 +18,8 @@ the paper is a planner plug-in (``plugins.planner``); goal tokens come from ``pl
 
 Randomness is counter-based (``adaptformer.streams``): a plan depends only on its own episode. No
 Lightning, no environment: callers pass ``extract_state`` dicts (and, for the oracle, remaining goals).
+Planning runs under torch.inference_mode on the model's device; the config's attention, trim_padding,
+compile and precision say how the model runs each pass (``adaptformer.model.passes``).
 """
 
 from __future__ import annotations
@@ -29,12 +31,13 @@ import torch
 import torch.nn.functional as F
 
 from adaptformer import N_ACTIONS
+from adaptformer.model.passes import using
 from adaptformer.planner.config import PlannerConfig, build_plugins
 from adaptformer.planner.energy import changed_chains, per_step_energy, window_energy
 from adaptformer.planner.goals import EpisodeMemory, goal_tokens, propose_goals
-from adaptformer.planner.window import MissionTokens, Plan, base_batch, chunked, current_state, size_plans
+from adaptformer.planner.window import (MissionTokens, Plan, banned_actions, base_batch, chunked, current_state,
+                                        pass_options, size_plans)
 from adaptformer.streams import P_ACT, P_DIR, P_EPS1, P_EPS2, P_MASK, P_X, P_Y, hash_uniform
-
 
 
 class GibbsPlanner:
@@ -74,6 +77,7 @@ class GibbsPlanner:
         rules = [p.reach_rule for p in self.plugins if p.reach_rule]
         self.reach = rules[0] if rules else "mission"
         self._cache_static, self._static = False, None  # plan(): the map and mission encoded once per replan
+        self._passes, self._energy_rows = None, 0  # per replan: the model's PassOptions, energy rows run
         self.stats = {"plan_s": 0.0, "forward_s": 0.0, "energy_s": 0.0, "context_s": 0.0,
                       "n_plans": 0, "n_forward_rows": 0, "n_energy_rows": 0, "n_energy_skipped": 0}
 
@@ -87,7 +91,7 @@ class GibbsPlanner:
             p.new_episode(memory)
         return memory
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, states: list[dict], memories: list[EpisodeMemory], oracle_goals=None) -> np.ndarray:
         """One action per env (N,) int64: replans, in one batched call, the envs whose queue is empty.
         oracle_goals: list of (G, 2) arrays, read only for goal_source "oracle"."""
@@ -100,12 +104,12 @@ class GibbsPlanner:
                     chosen[i], m.queue, m.plan = int(a), [], None
         need = [i for i, m in enumerate(memories) if not m.queue and i not in chosen]
         if need:
-            plan = self.plan([states[i] for i in need], [memories[i] for i in need],
-                             None if oracle_goals is None else [oracle_goals[i] for i in need])
-            acts, lengths = plan.actions.cpu().numpy(), plan.length.cpu().numpy()  # (n, T), (n,)
-            for j, i in enumerate(need):
-                n_exec = 1 if self.config.execute == "first" else max(1, int(lengths[j]))
-                memories[i].queue = [int(a) for a in acts[j, :n_exec]]
+            self.plan([states[i] for i in need], [memories[i] for i in need],
+                      None if oracle_goals is None else [oracle_goals[i] for i in need])
+            for i in need:
+                acts, length = memories[i].plan[0], memories[i].plan[3]  # on the host: (T,), planned steps
+                n_exec = 1 if self.config.execute == "first" else max(1, length)
+                memories[i].queue = [int(a) for a in acts[:n_exec]]
                 for p in self.plugins:
                     a = p.planned(states[i], memories[i])
                     if a is not None:
@@ -118,7 +122,7 @@ class GibbsPlanner:
                 p.chosen(st, m, int(a))
         return out
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def plan(self, states: list[dict], memories: list[EpisodeMemory], oracle_goals=None) -> Plan:
         """Plan a window for each of N envs (one replan each); advances each memory's replan counter."""
         self._cache_static = True
@@ -141,7 +145,8 @@ class GibbsPlanner:
             m.replans += 1
         self._static = (self.model.encode_static(batch) if self._cache_static and hasattr(self.model, "encode_static")
                         else None)
-        ban = self._banned(states, memories, dev)  # (N, A) or None
+        self._passes, self._energy_rows = pass_options(self.model, cfg, batch), 0
+        ban = banned_actions(self.plugins, states, memories, dev)  # (N, A) or None
         ban_rows = None if ban is None else ban.repeat_interleave(S, 0)  # (B, A)
         lam, window = self.lambda1, cfg.energy == "window"
         # line 2: tau^0 = (s_0, [M], ..., [M]), every step sampled in one pass
@@ -181,11 +186,13 @@ class GibbsPlanner:
         plan = Plan(actions=batch["actions"][rows], pos=batch["pos"][rows], direction=batch["direction"][rows],
                     energy=energy[rows], energy_trace=torch.stack(trace, 1).view(N, S, -1),
                     goals=base["goals"], subgoal=base["subgoal"], length=batch["valid"][rows].sum(1))
-        acts, pos, dirs, lens = (t.cpu().numpy() for t in (plan.actions, plan.pos, plan.direction, plan.length))
+        acts, pos, dirs, lens, e = (t.cpu().numpy() for t in (plan.actions, plan.pos, plan.direction, plan.length,
+                                                               plan.energy))  # one read back per replan
         for i, m in enumerate(memories):
-            m.last_energy, m.plan = float(plan.energy[i]), (acts[i], pos[i], dirs[i], int(lens[i]))
+            m.last_energy, m.plan = float(e[i]), (acts[i], pos[i], dirs[i], int(lens[i]))
         self.stats["plan_s"] += self._now() - t_start
         self.stats["n_plans"] += N
+        self.stats["n_energy_rows"] += int(self._energy_rows)
         return plan
 
     # ------------------------------------------------------------------ internals
@@ -216,17 +223,6 @@ class GibbsPlanner:
         return goal_tokens(self.config.goal_source, states, memories, self.max_goals, proposals, oracle_goals,
                            self.reach, order)
 
-    def _banned(self, states, memories, dev):
-        """(N, A) bool of the actions step 0 may not take (the plug-ins'), or None when there are none."""
-        if not self.plugins:
-            return None
-        ban = torch.zeros(len(states), N_ACTIONS, dtype=torch.bool, device=dev)
-        for i, (st, m) in enumerate(zip(states, memories)):
-            for p in self.plugins:
-                ban[i, p.banned(st, m)] = True
-        ban[ban.all(1)] = False  # every action failed here: nothing left to exclude
-        return ban if bool(ban.any()) else None
-
     def _random_mask(self, keys, chain, it, B, T, dev, valid=None) -> torch.Tensor:
         """n_mask distinct random steps per chain -> (B, T) bool."""
         lane = torch.arange(T, device=dev)
@@ -248,8 +244,9 @@ class GibbsPlanner:
     def _propose(self, batch, mask, keys, chain, it, ban=None):
         """One forward pass with `mask` steps masked; writes sampled actions/states at masked steps in place."""
         t0 = self._now()
-        out = chunked(lambda b, m, st: self.model(b, m, state_visible=current_state(m), static=st),
-                      batch, mask, self.config.max_rows, static=self._static)
+        with using(self.model, self._passes):
+            out = chunked(lambda b, m, st: self.model(b, m, state_visible=current_state(m), static=st),
+                          batch, mask, self.config.max_rows, static=self._static)
         self.stats["forward_s"] += self._now() - t0
         self.stats["n_forward_rows"] += mask.shape[0]
         z = out.action_mean  # (B, T, 6)
@@ -282,9 +279,10 @@ class GibbsPlanner:
         """Per-step energy of the proposals (B,); a chain whose proposal resampled exactly what it had
         keeps its energy (scoring the same trajectory again gives the same number)."""
         changed = changed_chains(batch, prop)  # (B,)
-        if bool(changed.all()) or not self.skip_unchanged:
+        rows = changed.nonzero()[:, 0] if self.skip_unchanged else None  # (R,): one read back (their count)
+        if rows is None or rows.numel() == changed.numel():
             return self._energy(prop, lam)
-        rows, e_new = changed.nonzero()[:, 0], energy.clone()
+        e_new = energy.clone()
         if rows.numel():
             e_new[rows] = self._energy(prop, lam, rows)
         self.stats["n_energy_skipped"] += int(changed.numel() - rows.numel())
@@ -292,8 +290,9 @@ class GibbsPlanner:
 
     def _energy(self, batch, lam, rows=None) -> torch.Tensor:
         t0 = self._now()
-        e = per_step_energy(self.model, batch, lam, getattr(self._lambda1, "measure", "gaussian"),
-                            self.config.max_rows, self._static, rows)
+        with using(self.model, self._passes):
+            e = per_step_energy(self.model, batch, lam, getattr(self._lambda1, "measure", "gaussian"),
+                                self.config.max_rows, self._static, rows)
         self.stats["energy_s"] += self._now() - t0
-        self.stats["n_energy_rows"] += int((batch["valid"] if rows is None else batch["valid"][rows]).sum())
+        self._energy_rows = self._energy_rows + (batch["valid"] if rows is None else batch["valid"][rows]).sum()
         return e

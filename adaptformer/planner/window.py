@@ -3,6 +3,7 @@
 A window is one chain's plan of T steps: step 0 holds the current state, the later steps the
 sampled actions and states. Rows are envs x chains; the map and mission tokens are the same in
 every pass of a replan, so they are encoded once (``model.encode_static``) and sliced per chunk.
+Batches are built on the model's device, from the host's states in one copy per tensor.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
+from adaptformer import N_ACTIONS
+from adaptformer.model.passes import PassOptions, padded_condition
 from adaptformer.model.transformer import take_rows
 
 
@@ -69,6 +72,31 @@ def base_batch(states: list[dict], horizon: int, missions: MissionTokens, target
         "mission": torch.as_tensor(np.stack([t[0] for t in toks]), device=dev),  # (N, L)
         "mission_clauses": torch.as_tensor(np.stack([t[1] for t in toks]), device=dev),  # (N, C, L)
     }
+
+
+def banned_actions(plugins, states: list[dict], memories, dev) -> torch.Tensor | None:
+    """(N, A) bool of the actions step 0 may not take (the plug-ins'), or None where there are none;
+    built on the host, where the plug-ins' lists are, and moved in one copy."""
+    if not plugins:
+        return None
+    ban = np.zeros((len(states), N_ACTIONS), dtype=bool)
+    for i, (st, m) in enumerate(zip(states, memories)):
+        for p in plugins:
+            ban[i, p.banned(st, m)] = True
+    ban[ban.all(1)] = False  # every action failed here: nothing left to exclude
+    return torch.as_tensor(ban, device=dev) if ban.any() else None
+
+
+def pass_options(model, config, batch: dict) -> PassOptions | None:
+    """How the model runs a replan's passes (None for a model without PassOptions). trim_padding: the
+    condition tokens that are padding in every row of the replan (goal slots no env has, the sub-goal
+    where none is given) are left out of all its passes; that costs one read back per replan."""
+    if not hasattr(model, "passes"):
+        return None
+    keep = None
+    if config.trim_padding:
+        keep = tuple(i for i, padding in enumerate(padded_condition(model, batch)) if not padding)
+    return PassOptions(attention=config.attention, keep=keep, compile=config.compile, precision=config.precision)
 
 
 def size_plans(batch: dict, togo_logits: torch.Tensor) -> None:
