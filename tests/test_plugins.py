@@ -103,6 +103,18 @@ def random_walks(B, T, grid, g):
     return pos, direction
 
 
+def walk_batch() -> dict:
+    """4 windows of 6 random-walk states on an 8x8 grid (the first padded after step 4), as a model batch."""
+    pos, direction = random_walks(4, 6, 8, torch.Generator().manual_seed(1))
+    valid = torch.ones(4, 6, dtype=torch.bool)
+    valid[0, 4:] = False
+    return {
+        "grid": torch.zeros(4, 8, 8, 3, dtype=torch.long), "pos": pos, "direction": direction,
+        "carrying": torch.zeros(4, 6, dtype=torch.long), "actions": torch.zeros(4, 6, dtype=torch.long),
+        "rtg": torch.zeros(4, 6), "valid": valid, "mission": torch.ones(4, 3, dtype=torch.long),
+    }
+
+
 def test_discriminator_separates_real_from_time_shuffled_sequences():
     torch.manual_seed(0)
     g = torch.Generator().manual_seed(0)
@@ -134,14 +146,8 @@ def test_generator_loss_sends_gradient_to_the_state_head_only(non_saturating):
     cfg = ModelConfig(grid_size=8, horizon=6, d_model=32, n_layers=1, n_heads=2, vocab_size=20, cnn_channels=8)
     model = EnergyTransformer(cfg)
     disc = StateDiscriminator(grid_size=8, horizon=6, hidden=32, non_saturating=non_saturating)
-    pos, direction = random_walks(4, 6, 8, torch.Generator().manual_seed(1))
-    valid = torch.ones(4, 6, dtype=torch.bool)
-    valid[0, 4:] = False
-    batch = {
-        "grid": torch.zeros(4, 8, 8, 3, dtype=torch.long), "pos": pos, "direction": direction,
-        "carrying": torch.zeros(4, 6, dtype=torch.long), "actions": torch.zeros(4, 6, dtype=torch.long),
-        "rtg": torch.zeros(4, 6), "valid": valid, "mission": torch.ones(4, 3, dtype=torch.long),
-    }
+    batch = walk_batch()
+    pos, direction, valid = batch["pos"], batch["direction"], batch["valid"]
     expanded, mask = model.masked_copies(batch, copies=2)
     real = disc.encode_states(pos, direction, valid)
     fake = disc.encode_predictions(model(expanded, mask), mask, real)
@@ -252,14 +258,8 @@ def test_plan_fakes_sample_every_state_after_the_first_from_the_planners_pass():
     cfg = ModelConfig(grid_size=8, horizon=6, d_model=32, n_layers=1, n_heads=2, vocab_size=20, cnn_channels=8)
     model = EnergyTransformer(cfg)
     disc = StateDiscriminator(grid_size=8, horizon=6, hidden=32, fakes="plan")
-    pos, direction = random_walks(4, 6, 8, torch.Generator().manual_seed(1))
-    valid = torch.ones(4, 6, dtype=torch.bool)
-    valid[0, 4:] = False
-    batch = {
-        "grid": torch.zeros(4, 8, 8, 3, dtype=torch.long), "pos": pos, "direction": direction,
-        "carrying": torch.zeros(4, 6, dtype=torch.long), "actions": torch.zeros(4, 6, dtype=torch.long),
-        "rtg": torch.zeros(4, 6), "valid": valid, "mission": torch.ones(4, 3, dtype=torch.long),
-    }
+    batch = walk_batch()
+    pos, direction, valid = batch["pos"], batch["direction"], batch["valid"]
     everything = torch.ones_like(valid)
     first = torch.zeros_like(valid)
     first[:, 0] = True
