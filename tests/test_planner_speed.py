@@ -170,3 +170,26 @@ def test_speed_settings_are_checked():
 
 def test_the_direction_table_is_no_checkpoint_entry(model):
     assert "dir_vec" not in model.state_dict() and model.dir_vec.device == next(model.parameters()).device
+
+
+def test_rollouts_skip_the_agent_view_and_execute_the_same_actions(model, ga, monkeypatch):
+    """skip_view is exact: the planner reads extract_state, never MiniGrid's agent-view image."""
+    from adaptformer import envs as envs_mod
+    from adaptformer.planner.rollout import run_episodes
+
+    env = envs_mod.skip_view(envs_mod.make_env(ENV))
+    obs, _ = env.reset(seed=3)
+    assert obs["image"] is None and isinstance(obs["mission"], str)
+    assert env.step(2)[0]["image"] is None
+    full = envs_mod.make_env(ENV)
+    full.reset(seed=3)
+    env.reset(seed=3)
+    assert (envs_mod.extract_state(env)["grid"] == envs_mod.extract_state(full)["grid"]).all()
+
+    specs = [(7, 0), (8, 1)]
+    kw = dict(batch_envs=2, progress=False, optimal=False, env_kwargs={"max_steps": 6})
+    fast = run_episodes(make_planner(model, ga, iterations=1, n_samples=2), ENV, specs, **kw)
+    monkeypatch.setattr(envs_mod, "skip_view", lambda e: e)  # the view rendered after every step
+    slow = run_episodes(make_planner(model, ga, iterations=1, n_samples=2), ENV, specs, **kw)
+    assert [r.actions for r in fast] == [r.actions for r in slow]
+    assert [r.success for r in fast] == [r.success for r in slow]

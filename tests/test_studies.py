@@ -238,3 +238,61 @@ def test_probe_actions_is_the_distribution_step_0_is_sampled_from(tiny_ckpt, cap
     assert out.startswith("GoToLocalS8N7G2: 1 episodes, ") and "replans; step-0 action entropy " in out, out
     h = float(out.split("step-0 action entropy ")[1].split(" nats")[0])
     assert 0.0 <= h <= math.log(6) + 1e-6 and "toggle" in out
+
+
+def test_probe_plans_checks_transitions_against_the_env_s_own_steps(tiny_ckpt, capsys):
+    """next_pose is MiniGrid's step for poses: every transition of a random walk in a real env follows
+    it; a plan that jumps or walks into a wall does not; the command reports every replan's plan."""
+    import torch
+
+    from adaptformer import envs
+    from adaptformer.evaluation.probe import next_pose, plan_transitions
+
+    env = envs.make_env("GoToObjMazeS4G2")
+    env.reset(seed=5)
+    rng = np.random.default_rng(0)
+    acts, pos, dirs = [], [], []
+    for _ in range(60):
+        st = envs.extract_state(env)
+        a = int(rng.choice([0, 1, 2, 2, 2, 3, 5]))
+        assert next_pose(st["grid"], st["pos"], st["direction"], a) == _pose_after(env, a)
+        acts.append(a), pos.append(st["pos"]), dirs.append(st["direction"])
+    grid = np.zeros((4, 3, 3), dtype=np.int64)
+    grid[..., 0] = 2
+    grid[1:3, 1, 0] = 1  # two free cells (1, 1), (2, 1)
+    ok_plan = (np.array([2, 1, 0]), np.array([[1, 1], [2, 1], [2, 1], [2, 1]]), np.array([0, 0, 1, 0]), 4)
+    assert plan_transitions(grid, ok_plan) == (3, 3)
+    bad = (np.array([2, 2]), np.array([[1, 1], [2, 1], [3, 1]]), np.array([0, 0, 0]), 3)  # into the wall
+    assert plan_transitions(grid, bad) == (1, 2)
+    threads = torch.get_num_threads()
+    try:
+        out = _run(["probe", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--measure", "plans",
+                    "--maps", "1"], capsys)
+    finally:
+        torch.set_num_threads(threads)
+    assert out.startswith("GoToLocalS8N7G2: 1 episodes, ") and "of the transitions follow the dynamics" in out, out
+
+
+def _pose_after(env, action):
+    env.step(action)
+    u = env.unwrapped
+    return (int(u.agent_pos[0]), int(u.agent_pos[1])), int(u.agent_dir)
+
+
+def test_probe_training_prints_the_run_s_logged_curves(tmp_path, capsys):
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "checkpoints" / "last.ckpt").write_bytes(b"")  # the curves are read beside it, not from it
+    (run / "logs" / "version_0").mkdir(parents=True)
+    (run / "logs" / "version_0" / "metrics.csv").write_text(
+        "epoch,step,train/d_accuracy_epoch,train/lambda1_epoch,val/success\n"
+        "0,10,0.61,0.05,\n0,10,,,\n1,20,0.55,0.0001,\n1,20,,,0.9\n")
+    out = _run(["probe", "--ckpt", str(run), "--measure", "training"], capsys)
+    lines = out.strip().splitlines()
+    assert "D acc logged" in lines[0] and "D(real) not logged" in lines[0]
+    assert lines[1] == "epoch | D acc | lambda1 | val success"
+    assert lines[2] == "0 | 0.61 | 0.05 | " and lines[3] == "1 | 0.55 | 0.0001 | 0.9"
+    (run / "logs" / "version_0" / "metrics.csv").unlink()
+    assert "no logs/version_*/metrics.csv beside" in _error(["probe", "--ckpt", str(run), "--measure", "training"],
+                                                            capsys)
+    assert "give the env with --env ID" in _error(["probe", "--ckpt", str(run), "--measure", "plans"], capsys)

@@ -27,6 +27,21 @@ def extract_state(env) -> dict:
     }
 
 
+def _no_view(self) -> dict:
+    return {"image": None, "direction": self.agent_dir, "mission": self.mission}
+
+
+def skip_view(env):
+    """Make ``env`` return observations without the agent-view image (``"image": None``) and return it.
+
+    MiniGrid renders the 7x7 partial view after every step and reset (``gen_obs``), a tenth of a
+    rollout's time; planners read the full-grid state through ``extract_state`` instead, so rollouts
+    skip it. Rendering (``get_frame``), the bot and the mission verifier do not use ``gen_obs``."""
+    u = env.unwrapped
+    u.gen_obs = _no_view.__get__(u)
+    return env
+
+
 def _cells(poss):
     return [(int(p[0]), int(p[1])) for p in poss]
 

@@ -14,6 +14,14 @@ tokens, measures them against the env. Prints one line.
             softmax(mu) for the categorical head): its entropy in nats (ln 6 = 1.79 is uniform), the
             mean probability of each action, and the share of replans giving pick up, drop or toggle
             (the actions the demonstrations use rarely or never) more than 1 %
+  plans     whether the plan chosen at every replan is a sequence the env could produce: the share of its
+            planned transitions (pose t, action t) -> pose t+1 that follow MiniGrid's dynamics on the
+            replan's grid (left / right turn, forward moves onto an empty, floor, goal or open-door cell
+            and is blocked otherwise, the other actions keep the pose), and of plans with every
+            transition so (the state discriminator's aim: generated state sequences like real ones)
+  training  no planning: the run's logged curves (metrics.csv of the run folder holding --ckpt), per
+            epoch: the discriminator's accuracy and mean D(real), D(fake), lambda1 and the policy
+            entropy the entropy plug-in bounds, the state NLL and validation success (--env not needed)
 """
 
 from __future__ import annotations
@@ -29,11 +37,11 @@ PASSABLE = {1, 3, 8, 10}  # object ids: empty, floor, goal square, the agent's o
 DOOR = 4
 
 
-def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan, setup=None):
+def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan, setup=None, need_goals=True):
     """Run the first `maps` test maps (start 0) one at a time with the checkpoint's planner and call
     on_replan(env, state, mem) after every replan that set goal tokens: `state` is the one the replan
-    saw, `env` has not stepped yet, mem.goals / mem.subgoal are the tokens conditioned on.
-    Returns (planner, episodes, successes)."""
+    saw, `env` has not stepped yet, mem.goals / mem.subgoal are the tokens conditioned on (need_goals
+    False: after every replan). Returns (planner, episodes, successes)."""
     import torch
 
     from adaptformer import envs
@@ -58,7 +66,7 @@ def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan,
             before = mem.replans
             oracle = [envs.remaining_goals(env)] if use_oracle else None  # as the rollouts give it
             action = int(planner.act([state], [mem], oracle)[0])
-            if mem.replans > before and mem.goals is not None:
+            if mem.replans > before and (mem.goals is not None or not need_goals):
                 on_replan(env, state, mem)
             _, reward, term, trunc, _ = env.step(action)
             state = envs.extract_state(env)
@@ -192,7 +200,99 @@ def probe_actions(args) -> str:
             f"mean probability %: {per_action}; pick up, drop or toggle above 1 % in {float(rare):.1%} of replans")
 
 
-MEASURES = {"goals": probe_goals, "subgoals": probe_subgoals, "actions": probe_actions}
+_VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))  # MiniGrid's DIR_TO_VEC: right, down, left, up
+
+
+def next_pose(grid: np.ndarray, pos, direction: int, action: int) -> tuple[tuple[int, int], int]:
+    """The pose MiniGrid's step gives (pos, direction) under `action` on `grid` (W, H, 3)."""
+    x, y, d = int(pos[0]), int(pos[1]), int(direction)
+    if action == 0:
+        return (x, y), (d - 1) % 4
+    if action == 1:
+        return (x, y), (d + 1) % 4
+    if action == 2:
+        nx, ny = x + _VEC[d][0], y + _VEC[d][1]
+        W, H = grid.shape[:2]
+        if 0 <= nx < W and 0 <= ny < H:
+            obj, state = int(grid[nx, ny, 0]), int(grid[nx, ny, 2])
+            if obj in PASSABLE or (obj == DOOR and state == 0):
+                return (nx, ny), d
+    return (x, y), d
+
+
+def plan_transitions(grid: np.ndarray, plan) -> tuple[int, int]:
+    """(transitions that follow the dynamics, planned transitions) of one plan (acts, pos, dirs, length)."""
+    acts, pos, dirs, length = plan
+    ok = 0
+    for t in range(int(length) - 1):
+        want = next_pose(grid, pos[t], int(dirs[t]), int(acts[t]))
+        ok += int(want == ((int(pos[t + 1][0]), int(pos[t + 1][1])), int(dirs[t + 1])))
+    return ok, max(0, int(length) - 1)
+
+
+def probe_plans(args) -> str:
+    seen = {"replans": 0, "plans_ok": 0, "ok": 0, "transitions": 0}
+
+    def on_replan(env, state, mem):
+        if mem.plan is None:  # a plug-in's action replaced the plan
+            return
+        ok, n = plan_transitions(state["grid"], mem.plan)
+        seen["replans"] += 1
+        seen["ok"] += ok
+        seen["transitions"] += n
+        seen["plans_ok"] += int(ok == n)
+
+    planner, episodes, successes = replan_episodes(args.ckpt, args.env, args.maps, args.planner, on_replan,
+                                                   need_goals=False)
+    n, k = seen["replans"], seen["transitions"]
+    if not n or not k:
+        return f"{args.env}: {episodes} episodes, no plans of two steps or more"
+    return (f"{args.env}: {episodes} episodes, {successes} successes, {n} plans, {k} planned transitions; "
+            f"{seen['ok'] / k:.1%} of the transitions follow the dynamics, {seen['plans_ok'] / n:.1%} of the plans "
+            f"in every transition")
+
+
+CURVES = (("train/d_accuracy_epoch", "D acc"), ("train/d_real_epoch", "D(real)"), ("train/d_fake_epoch", "D(fake)"),
+          ("train/lambda1_epoch", "lambda1"), ("train/entropy_epoch", "entropy"), ("val/state_nll", "val state NLL"),
+          ("val/success", "val success"))
+
+
+def run_metrics(ckpt: str):
+    """(metrics.csv path, {column: {epoch: last value}}) of the run folder holding a checkpoint."""
+    import csv
+    from pathlib import Path
+
+    from adaptformer.training.checkpoint import CheckpointError, resolve_checkpoint
+
+    path = resolve_checkpoint(ckpt)
+    for folder in [path.parent, *path.parents][:4]:
+        found = sorted(folder.glob("logs/version_*/metrics.csv")) or sorted(folder.glob("version_*/metrics.csv"))
+        if found:
+            break
+    else:
+        raise CheckpointError(f"no logs/version_*/metrics.csv beside {path}: --measure training reads the curves "
+                              "`adaptformer fit` logs (its CSV logger) in the run folder")
+    curves: dict[str, dict[int, float]] = {}
+    with open(found[-1], newline="") as f:
+        for row in csv.DictReader(f):
+            for k, v in row.items():
+                if v not in ("", None) and row.get("epoch") not in ("", None):
+                    curves.setdefault(k, {})[int(float(row["epoch"]))] = float(v)
+    return found[-1], curves
+
+
+def probe_training(args) -> str:
+    path, curves = run_metrics(args.ckpt)
+    epochs = sorted({e for k, _ in CURVES for e in curves.get(k, {})})
+    lines = [f"{path}: " + ", ".join(f"{name} {'logged' if key in curves else 'not logged'}" for key, name in CURVES)]
+    lines.append("epoch | " + " | ".join(name for key, name in CURVES if key in curves))
+    for e in epochs:
+        cells = [f"{curves[key][e]:.4g}" if e in curves[key] else "" for key, _ in CURVES if key in curves]
+        lines.append(f"{e} | " + " | ".join(cells))
+    return "\n".join(lines)
+
+
+MEASURES = {"training": probe_training, "goals": probe_goals, "subgoals": probe_subgoals, "actions": probe_actions, "plans": probe_plans}
 
 
 def probe_main(argv=None) -> None:
@@ -200,7 +300,7 @@ def probe_main(argv=None) -> None:
                                 epilog=__doc__.split("\n\n", 2)[2],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ckpt", required=True, help="checkpoint file (.ckpt) or a run folder holding one")
-    p.add_argument("--env", required=True, metavar="ID", help="env to plan in")
+    p.add_argument("--env", metavar="ID", help="env to plan in (every measure but training)")
     p.add_argument("--measure", required=True, choices=sorted(MEASURES), help="what to measure (below)")
     p.add_argument("--maps", type=int, default=10, help="test maps, one start each (default 10)")
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
@@ -210,5 +310,8 @@ def probe_main(argv=None) -> None:
         raise ValueError(f"--maps must be >= 1, got {args.maps}")
     from adaptformer.envs import short_name
 
-    short_name(args.env)  # an unknown env: one line with the closest names, before the checkpoint is read
+    if args.measure != "training" and not args.env:
+        raise ValueError(f"--measure {args.measure} plans episodes: give the env with --env ID")
+    if args.env:
+        short_name(args.env)  # an unknown env: one line with the closest names, before the checkpoint is read
     print(MEASURES[args.measure](args))

@@ -109,7 +109,9 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
     keep = [i < record for i in range(len(specs))] if isinstance(record, int) else [bool(f) for f in record]
     queue = deque(enumerate(specs))
     n_slots = max(1, min(batch_envs, len(specs)))
-    slots = [_Slot(envs_mod.make_env(env_id, stochastic=stochastic, **(env_kwargs or {}))) for _ in range(n_slots)]
+    # the planner reads the full grid (extract_state): MiniGrid's agent view is not rendered
+    slots = [_Slot(envs_mod.skip_view(envs_mod.make_env(env_id, stochastic=stochastic, **(env_kwargs or {}))))
+             for _ in range(n_slots)]
     free = list(range(n_slots))
     active: dict[int, tuple[int, _Slot]] = {}  # slot id -> (episode index, slot)
     results: list[EpisodeResult | None] = [None] * len(specs)

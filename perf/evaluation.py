@@ -1,0 +1,133 @@
+"""Wall time and success of a whole evaluation, today's planner against faster settings, in one run.
+
+    python perf/evaluation.py --ckpt PATH [--env GoToObjMazeS4G2] [--preset extended] [--split val]
+                              [--maps 50] [--starts 5] [--options today,window+always,...] [--out F.json]
+
+Each option plans the same episodes (the paper's protocol: --maps maps x --starts starts, or 3 seeds x
+--maps initialisations for instruction rows) of the --split maps (val: the validation seeds, where
+settings are chosen) with the --preset planner (configs/planners/) plus the option's settings, and the
+script prints its wall and CPU time, its speed-up over the first option, success, SPL, length over the
+BFS optimum, and the success difference to the first option paired over maps (mean and standard
+error). ``today`` is the evaluation as it ran before the faster settings: the preset's own energy and
+acceptance, and MiniGrid rendering the agent view after every step. Rates are per wall second and per
+second of this process's CPU time (on a shared CPU the second is what a core of its own would reach).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+FAST = {"energy": "window", "accept": "always"}
+OPTIONS = {  # name -> (planner overrides over the preset, render the agent view)
+    "today": ({}, True),
+    "view": ({}, False),  # today's planner without the agent view
+    "window+always": (FAST, False),
+    "window+lower": ({"energy": "window"}, False),
+    "window+always+trim": ({**FAST, "trim_padding": True}, False),
+}
+
+
+def paired(a: list[float], b: list[float]) -> tuple[float, float]:
+    """Mean and standard error of b - a over the groups (maps or seed blocks)."""
+    d = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+    se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else float("nan")
+    return float(d.mean()), se
+
+
+def group_success(results) -> list[float]:
+    groups: dict[int, list[bool]] = {}
+    for r in results:
+        groups.setdefault(r.group, []).append(r.success)
+    return [float(np.mean(groups[g])) for g in sorted(groups)]
+
+
+def run_option(module, preset: dict, name: str, env: str, specs, batch_envs: int) -> dict:
+    from adaptformer import envs as envs_mod
+    from adaptformer.evaluation.metrics import summarize
+    from adaptformer.planner.config import apply_overrides
+    from adaptformer.planner import rollout
+
+    overrides, view = OPTIONS[name]
+    planner = module.make_planner(**apply_overrides(preset, overrides))
+    skip = envs_mod.skip_view
+    if view:  # the agent view rendered after every step, as evaluations ran before skip_view
+        envs_mod.skip_view = lambda e: e
+    try:
+        wall, cpu = time.perf_counter(), time.process_time()
+        res = rollout.run_episodes(planner, env, specs, batch_envs=batch_envs, progress=False)
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    finally:
+        envs_mod.skip_view = skip
+    s = summarize(res)
+    return dict(option=name, overrides=overrides, view=view, wall_s=wall, cpu_s=cpu,
+                steps=sum(r.length for r in res), success=s["success_mean"], spl=s["spl"],
+                length_over_optimal=s["length_over_optimal"], stall_rate=s["stall_rate"],
+                groups=group_success(res), actions=[r.actions for r in res])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ckpt", required=True)
+    ap.add_argument("--env", default="GoToObjMazeS4G2")
+    ap.add_argument("--preset", default="extended", help="planner preset of configs/planners/")
+    ap.add_argument("--split", choices=("val", "test"), default="val")
+    ap.add_argument("--maps", type=int, default=None, help="maps (instruction rows: initialisations per seed)")
+    ap.add_argument("--starts", type=int, default=None)
+    ap.add_argument("--options", default="today,window+always,window+always+trim",
+                    help=f"comma-separated, of {', '.join(OPTIONS)}; the first is the reference")
+    ap.add_argument("--batch-envs", type=int, default=50)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", default=None, help="also write the rows as JSON here")
+    args = ap.parse_args(argv)
+    names = args.options.split(",")
+    unknown = [n for n in names if n not in OPTIONS]
+    if unknown:
+        raise SystemExit(f"unknown option {unknown[0]!r}; known: {', '.join(OPTIONS)}")
+    torch.set_num_threads(args.threads)
+    from adaptformer.envs import EVAL_SEED_BASE, VAL_SEED_BASE
+    from adaptformer.evaluation.protocol import protocol_specs
+    from adaptformer.training.module import AdaptformerModule
+
+    preset_path = Path(__file__).resolve().parents[1] / "configs" / "planners" / f"{args.preset}.yaml"
+    if not preset_path.is_file():
+        raise SystemExit(f"no planner preset {args.preset!r} ({preset_path} is missing)")
+    preset = yaml.safe_load(preset_path.read_text()) or {}
+    module = AdaptformerModule.load_from_checkpoint(args.ckpt, map_location="cpu").eval()
+    specs = protocol_specs(args.env, args.maps, args.starts,
+                           seed_base=VAL_SEED_BASE if args.split == "val" else EVAL_SEED_BASE)
+    print(f"torch {torch.__version__}, {args.threads} thread(s), {os.cpu_count()} CPUs, load average "
+          f"{os.getloadavg()[0]:.1f}; {args.env}, {len(specs)} episodes of the {args.split} maps, preset "
+          f"{args.preset} ({preset}), checkpoint {args.ckpt}")
+    rows = []
+    for name in names:
+        r = run_option(module, preset, name, args.env, specs, args.batch_envs)
+        rows.append(r)
+        ref = rows[0]
+        d, se = paired(ref["groups"], r["groups"])
+        same = sum(a == b for a, b in zip(ref["actions"], r["actions"]))
+        print(f"{name:>22}: {r['wall_s']:7.1f} s wall ({ref['wall_s'] / r['wall_s']:5.2f}x), {r['cpu_s']:7.1f} s CPU "
+              f"({ref['cpu_s'] / r['cpu_s']:5.2f}x), {r['steps'] / r['wall_s']:6.1f} env steps/s | success "
+              f"{100 * r['success']:5.1f} % ({100 * d:+5.1f} +- {100 * se:4.1f} paired over {len(r['groups'])} "
+              f"groups), SPL {r['spl']:.3f}, length/optimum {r['length_over_optimal']:.2f}, stalls "
+              f"{r['stall_rate']:.3f}; {same}/{len(specs)} episodes as the first", flush=True)
+    if args.out:
+        for r in rows:
+            r.pop("actions")
+        meta = dict(env=args.env, split=args.split, episodes=len(specs), preset=args.preset, checkpoint=args.ckpt,
+                    threads=args.threads, command="python perf/evaluation.py " + " ".join(argv or os.sys.argv[1:]))
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(dict(meta, rows=rows), indent=1) + "\n")
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
