@@ -296,3 +296,23 @@ def test_probe_training_prints_the_run_s_logged_curves(tmp_path, capsys):
     assert "no logs/version_*/metrics.csv beside" in _error(["probe", "--ckpt", str(run), "--measure", "training"],
                                                             capsys)
     assert "give the env with --env ID" in _error(["probe", "--ckpt", str(run), "--measure", "plans"], capsys)
+
+
+def test_test_preset_is_the_planner_under_the_flags(tiny_ckpt, tmp_path, capsys):
+    import json
+
+    import torch
+
+    threads = torch.get_num_threads()
+    try:
+        _run(["test", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--episodes", "1", "--starts", "1",
+              "--preset", "extended", "--planner", "iterations=1", "--planner", "plugins.noop_explore.scope=situation",
+              "--no-progress", "--out", str(tmp_path / "o")], capsys)
+    finally:
+        torch.set_num_threads(threads)
+    meta = json.loads((tmp_path / "o" / "results.json").read_text())["meta"]
+    planner = meta["planner"]
+    assert meta["preset"] == "extended" and planner["iterations"] == 1
+    assert planner["plugins"]["noop_explore"]["scope"] == "situation" and "warm_start" in planner["plugins"]
+    line = _error(["test", "--ckpt", str(tiny_ckpt), "--preset", "nope", "--out", str(tmp_path / "p")], capsys)
+    assert "unknown planner preset 'nope'" in line and not (tmp_path / "p").exists()

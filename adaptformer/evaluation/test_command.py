@@ -53,6 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=None, help="parallel chains per env (planner override)")
     p.add_argument("--execute", choices=("first", "horizon"), default=None,
                    help="execute the first planned action or the whole horizon before replanning")
+    p.add_argument("--preset", default=None, metavar="NAME",
+                   help="a planner preset of configs/planners/ (paper: Algorithm 2 and no plug-in; extended: "
+                        "the planner plug-ins) over the checkpoint's planner; --planner and the flags above "
+                        "override it (default: the checkpoint's own planner)")
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
                    help="any PlannerConfig field, e.g. --planner iterations=2 or --planner "
                         "plugins.noop_explore={scope: local} (repeatable)")
@@ -151,7 +155,7 @@ def test_main(argv: list[str]) -> dict:
     from adaptformer.envs.registry import resolve_env
     from adaptformer.evaluation.protocol import VAL_SEED_BASE, evaluate, row_protocol
     from adaptformer.evaluation.report import markdown_table
-    from adaptformer.planner.config import parse_overrides
+    from adaptformer.planner.config import apply_overrides, parse_overrides
     from adaptformer.training.checkpoint import load_module, resolve_checkpoint
 
     if args.threads:
@@ -164,7 +168,12 @@ def test_main(argv: list[str]) -> dict:
     for env_id in env_ids:
         check_env_fits(module, env_id)
 
-    overrides = {"seed": args.seed, **parse_overrides(args.planner)}
+    preset = {}
+    if args.preset is not None:
+        from adaptformer.evaluation.benchmark.jobs import planner_preset
+
+        preset = planner_preset(args.preset)
+    overrides = apply_overrides(preset, {"seed": args.seed, **parse_overrides(args.planner)})
     for key, value in (("iterations", args.iterations), ("n_samples", args.samples), ("execute", args.execute)):
         if value is not None:
             overrides[key] = value
@@ -183,7 +192,7 @@ def test_main(argv: list[str]) -> dict:
         progress=not args.no_progress and rank == 0, rank=rank, world=world,
         seed_base=VAL_SEED_BASE if args.split == "val" else EVAL_SEED_BASE, protocol=args.protocol,
         meta={"checkpoint": str(ckpt), "train_env": module.train_env, "goal_source": planner.goal_source,
-              "command": "adaptformer test " + " ".join(argv), "split": args.split,
+              "command": "adaptformer test " + " ".join(argv), "split": args.split, "preset": args.preset,
               "protocols": {e: row_protocol(e, args.protocol) for e in env_ids}},
     )
     seconds = time.perf_counter() - t0
