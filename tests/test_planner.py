@@ -112,14 +112,15 @@ def test_same_seed_same_plan_other_seed_differs(model, ga):
 
 @pytest.mark.parametrize("max_rows", [256, 8])
 def test_map_and_mission_encoded_once_per_replan_with_the_same_plan(model, ga, monkeypatch, max_rows):
-    """A replan encodes the map and the mission once per row chunk, not in each of its 2 (K + 1)
-    passes, and plans exactly what encoding them in every pass plans (chunked or not)."""
+    """A replan encodes the map and the mission once per env, for the goal proposals and every chain's
+    pass, not in each of its 2 (K + 1) passes, and plans exactly what encoding them in every pass
+    plans (chunked or not)."""
     calls = []
     real = model.encode_static
     monkeypatch.setattr(model, "encode_static", lambda b: (calls.append(b["grid"].shape[0]), real(b))[1])
     cached = make_planner(model, ga, max_rows=max_rows).plan(STATES, [EpisodeMemory(i) for i in range(5)])
-    # B = 5 envs x 2 samples = 10 rows, encoded once; chunks of the passes slice that encoding
-    assert calls == [10]
+    # 5 envs, encoded once; the B = 5 envs x 2 samples = 10 rows and their chunks repeat that encoding
+    assert calls == [5]
 
     def uncached(self, s, m, o=None):
         with torch.no_grad():
@@ -128,7 +129,8 @@ def test_map_and_mission_encoded_once_per_replan_with_the_same_plan(model, ga, m
     monkeypatch.setattr(GibbsPlanner, "plan", uncached)
     calls.clear()
     fresh = make_planner(model, ga, max_rows=max_rows).plan(STATES, [EpisodeMemory(i) for i in range(5)])
-    assert len(calls) == (8 if max_rows == 256 else 4 * 2 + 4 * 5)  # 4 proposal + 4 energy passes, per chunk
+    # the goal proposals' context, then 4 proposal + 4 energy passes, per chunk
+    assert len(calls) == 1 + (8 if max_rows == 256 else 4 * 2 + 4 * 5)
     assert torch.equal(cached.actions, fresh.actions)
     assert close(cached.energy, fresh.energy) and close(cached.energy_trace, fresh.energy_trace)
 

@@ -468,10 +468,10 @@ class EnergyTransformer(nn.Module):
         return (per_copy.reshape(B, T) * valid).sum(1)  # (B,)
 
     # ---------------------------------------------------------------- context
-    def encode_context(self, batch: dict) -> dict:
-        """Embeddings the goal-augmentation plug-in reads; pose is step 0 and sees no goal."""
-        cells, map_tok = self.grid_encoder(batch["grid"])  # (B, W*H, d), (B, d)
-        mission, _ = self.text_encoder(batch["mission"])  # (B, d)
+    def encode_context(self, batch: dict, static=None) -> dict:
+        """Embeddings the goal-augmentation plug-in reads; pose is step 0 and sees no goal. ``static``:
+        this batch's ``encode_static``, when already computed (the planner's, once per replan)."""
+        cells, map_tok, mission, _ = static if static is not None else self.encode_static(batch)
         B = mission.shape[0]
         clauses = batch.get("mission_clauses")
         if clauses is None:

@@ -135,7 +135,10 @@ class GibbsPlanner:
         t_start = self._now()
         cfg, T, S, N, dev = self.config, self.config.horizon, self.config.n_samples, len(states), self._device()
         base = base_batch(states, T, self.missions, cfg.target_return, dev)  # N rows
-        goals, subgoal = self._goal_tokens(base, states, memories, oracle_goals)
+        # the map and mission of each env, encoded once: for the goal proposals and, repeated, every chain's pass
+        static = (self.model.encode_static(base) if self._cache_static and hasattr(self.model, "encode_static")
+                  else None)
+        goals, subgoal = self._goal_tokens(base, states, memories, oracle_goals, static)
         base["goals"], base["subgoal"] = torch.as_tensor(goals, device=dev), torch.as_tensor(subgoal, device=dev)
         batch = {k: v.repeat_interleave(S, 0) for k, v in base.items()}  # chain rows b = n * S + s
         B = N * S
@@ -143,8 +146,7 @@ class GibbsPlanner:
         keys, chain = keys.repeat_interleave(S, 0), torch.arange(S, device=dev).repeat(N)  # (B, 3), (B,)
         for m in memories:
             m.replans += 1
-        self._static = (self.model.encode_static(batch) if self._cache_static and hasattr(self.model, "encode_static")
-                        else None)
+        self._static = None if static is None else tuple(t.repeat_interleave(S, 0) for t in static)
         self._passes, self._energy_rows = pass_options(self.model, cfg, batch), 0
         ban = banned_actions(self.plugins, states, memories, dev)  # (N, A) or None
         ban_rows = None if ban is None else ban.repeat_interleave(S, 0)  # (B, A)
@@ -207,12 +209,12 @@ class GibbsPlanner:
             torch.cuda.synchronize()
         return time.perf_counter()
 
-    def _goal_tokens(self, base, states, memories, oracle_goals):
+    def _goal_tokens(self, base, states, memories, oracle_goals, static=None):
         proposals = None
         if self.config.goal_source == "augmentation" and self.goal_augmentation is not None:
             t0 = self._now()
             proposals = propose_goals(self.model, self.goal_augmentation, base, self.max_goals, self.config.n_goals,
-                                      self.use_subgoal)
+                                      self.use_subgoal, static)
             self.stats["context_s"] += self._now() - t0
 
         def order(goals, state, memory):
@@ -231,14 +233,21 @@ class GibbsPlanner:
             u = u + valid.to(u.dtype)  # planned steps first: a short plan is not refined at its padding
         return F.one_hot(u.topk(min(self.config.n_mask, T), dim=1).indices, T).sum(1).bool()  # (B, T)
 
-    def _gumbel_pick(self, logits, keys, chain, it, purpose):
-        """Sample (or argmax) over the last dim of logits (B, T, D) -> (B, T) long."""
+    def _draws(self, keys, chain, it, shapes: dict) -> dict:
+        """Uniforms of every purpose of one pass in one ``hash_uniform`` call: purpose -> (B, T, D) for
+        ``shapes`` {purpose: (T, D)}. Each element is the hash of (keys, chain, it, purpose, t * D + d),
+        the very numbers of one call per purpose over a (T, D) lane grid."""
+        dev = keys.device
+        purpose = torch.cat([torch.full((T * D,), p, dtype=torch.long, device=dev) for p, (T, D) in shapes.items()])
+        lane = torch.cat([torch.arange(T * D, device=dev) for T, D in shapes.values()])
+        u = hash_uniform(keys[:, :1], keys[:, 1:2], keys[:, 2:3], chain[:, None], it, purpose[None], lane[None])
+        parts = u.split([T * D for T, D in shapes.values()], dim=1)
+        return {p: part.view(-1, T, D) for part, (p, (T, D)) in zip(parts, shapes.items())}
+
+    def _gumbel_pick(self, logits, u):
+        """Sample (or argmax) over the last dim of logits (B, T, D) with uniforms u (B, T, D) -> (B, T) long."""
         if self.config.argmax:
             return logits.argmax(-1)
-        B, T, D = logits.shape
-        lane = torch.arange(T * D, device=logits.device).view(1, T, D)
-        u = hash_uniform(keys[:, 0, None, None], keys[:, 1, None, None], keys[:, 2, None, None],
-                         chain[:, None, None], it, purpose, lane)  # (B, T, D)
         return (logits.double() / self.config.temperature - torch.log(-torch.log(u))).argmax(-1)  # + Gumbel(0, 1)
 
     def _propose(self, batch, mask, keys, chain, it, ban=None):
@@ -250,21 +259,24 @@ class GibbsPlanner:
         self.stats["forward_s"] += self._now() - t0
         self.stats["n_forward_rows"] += mask.shape[0]
         z = out.action_mean  # (B, T, 6)
-        if getattr(out, "action_logvar", None) is not None and not self.config.argmax:
+        B, T, D = z.shape
+        gaussian = getattr(out, "action_logvar", None) is not None and not self.config.argmax
+        shapes = {} if self.config.argmax else {P_ACT: (T, N_ACTIONS), P_X: (T, out.x_logits.shape[-1]),
+                                                  P_Y: (T, out.y_logits.shape[-1]), P_DIR: (T, out.dir_logits.shape[-1])}
+        if gaussian:
+            shapes = {P_EPS1: (T, D), P_EPS2: (T, D), **shapes}
+        u = self._draws(keys, chain, it, shapes) if shapes else {}
+        if gaussian:
             # Gaussian policy over logits: z ~ N(mu, sigma^2), then a ~ softmax(z) (model.sample_actions)
-            B, T, D = z.shape
-            lane = torch.arange(T * D, device=z.device).view(1, T, D)
-            k = (keys[:, 0, None, None], keys[:, 1, None, None], keys[:, 2, None, None], chain[:, None, None], it)
-            u1, u2 = hash_uniform(*k, P_EPS1, lane), hash_uniform(*k, P_EPS2, lane)
-            eps = torch.sqrt(-2.0 * torch.log(u1)) * torch.cos(2 * np.pi * u2)  # (B, T, 6) N(0, 1), Box-Muller
+            eps = torch.sqrt(-2.0 * torch.log(u[P_EPS1])) * torch.cos(2 * np.pi * u[P_EPS2])  # (B, T, D) N(0, 1)
             z = z.double() + (0.5 * out.action_logvar.double()).exp() * eps
         z = z[..., :N_ACTIONS]
         if ban is not None:  # step 0 never proposes an action a plug-in excluded here
             z = z.clone()
             z[:, 0] = z[:, 0].masked_fill(ban, float("-inf"))
-        a = self._gumbel_pick(z, keys, chain, it, P_ACT)  # (B, T)
-        x, y = self._gumbel_pick(out.x_logits, keys, chain, it, P_X), self._gumbel_pick(out.y_logits, keys, chain, it, P_Y)
-        d = self._gumbel_pick(out.dir_logits, keys, chain, it, P_DIR)  # (B, T)
+        a = self._gumbel_pick(z, u.get(P_ACT))  # (B, T)
+        x, y = self._gumbel_pick(out.x_logits, u.get(P_X)), self._gumbel_pick(out.y_logits, u.get(P_Y))
+        d = self._gumbel_pick(out.dir_logits, u.get(P_DIR))  # (B, T)
         state_mask = mask.clone()
         state_mask[:, 0] = False  # step 0 is the observed current state: never overwritten
         batch["actions"] = torch.where(mask, a, batch["actions"])

@@ -122,14 +122,17 @@ def nearest_goal(goals: np.ndarray, pos, max_goals: int) -> np.ndarray:
     return out
 
 
-def propose_goals(model, goal_augmentation, base: dict, max_goals: int, n_goals: int, use_subgoal: bool = True):
+def propose_goals(model, goal_augmentation, base: dict, max_goals: int, n_goals: int, use_subgoal: bool = True,
+                  static=None):
     """The augmentation's proposals for N windows -> (goals (N, K, 2), subgoal (N, 2)) numpy arrays; the
-    context is encoded with no goal tokens. A model trained without the sub-goal token gets none."""
+    context is encoded with no goal tokens (``static``: the windows' ``encode_static``, when at hand).
+    A model trained without the sub-goal token gets none."""
     import torch
 
     N, dev = base["grid"].shape[0], base["grid"].device
     context = model.encode_context(dict(base, goals=torch.full((N, max_goals, 2), -1, dtype=torch.long, device=dev),
-                                        subgoal=torch.full((N, 2), -1, dtype=torch.long, device=dev)))
+                                        subgoal=torch.full((N, 2), -1, dtype=torch.long, device=dev)),
+                                   **({} if static is None else {"static": static}))
     goals, sub = goal_augmentation.propose(context, n_goals)  # (N, K, 2), (N, 2)
     goals, sub = goals.cpu().numpy(), sub.cpu().numpy()
     if not use_subgoal:  # the model was trained with the sub-goal token hidden
