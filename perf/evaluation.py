@@ -27,12 +27,14 @@ import torch
 import yaml
 
 FAST = {"energy": "window", "accept": "always"}
-OPTIONS = {  # name -> (planner overrides over the preset, render the agent view)
-    "today": ({}, True),
-    "view": ({}, False),  # today's planner without the agent view
-    "window+always": (FAST, False),
-    "window+lower": ({"energy": "window"}, False),
-    "window+always+trim": ({**FAST, "trim_padding": True}, False),
+OPTIONS = {  # name -> planner overrides over the preset, whether MiniGrid renders the agent view, batch_envs
+    "today": dict(planner={}, view=True),
+    "view": dict(planner={}),  # today's planner without the agent view
+    "window+always": dict(planner=FAST),
+    "window+lower": dict(planner={"energy": "window"}),
+    "window+always+trim": dict(planner={**FAST, "trim_padding": True}),
+    "window+always+trim+batch125": dict(planner={**FAST, "trim_padding": True}, batch_envs=125),
+    "window+always+trim+batch250": dict(planner={**FAST, "trim_padding": True}, batch_envs=250),
 }
 
 
@@ -56,7 +58,8 @@ def run_option(module, preset: dict, name: str, env: str, specs, batch_envs: int
     from adaptformer.planner.config import apply_overrides
     from adaptformer.planner import rollout
 
-    overrides, view = OPTIONS[name]
+    option = OPTIONS[name]
+    overrides, view, batch_envs = option["planner"], option.get("view", False), option.get("batch_envs", batch_envs)
     planner = module.make_planner(**apply_overrides(preset, overrides))
     skip = envs_mod.skip_view
     if view:  # the agent view rendered after every step, as evaluations ran before skip_view
@@ -68,7 +71,7 @@ def run_option(module, preset: dict, name: str, env: str, specs, batch_envs: int
     finally:
         envs_mod.skip_view = skip
     s = summarize(res)
-    return dict(option=name, overrides=overrides, view=view, wall_s=wall, cpu_s=cpu,
+    return dict(option=name, overrides=overrides, view=view, batch_envs=batch_envs, wall_s=wall, cpu_s=cpu,
                 steps=sum(r.length for r in res), success=s["success_mean"], spl=s["spl"],
                 length_over_optimal=s["length_over_optimal"], stall_rate=s["stall_rate"],
                 groups=group_success(res), actions=[r.actions for r in res])
@@ -84,7 +87,7 @@ def main(argv=None):
     ap.add_argument("--starts", type=int, default=None)
     ap.add_argument("--options", default="today,window+always,window+always+trim",
                     help=f"comma-separated, of {', '.join(OPTIONS)}; the first is the reference")
-    ap.add_argument("--batch-envs", type=int, default=50)
+    ap.add_argument("--batch-envs", type=int, default=50, help="episodes in lock-step (an option may set its own)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", default=None, help="also write the rows as JSON here")
     args = ap.parse_args(argv)
