@@ -8,8 +8,9 @@ Each option plans the same episodes (the paper's protocol: --maps maps x --start
 settings are chosen) with the --preset planner (configs/planners/) plus the option's settings, and the
 script prints its wall and CPU time, its speed-up over the first option, success, SPL, length over the
 BFS optimum, and the success difference to the first option paired over maps (mean and standard
-error). ``today`` is the evaluation as it ran before the faster settings: the preset's own energy and
-acceptance, and MiniGrid rendering the agent view after every step. Rates are per wall second and per
+error). ``today`` is the evaluation as it ran before the faster settings: the per-step energy with
+keep-if-lower (the extended preset until 0.x), every condition token in every pass, and MiniGrid
+rendering the agent view after every step; ``preset`` is the preset as it is now. Rates are per wall second and per
 second of this process's CPU time (on a shared CPU the second is what a core of its own would reach).
 """
 
@@ -27,11 +28,13 @@ import torch
 import yaml
 
 FAST = {"energy": "window", "accept": "always"}
+BEFORE = {"energy": "per_step", "accept": "lower", "trim_padding": False}  # the extended preset until 0.x
 OPTIONS = {  # name -> planner overrides over the preset, whether MiniGrid renders the agent view, batch_envs
-    "today": dict(planner={}, view=True),
-    "view": dict(planner={}),  # today's planner without the agent view
-    "window+always": dict(planner=FAST),
-    "window+lower": dict(planner={"energy": "window"}),
+    "today": dict(planner=BEFORE, view=True),  # evaluations as they ran before the faster settings
+    "view": dict(planner=BEFORE),  # the same planner without the agent view
+    "preset": dict(planner={}),  # the preset as it is
+    "window+always": dict(planner={**FAST, "trim_padding": False}),
+    "window+lower": dict(planner={"energy": "window", "accept": "lower", "trim_padding": False}),
     "window+always+trim": dict(planner={**FAST, "trim_padding": True}),
     "window+always+trim+batch125": dict(planner={**FAST, "trim_padding": True}, batch_envs=125),
     "window+always+trim+batch250": dict(planner={**FAST, "trim_padding": True}, batch_envs=250),
@@ -85,7 +88,7 @@ def main(argv=None):
     ap.add_argument("--split", choices=("val", "test"), default="val")
     ap.add_argument("--maps", type=int, default=None, help="maps (instruction rows: initialisations per seed)")
     ap.add_argument("--starts", type=int, default=None)
-    ap.add_argument("--options", default="today,window+always,window+always+trim",
+    ap.add_argument("--options", default="today,preset",
                     help=f"comma-separated, of {', '.join(OPTIONS)}; the first is the reference")
     ap.add_argument("--batch-envs", type=int, default=50, help="episodes in lock-step (an option may set its own)")
     ap.add_argument("--threads", type=int, default=1)
