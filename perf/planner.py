@@ -3,6 +3,7 @@ one at a time, and a row in the public LEAP code's settings, all in one run.
 
     python perf/planner.py [--ckpt PATH] [--env GoToLocalS8N7G2] [--envs 50] [--steps 8] [--device cpu]
                            [--options default,window,...] [--sections options,leap,bound] [--repeats 1]
+                           [--val-maps 50]   (--sections ...,evaluation with --ckpt)
 
 options: today's planner (``default``) and each planner option beside it (docs/planner.md "Speed"),
 on the same episodes, batched (--envs in lock-step) and one at a time, the rows taken in turn
@@ -13,6 +14,10 @@ on one CPU thread; target: batched plans/s at least 10x that. bound: the per-seq
 forward pass at batch 1 vs at the batches a replan really uses, the share of planning time in model
 calls, and the batched planner against its earlier forms (every proposal scored on all T masked
 copies; also the map and mission encoded in every pass and random numbers in int64 torch ops).
+
+evaluation (with --ckpt): perf/evaluation.py in the same run, the paper's protocol on --val-maps
+validation maps x 5 starts with the evaluation as it ran before (``today``) and the extended preset,
+their wall and CPU time and the success of each, paired over maps.
 
 Rates are per wall-clock second and, in brackets, per second of this process's CPU time: on a shared
 CPU the second is what the run would reach on a core of its own (one thread). The header prints the
@@ -259,6 +264,21 @@ def history(make_planner, model, args, now):
               f"(same actions: {r['actions'] == now['actions']})")
 
 
+def evaluation_section(args):
+    """perf/evaluation.py's today and preset rows on the validation maps, in this run."""
+    import importlib.util
+    from pathlib import Path
+
+    if not args.ckpt:
+        raise SystemExit("--sections evaluation plans whole episodes with a trained model: give --ckpt")
+    spec = importlib.util.spec_from_file_location("perf_evaluation", Path(__file__).with_name("evaluation.py"))
+    ev = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ev)
+    print(f"\nwhole evaluation, {args.env}: the evaluation as it ran before against the extended preset")
+    ev.main(["--ckpt", args.ckpt, "--env", args.env, "--maps", str(args.val_maps), "--options", "today,preset",
+             "--threads", str(args.threads)])
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ckpt", default=None)
@@ -272,7 +292,8 @@ def main():
     ap.add_argument("--max-rows", default=None, help="planner max_rows (an int or none; default: the config's)")
     ap.add_argument("--options", default=None, help=f"comma-separated, of {', '.join(OPTIONS)} "
                     "(default: all; bf16 only on a GPU)")
-    ap.add_argument("--sections", default="options,leap,bound")
+    ap.add_argument("--sections", default="options,leap,bound", help="of options, leap, bound, evaluation")
+    ap.add_argument("--val-maps", type=int, default=50, help="evaluation: validation maps (x 5 starts)")
     ap.add_argument("--repeats", type=int, default=1, help="runs per measurement; the fastest is reported")
     ap.add_argument("--leap-envs", type=int, default=50)
     ap.add_argument("--leap-steps", type=int, default=20, help="actions per LEAP episode (4 plans of 5)")
@@ -303,6 +324,8 @@ def main():
         leap_row(args, device)
     if "bound" in sections:
         history(make_planner, model, args, bound(make_planner, model, args))
+    if "evaluation" in sections:
+        evaluation_section(args)
     print(f"\nload average at the end: {os.getloadavg()[0]:.1f}")
 
 
