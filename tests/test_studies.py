@@ -316,3 +316,29 @@ def test_test_preset_is_the_planner_under_the_flags(tiny_ckpt, tmp_path, capsys)
     assert planner["plugins"]["noop_explore"]["scope"] == "situation" and "warm_start" in planner["plugins"]
     line = _error(["test", "--ckpt", str(tiny_ckpt), "--preset", "nope", "--out", str(tmp_path / "p")], capsys)
     assert "unknown planner preset 'nope'" in line and not (tmp_path / "p").exists()
+
+
+def test_perf_evaluation_times_today_against_the_preset(tiny_ckpt, tmp_path, capsys):
+    """perf/evaluation.py plans the same episodes per option and writes each one's time and success."""
+    import importlib.util
+    import json
+
+    import torch
+
+    repo = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("perf_evaluation", repo / "perf" / "evaluation.py")
+    ev = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ev)
+    assert ev.paired([0.0, 1.0, 1.0], [1.0, 1.0, 1.0])[0] == pytest.approx(1 / 3)
+    threads = torch.get_num_threads()
+    try:
+        ev.main(["--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--maps", "2", "--starts", "1",
+                 "--options", "today,view,preset", "--out", str(tmp_path / "t.json")])
+    finally:
+        torch.set_num_threads(threads)
+    rows = json.loads((tmp_path / "t.json").read_text())["rows"]
+    assert [r["option"] for r in rows] == ["today", "view", "preset"]
+    assert rows[0]["overrides"]["energy"] == "per_step" and rows[0]["view"] and not rows[1]["view"]
+    assert rows[0]["success"] == rows[1]["success"] and rows[0]["steps"] == rows[1]["steps"]  # the view changes no action
+    assert all(r["wall_s"] > 0 and len(r["groups"]) == 2 for r in rows)
+    assert "2/2 episodes as the first" in capsys.readouterr().out.splitlines()[2]  # the view row
