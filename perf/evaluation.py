@@ -9,7 +9,7 @@ settings are chosen) with the --preset planner (configs/planners/) plus the opti
 script prints its wall and CPU time, its speed-up over the first option, success, SPL, length over the
 BFS optimum, and the success difference to the first option paired over maps (mean and standard
 error). ``today`` is the evaluation as it ran before the faster settings: the per-step energy with
-keep-if-lower (the extended preset until 0.x), every condition token in every pass, and MiniGrid
+keep-if-lower (the extended preset before it became Algorithm 2), every condition token in every pass, and MiniGrid
 rendering the agent view after every step; ``preset`` is the preset as it is now. Rates are per wall second and per
 second of this process's CPU time (on a shared CPU the second is what a core of its own would reach).
 """
@@ -28,7 +28,7 @@ import torch
 import yaml
 
 FAST = {"energy": "window", "accept": "always"}
-BEFORE = {"energy": "per_step", "accept": "lower", "trim_padding": False}  # the extended preset until 0.x
+BEFORE = {"energy": "per_step", "accept": "lower", "trim_padding": False}  # the extended preset before it became Algorithm 2
 OPTIONS = {  # name -> planner overrides over the preset, whether MiniGrid renders the agent view, batch_envs
     "today": dict(planner=BEFORE, view=True),  # evaluations as they ran before the faster settings
     "view": dict(planner=BEFORE),  # the same planner without the agent view

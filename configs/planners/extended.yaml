@@ -3,7 +3,7 @@
 # plug-ins warm_start and noop_explore (no-op memory, exploration, turn loops, entering cleared cells;
 # picked on validation maps: README, Deviations from the paper), so the two presets differ in the
 # plug-ins alone (and trim_padding, which changes no plan: the passes leave out the condition tokens
-# no env has, docs/planner.md "Speed"). Each method keeps its own K, S, sampling and execution. Until 0.x this preset also
+# no env has, docs/planner.md "Speed"). Each method keeps its own K, S, sampling and execution. Before, this preset also
 # scored the per-step energy at every iteration and kept a proposal only if it lowered it (energy:
 # per_step, accept: lower): 4-5x the planning time at the same validation success on
 # GoToObjMazeS4G2 (docs/planner.md, "A whole evaluation"). Used as: adaptformer benchmark --planners extended
