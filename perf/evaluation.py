@@ -20,6 +20,7 @@ import argparse
 import json
 import math
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -48,16 +49,9 @@ def paired(a: list[float], b: list[float]) -> tuple[float, float]:
     return float(d.mean()), se
 
 
-def group_success(results) -> list[float]:
-    groups: dict[int, list[bool]] = {}
-    for r in results:
-        groups.setdefault(r.group, []).append(r.success)
-    return [float(np.mean(groups[g])) for g in sorted(groups)]
-
-
 def run_option(module, preset: dict, name: str, env: str, specs, batch_envs: int) -> dict:
     from adaptformer import envs as envs_mod
-    from adaptformer.evaluation.metrics import summarize
+    from adaptformer.evaluation.metrics import group_mean_std, summarize
     from adaptformer.planner.config import apply_overrides
     from adaptformer.planner import rollout
 
@@ -77,7 +71,8 @@ def run_option(module, preset: dict, name: str, env: str, specs, batch_envs: int
     return dict(option=name, overrides=overrides, view=view, batch_envs=batch_envs, wall_s=wall, cpu_s=cpu,
                 steps=sum(r.length for r in res), success=s["success_mean"], spl=s["spl"],
                 length_over_optimal=s["length_over_optimal"], stall_rate=s["stall_rate"],
-                groups=group_success(res), actions=[r.actions for r in res])
+                groups=group_mean_std([r.success for r in res], [r.group for r in res])[2],  # per map, in order
+                actions=[r.actions for r in res])
 
 
 def main(argv=None):
@@ -129,7 +124,7 @@ def main(argv=None):
         for r in rows:
             r.pop("actions")
         meta = dict(env=args.env, split=args.split, episodes=len(specs), preset=args.preset, checkpoint=args.ckpt,
-                    threads=args.threads, command="python perf/evaluation.py " + " ".join(argv or os.sys.argv[1:]))
+                    threads=args.threads, command="python perf/evaluation.py " + " ".join(argv or sys.argv[1:]))
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(dict(meta, rows=rows), indent=1) + "\n")
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")

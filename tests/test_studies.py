@@ -179,6 +179,16 @@ def test_subgoal_classify_on_a_corridor():
     assert classify(grid, (1, 1), (4, 1), (2, 1)) == "farther"
 
 
+@pytest.fixture(autouse=True)
+def keep_threads():
+    """The commands set torch's thread count (the planner's one thread): the next test gets its own back."""
+    import torch
+
+    threads = torch.get_num_threads()
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture(scope="module")
 def tiny_ckpt(data_root, tmp_path_factory) -> Path:
     from conftest import make_datamodule, make_module, make_trainer
@@ -193,14 +203,8 @@ def tiny_ckpt(data_root, tmp_path_factory) -> Path:
 
 
 def test_probe_oracle_goals_are_remaining_goals(tiny_ckpt, capsys):
-    import torch
-
-    threads = torch.get_num_threads()
-    try:
-        out = _run(["probe", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--measure", "goals",
-                    "--maps", "1", "--planner", "goal_source=oracle"], capsys)
-    finally:
-        torch.set_num_threads(threads)
+    out = _run(["probe", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--measure", "goals",
+                "--maps", "1", "--planner", "goal_source=oracle"], capsys)
     # the oracle conditions on the env's own remaining goals, so every replan's slot 0 is one
     assert out.startswith("GoToLocalS8N7G2: 1 episodes, ") and out.rstrip().endswith(
         "slot-0 goal is a remaining goal in 100.0%, some goal is in 100.0%"), out
@@ -229,12 +233,8 @@ def test_probe_actions_is_the_distribution_step_0_is_sampled_from(tiny_ckpt, cap
     wide = step0_action_probs(types.SimpleNamespace(action_mean=mu, action_logvar=torch.full_like(mu, 4.0)))
     assert torch.allclose(wide.sum(-1), torch.ones(1, dtype=torch.float64))
     assert wide[0, 0] < cat[0, 0]  # logit noise moves mass to the other actions
-    threads = torch.get_num_threads()
-    try:
-        out = _run(["probe", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--measure", "actions",
-                    "--maps", "1"], capsys)
-    finally:
-        torch.set_num_threads(threads)
+    out = _run(["probe", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--measure", "actions",
+                "--maps", "1"], capsys)
     assert out.startswith("GoToLocalS8N7G2: 1 episodes, ") and "replans; step-0 action entropy " in out, out
     h = float(out.split("step-0 action entropy ")[1].split(" nats")[0])
     assert 0.0 <= h <= math.log(6) + 1e-6 and "toggle" in out
@@ -243,8 +243,6 @@ def test_probe_actions_is_the_distribution_step_0_is_sampled_from(tiny_ckpt, cap
 def test_probe_plans_checks_transitions_against_the_env_s_own_steps(tiny_ckpt, capsys):
     """next_pose is MiniGrid's step for poses: every transition of a random walk in a real env follows
     it; a plan that jumps or walks into a wall does not; the command reports every replan's plan."""
-    import torch
-
     from adaptformer import envs
     from adaptformer.evaluation.probe import next_pose, plan_transitions
 
@@ -264,12 +262,8 @@ def test_probe_plans_checks_transitions_against_the_env_s_own_steps(tiny_ckpt, c
     assert plan_transitions(grid, ok_plan) == (3, 3)
     bad = (np.array([2, 2]), np.array([[1, 1], [2, 1], [3, 1]]), np.array([0, 0, 0]), 3)  # into the wall
     assert plan_transitions(grid, bad) == (1, 2)
-    threads = torch.get_num_threads()
-    try:
-        out = _run(["probe", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--measure", "plans",
-                    "--maps", "1"], capsys)
-    finally:
-        torch.set_num_threads(threads)
+    out = _run(["probe", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--measure", "plans",
+                "--maps", "1"], capsys)
     assert out.startswith("GoToLocalS8N7G2: 1 episodes, ") and "of the transitions follow the dynamics" in out, out
 
 
@@ -301,15 +295,9 @@ def test_probe_training_prints_the_run_s_logged_curves(tmp_path, capsys):
 def test_test_preset_is_the_planner_under_the_flags(tiny_ckpt, tmp_path, capsys):
     import json
 
-    import torch
-
-    threads = torch.get_num_threads()
-    try:
-        _run(["test", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--episodes", "1", "--starts", "1",
-              "--preset", "extended", "--planner", "iterations=1", "--planner", "plugins.noop_explore.scope=situation",
-              "--no-progress", "--out", str(tmp_path / "o")], capsys)
-    finally:
-        torch.set_num_threads(threads)
+    _run(["test", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--episodes", "1", "--starts", "1",
+          "--preset", "extended", "--planner", "iterations=1", "--planner", "plugins.noop_explore.scope=situation",
+          "--no-progress", "--out", str(tmp_path / "o")], capsys)
     meta = json.loads((tmp_path / "o" / "results.json").read_text())["meta"]
     planner = meta["planner"]
     assert meta["preset"] == "extended" and planner["iterations"] == 1
@@ -323,19 +311,13 @@ def test_perf_evaluation_times_today_against_the_preset(tiny_ckpt, tmp_path, cap
     import importlib.util
     import json
 
-    import torch
-
     repo = Path(__file__).resolve().parents[1]
     spec = importlib.util.spec_from_file_location("perf_evaluation", repo / "perf" / "evaluation.py")
     ev = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(ev)
     assert ev.paired([0.0, 1.0, 1.0], [1.0, 1.0, 1.0])[0] == pytest.approx(1 / 3)
-    threads = torch.get_num_threads()
-    try:
-        ev.main(["--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--maps", "2", "--starts", "1",
-                 "--options", "today,view,preset", "--out", str(tmp_path / "t.json")])
-    finally:
-        torch.set_num_threads(threads)
+    ev.main(["--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--maps", "2", "--starts", "1",
+             "--options", "today,view,preset", "--out", str(tmp_path / "t.json")])
     rows = json.loads((tmp_path / "t.json").read_text())["rows"]
     assert [r["option"] for r in rows] == ["today", "view", "preset"]
     assert rows[0]["overrides"]["energy"] == "per_step" and rows[0]["view"] and not rows[1]["view"]

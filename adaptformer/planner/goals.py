@@ -131,8 +131,7 @@ def propose_goals(model, goal_augmentation, base: dict, max_goals: int, n_goals:
 
     N, dev = base["grid"].shape[0], base["grid"].device
     context = model.encode_context(dict(base, goals=torch.full((N, max_goals, 2), -1, dtype=torch.long, device=dev),
-                                        subgoal=torch.full((N, 2), -1, dtype=torch.long, device=dev)),
-                                   **({} if static is None else {"static": static}))
+                                        subgoal=torch.full((N, 2), -1, dtype=torch.long, device=dev)), static)
     goals, sub = goal_augmentation.propose(context, n_goals)  # (N, K, 2), (N, 2)
     goals, sub = goals.cpu().numpy(), sub.cpu().numpy()
     if not use_subgoal:  # the model was trained with the sub-goal token hidden
