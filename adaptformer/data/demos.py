@@ -241,8 +241,12 @@ def _validate(env_id: str, episodes: int, expert: str, workers: int) -> str:
     """Check a request; returns the suite's short env name."""
     if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
         raise DemosError(f"--episodes must be an integer >= 1, got {episodes!r}")
-    if expert not in EXPERTS:
-        raise DemosError(f"unknown expert {expert!r}; choose one of: {', '.join(EXPERTS)}")
+    from adaptformer.envs.experts import ExpertError, parse_expert
+
+    try:
+        parse_expert(expert)
+    except ExpertError as e:
+        raise DemosError(str(e)) from None
     if not isinstance(workers, int) or workers < 1:
         raise DemosError(f"--workers must be an integer >= 1, got {workers!r}")
     from adaptformer.envs import short_name
@@ -377,7 +381,8 @@ def build_parser(prog: str = "adaptformer demos") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description="Generate expert demonstrations as a Minari dataset.")
     p.add_argument("--env", required=True, help="suite env id (see adaptformer.envs.list_envs())")
     p.add_argument("--episodes", type=int, default=500, help="number of kept episodes (default 500)")
-    p.add_argument("--expert", default="bot", help=f"one of {', '.join(EXPERTS)} (default bot)")
+    p.add_argument("--expert", default="bot", help=f"one of {', '.join(EXPERTS)} (default bot), or bot_noiseP / bfs_noiseP: "
+                   "that expert with a random turn or step instead of its action with probability P")
     p.add_argument("--seed", type=int, default=0, help="first seed; episode i uses seed+i, failures skipped (default 0)")
     p.add_argument("--out", default=None, help="dataset root (default $ADAPTFORMER_DATA or ./data/datasets)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")

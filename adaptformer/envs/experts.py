@@ -13,6 +13,28 @@ from adaptformer.envs.state import extract_state, padded_goals
 EXPERTS = ("bot", "bfs", "random")
 RANDOM_WALK_STEPS = 100
 RANDOM_WALK_ACTIONS = (0, 1, 2)  # left, right, forward
+# "bot_noise0.1": the bot (or bfs) whose action is replaced, with probability 0.1 per step, by a uniform
+# left / right / forward; the expert then goes on from the state that action led to, so the episode
+# shows recoveries from states off the expert's own path (the executed actions are recorded)
+NOISE_TAG = "_noise"
+
+
+def parse_expert(expert: str) -> tuple[str, float]:
+    """``"bot"`` -> ("bot", 0.0); ``"bfs_noise0.2"`` -> ("bfs", 0.2); ExpertError for anything else."""
+    base, tag, value = str(expert).partition(NOISE_TAG)
+    if not tag:
+        if base not in EXPERTS:
+            raise ExpertError(f"unknown expert {expert!r}; choose one of {', '.join(EXPERTS)}, or bot_noiseP / "
+                              f"bfs_noiseP (P in (0, 1): the chance per step of a random action)")
+        return base, 0.0
+    try:
+        p = float(value)
+    except ValueError:
+        p = -1.0
+    if base not in ("bot", "bfs") or not 0.0 < p < 1.0:
+        raise ExpertError(f"expert {expert!r}: a perturbed expert is bot_noiseP or bfs_noiseP with P in (0, 1), "
+                          f"e.g. bot_noise0.1")
+    return base, p
 
 
 class ExpertError(ValueError):
@@ -94,6 +116,23 @@ def bfs_optimal_length(env_id: str, seed: int, start_index: int = 0, env_kwargs:
         env.close()
 
 
+def _perturbed(suggest, rng, p: float):
+    """Executed actions from an expert's suggestions: ``suggest(taken)`` returns its next action (None: it
+    gave up or is done), told the last executed action where that was not its own suggestion (else
+    None); with probability p the executed action is a uniform left / right / forward instead."""
+    taken = None
+    while True:
+        a = suggest(taken)
+        if a is None:
+            yield None
+            return
+        taken = None
+        if p and rng.random() < p:
+            b = RANDOM_WALK_ACTIONS[int(rng.integers(len(RANDOM_WALK_ACTIONS)))]
+            taken, a = (b if b != a else None), b
+        yield a
+
+
 def _check_bot(env, name: str) -> None:
     if not hasattr(env.unwrapped, "instrs"):
         raise ExpertError(
@@ -105,8 +144,7 @@ def check_expert(env_id: str, expert: str) -> None:
     """Raise ``ExpertError`` when ``expert`` cannot run on ``env_id`` at all (the bot on a level that
     is not BabyAI's), so a request fails before any worker starts."""
     name = short_name(env_id)
-    if expert not in EXPERTS:
-        raise ExpertError(f"unknown expert {expert!r}; choose one of {', '.join(EXPERTS)}")
+    expert, _ = parse_expert(expert)
     if expert != "bot":
         return
     env = make_env(name)
@@ -117,21 +155,39 @@ def check_expert(env_id: str, expert: str) -> None:
         env.close()
 
 
-def _bot_actions(env, limit: int):
-    """BabyAI's bot, replanned before every step; yields None when it fails or says done."""
+def _bot_actions(env, limit: int, rng=None, p: float = 0.0):
+    """BabyAI's bot, replanned before every step (told the action taken when it was not its own);
+    yields None when it fails or says done."""
     from minigrid.utils.baby_ai_bot import BabyAIBot
 
     bot = BabyAIBot(env)
     done = int(env.unwrapped.actions.done)
-    for _ in range(limit):
+    left = [int(limit)]
+
+    def suggest(taken):
+        if left[0] <= 0:
+            return None
+        left[0] -= 1
         try:
-            a = int(bot.replan())
+            a = int(bot.replan(taken))
         except Exception:
-            yield None
-            return
-        yield None if a == done else a
-        if a == done:
-            return
+            return None
+        return None if a == done else a
+
+    return _perturbed(suggest, rng, p)
+
+
+def _bfs_actions(env, plan: list[int], rng, p: float):
+    """``plan`` (the shortest from the start) executed, planned again from where a random action led."""
+    queue = list(plan)
+
+    def suggest(taken):
+        nonlocal queue
+        if taken is not None:
+            queue = bfs_plan(env) or []
+        return queue.pop(0) if queue else None
+
+    return _perturbed(suggest, rng, p)
 
 
 def expert_episode(
@@ -148,11 +204,13 @@ def expert_episode(
     ``random``: exactly ``RANDOM_WALK_STEPS`` (100) uniform left/right/forward actions (seeded by
     ``(seed, start_index)``; the level's step limit is raised to 100 for it), stopping early only
     if the mission completes; kept whether or not it succeeds.
+    ``bot_noiseP`` / ``bfs_noiseP``: that expert with a random left / right / forward executed instead of
+    its action with probability P per step (seeded by ``(seed, start_index)``; see ``parse_expert``).
     ``max_steps`` caps the episode (default: the level's own limit).
     """
     name = short_name(env_id)
-    if expert not in EXPERTS:
-        raise ExpertError(f"unknown expert {expert!r}; choose one of {', '.join(EXPERTS)}")
+    expert, noise = parse_expert(expert)
+    rng = np.random.default_rng([int(seed), int(start_index), 0xD1A7]) if noise else None
     env = make_env(name)
     try:
         env.reset(seed=seed, options={"start_index": start_index})
@@ -161,12 +219,12 @@ def expert_episode(
         rec = _Recorder(env)
         if expert == "bot":
             _check_bot(env, name)
-            actions = _bot_actions(env, limit)
+            actions = _bot_actions(env, limit, rng, noise)
         elif expert == "bfs":
             plan = bfs_plan(env)
-            if plan is None or len(plan) > limit:
+            if plan is None or (not noise and len(plan) > limit):
                 return None
-            actions = iter(plan)
+            actions = _bfs_actions(env, plan, rng, noise) if noise else iter(plan)
         else:
             rng = np.random.default_rng([int(seed), int(start_index), 0xA11])
             n = RANDOM_WALK_STEPS if max_steps is None else min(RANDOM_WALK_STEPS, int(max_steps))

@@ -31,6 +31,9 @@ class PlannerConfig:
     execute: str = "first"  # "first": execute a_0 and replan every step; "horizon": the plan open loop (LEAP)
     argmax: bool = False  # False: sample (the paper's stochastic policy); True: greedy (LEAP)
     temperature: float = 1.0  # of the sampled actions and states; 1 = the model's own distribution
+    # scale of the Gaussian policy's logit noise when sampling actions: 1 = the model's own sigma (the
+    # paper's stochastic policy); 0 = no logit noise, the categorical softmax of the mean logits
+    action_noise: float = 1.0
     goal_source: str = "augmentation"  # "augmentation" (no oracle), "oracle" (LEAP), "none" (LEAP w/o GC)
     n_goals: int = 4  # K of goal_augmentation.propose: more than training shows, so multi-goal missions fit
     # "per_step": E as the method section's pseudo-likelihood, one masked copy per planned step (T passes
@@ -43,6 +46,10 @@ class PlannerConfig:
     # demonstration windows end where the mission ends; "horizon": every plan spans the horizon
     plan_length: str = "model"
     target_return: float | None = None  # plan_length "horizon": R_0 (rtg_t = R_0 + t, capped at 1); None: 2 - T
+    # plan_length "model": R_0 where the steps-to-go head says "the horizon or more" (its clipped last
+    # class); None: 1 - horizon, as if the mission ended right after the window (a shorter remaining
+    # horizon than the map has there: far from the goal, demonstration windows have R_0 << 1 - horizon)
+    far_return: float | None = None
     seed: int = 0  # of the counter-based random streams; with the episode key it fixes every draw
     # most sequences per model call (the per-step energy counts its T copies); on a 2-core CPU the
     # per-sequence cost is lowest near 200 rows (perf/planner.py); None = one call
@@ -67,6 +74,12 @@ class PlannerConfig:
         for name in ("argmax", "timing", "trim_padding", "compile"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"planner {name} must be true or false, got {getattr(self, name)!r}")
+        if not isinstance(self.action_noise, (int, float)) or isinstance(self.action_noise, bool) \
+                or not self.action_noise >= 0:
+            raise ValueError(f"planner action_noise must be a number >= 0, got {self.action_noise!r}")
+        if self.far_return is not None and (isinstance(self.far_return, bool)
+                                            or not isinstance(self.far_return, (int, float))):
+            raise ValueError(f"planner far_return must be a number or null, got {self.far_return!r}")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
             raise ValueError("planner horizon, n_samples, n_mask must be >= 1 and iterations >= 0")
         if isinstance(self.plugins, (list, tuple)):

@@ -154,7 +154,7 @@ class GibbsPlanner:
         # line 2: tau^0 = (s_0, [M], ..., [M]), every step sampled in one pass
         out = self._propose(batch, torch.ones(B, T, dtype=torch.bool, device=dev), keys, chain, 0, ban_rows)
         if cfg.plan_length == "model":
-            size_plans(batch, out.togo_logits)
+            size_plans(batch, out.togo_logits, cfg.far_return)
         for n, (st, m) in enumerate(zip(states, memories)):
             for p in self.plugins:
                 p.seed_chains(batch, n, S, st, m, None if ban is None else ban[n])
@@ -260,7 +260,8 @@ class GibbsPlanner:
         self.stats["n_forward_rows"] += mask.shape[0]
         z = out.action_mean  # (B, T, 6)
         B, T, D = z.shape
-        gaussian = getattr(out, "action_logvar", None) is not None and not self.config.argmax
+        gaussian = (getattr(out, "action_logvar", None) is not None and not self.config.argmax
+                    and self.config.action_noise > 0)
         shapes = {} if self.config.argmax else {P_ACT: (T, N_ACTIONS), P_X: (T, out.x_logits.shape[-1]),
                                                   P_Y: (T, out.y_logits.shape[-1]), P_DIR: (T, out.dir_logits.shape[-1])}
         if gaussian:
@@ -269,7 +270,7 @@ class GibbsPlanner:
         if gaussian:
             # Gaussian policy over logits: z ~ N(mu, sigma^2), then a ~ softmax(z) (model.sample_actions)
             eps = torch.sqrt(-2.0 * torch.log(u[P_EPS1])) * torch.cos(2 * np.pi * u[P_EPS2])  # (B, T, D) N(0, 1)
-            z = z.double() + (0.5 * out.action_logvar.double()).exp() * eps
+            z = z.double() + self.config.action_noise * (0.5 * out.action_logvar.double()).exp() * eps
         z = z[..., :N_ACTIONS]
         if ban is not None:  # step 0 never proposes an action a plug-in excluded here
             z = z.clone()

@@ -99,17 +99,23 @@ def pass_options(model, config, batch: dict) -> PassOptions | None:
     return PassOptions(attention=config.attention, keep=keep, compile=config.compile, precision=config.precision)
 
 
-def size_plans(batch: dict, togo_logits: torch.Tensor) -> None:
+def size_plans(batch: dict, togo_logits: torch.Tensor, far_return: float | None = None) -> None:
     """Set each chain's plan length and return-to-go from the steps-to-go predicted at s_0.
 
     Demonstration windows stop where the mission is completed (padding after it) and their
     return-to-go counts down to +1 there; a plan of the predicted length is in that distribution.
-    """
+    The head's last class is clipped ("the horizon or more"); far_return, where given, is R_0 of the
+    chains predicted there (rtg_t = far_return + t, capped at 1) instead of "the mission ends right
+    after the window"."""
     T = batch["valid"].shape[1]
     k = togo_logits[:, 0].argmax(-1)  # (B,) steps after this one until the mission ends
     steps = torch.arange(T, device=k.device)
     batch["valid"] = steps[None] <= k[:, None]  # (B, T): L = k + 1 steps, at most T
-    batch["rtg"] = (1 - k[:, None] + steps[None]).clamp(max=1).float()  # (B, T) R_t = 1 - (k - t)
+    rtg = (1 - k[:, None] + steps[None]).clamp(max=1).float()  # (B, T) R_t = 1 - (k - t)
+    if far_return is not None:
+        far = (k == togo_logits.shape[-1] - 1)[:, None]  # (B, 1) the clipped class
+        rtg = torch.where(far, (float(far_return) + steps[None]).clamp(max=1).float(), rtg)
+    batch["rtg"] = rtg  # (B, T)
 
 
 def current_state(mask: torch.Tensor) -> torch.Tensor:
