@@ -74,9 +74,10 @@ def data_root(root: str | os.PathLike | None = None) -> Path:
 
 
 def dataset_name(env_id: str, expert: str, episodes: int, seed: int) -> str:
-    """``GoToObjMazeS4-bot-500-s0-v0``: the dataset's folder name (Minari id without namespace)."""
+    """``GoToObjMazeS4-bot-500-s0-v0``: the dataset's folder name (Minari id without namespace; a Minari
+    id has no dots, so a perturbed expert's ``bot_noise0.2`` is ``bot_noise0p2`` there)."""
     safe_env = env_id.replace("/", "_")
-    return f"{safe_env}-{expert}-{int(episodes)}-s{int(seed)}-v0"
+    return f"{safe_env}-{str(expert).replace('.', 'p')}-{int(episodes)}-s{int(seed)}-v0"
 
 
 def dataset_id(env_id: str, expert: str, episodes: int, seed: int) -> str:
