@@ -287,3 +287,29 @@ def test_gymnasium_make_takes_stochastic():
     assert (a["image"] == b["image"]).all() and (a["image"] == c["image"]).all() and a["mission"] == c["mission"]
     with pytest.raises(ValueError, match="stochastic must be in"):
         gym.make("Adaptformer/GoToObjMazeS4G2-v0", stochastic=2)
+
+
+def test_a_perturbed_expert_recovers_from_random_actions_and_is_seeded():
+    """bot_noiseP / bfs_noiseP: random turns or steps with probability P, from which the expert goes
+    on to complete the mission; the same (seed, start) gives the same episode; bad names are one line."""
+    from adaptformer.envs.experts import ExpertError, expert_episode, parse_expert
+
+    assert parse_expert("bot") == ("bot", 0.0) and parse_expert("bfs_noise0.25") == ("bfs", 0.25)
+    for bad in ("bot_noise0", "bot_noise1.5", "random_noise0.1", "bot_noiseX", "robot"):
+        with pytest.raises(ExpertError, match="expert"):
+            parse_expert(bad)
+    for expert in ("bot", "bfs"):
+        plain = [expert_episode("GoToObjMazeS4", s, expert) for s in range(6)]
+        noisy = [expert_episode("GoToObjMazeS4", s, f"{expert}_noise0.3") for s in range(6)]
+        assert all(r is not None and r.success for r in plain + noisy)
+        # random actions off the expert's path make the episodes longer on the whole
+        assert sum(len(n.actions) for n in noisy) > sum(len(p.actions) for p in plain)
+        again = expert_episode("GoToObjMazeS4", 3, f"{expert}_noise0.3")
+        assert np.array_equal(again.actions, noisy[3].actions)
+
+
+def test_a_perturbed_experts_dataset_is_named_without_dots():
+    from adaptformer.data.storage import dataset_name
+
+    assert dataset_name("GoToObjMazeS4", "bot_noise0.2", 500, 0) == "GoToObjMazeS4-bot_noise0p2-500-s0-v0"
+    assert dataset_name("GoToObjMazeS4", "bot", 500, 0) == "GoToObjMazeS4-bot-500-s0-v0"

@@ -529,3 +529,51 @@ def test_rollouts_equal_the_planner_that_scores_every_copy(model, ga, monkeypatc
     fast = run_episodes(make_planner(model, ga, **settings), ENV, specs, batch_envs=3, **kw)
     ref = run_episodes(reference_planner(model, ga, monkeypatch, **settings), ENV, specs, batch_envs=3, **kw)
     assert [r.actions for r in fast] == [r.actions for r in ref]
+
+
+def _with_logvar(model, value: float):
+    """A copy of ``model`` whose Gaussian policy has log sigma^2 = value at every step (its last layer's
+    weights zeroed, its bias set)."""
+    import copy
+
+    m = copy.deepcopy(model)
+    last = [mod for mod in m.action_logvar_head.modules() if isinstance(mod, torch.nn.Linear)][-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(value)
+    return m
+
+
+def test_action_noise_scales_the_gaussian_policys_logit_noise(model):
+    """action_noise 0 samples softmax(mean logits): the policy's sigma no longer changes any plan;
+    with 1 (the default, the paper's policy) a wide sigma plans other actions than a narrow one."""
+    narrow, wide = _with_logvar(model, -9.0), _with_logvar(model, 3.0)
+    states, mems = STATES, lambda: [EpisodeMemory(i) for i in range(5)]
+
+    def actions(m, **kw):
+        return make_planner(m, goal_source="none", **kw).plan(states, mems()).actions
+
+    assert torch.equal(actions(narrow, action_noise=0.0), actions(wide, action_noise=0.0))
+    assert not torch.equal(actions(narrow), actions(wide))
+    assert torch.equal(actions(wide), actions(wide, action_noise=1.0))  # the default is the paper's policy
+    with pytest.raises(ValueError, match="action_noise must be a number >= 0, got -1"):
+        PlannerConfig(action_noise=-1)
+
+
+def test_far_return_conditions_the_clipped_steps_to_go_class_only():
+    """size_plans: where the steps-to-go head says "the horizon or more" (its last class), far_return is
+    R_0 (rtg_t = far_return + t); chains with a shorter prediction keep R_t = 1 - (k - t)."""
+    from adaptformer.planner.window import size_plans
+
+    T = 4
+    togo = torch.full((2, T, T + 1), -5.0)
+    togo[0, 0, T] = 5.0  # chain 0: clipped ("4 or more")
+    togo[1, 0, 2] = 5.0  # chain 1: two more steps
+    batch = {"valid": torch.ones(2, T, dtype=torch.bool), "rtg": torch.zeros(2, T)}
+    size_plans(batch, togo)
+    assert batch["rtg"].tolist() == [[-3, -2, -1, 0], [-1, 0, 1, 1]]
+    size_plans(batch, togo, far_return=-20)
+    assert batch["rtg"].tolist() == [[-20, -19, -18, -17], [-1, 0, 1, 1]]
+    assert batch["valid"].tolist() == [[True] * 4, [True, True, True, False]]
+    with pytest.raises(ValueError, match="far_return must be a number or null"):
+        PlannerConfig(far_return="far")
