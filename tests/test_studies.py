@@ -66,6 +66,12 @@ def test_compare_paths_by_setting(tmp_path, capsys):
     rows = _table_rows(_run(["compare", str(a), str(b / "results.json")], capsys))
     assert rows[str(a)][:2] == ["75.0", "4"] and rows[str(b)][:2] == ["25.0", "4"]
     assert rows[str(a)][-1] == "`adaptformer test --ckpt A`"  # the command, without its --out
+    c = _results(tmp_path / "c", [True], command="adaptformer test --ckpt C")
+    meta = json.loads((c / "results.json").read_text())
+    meta["meta"]["command"] += " --overwrite --preset extended --samples 8"  # options after --out stay
+    (c / "results.json").write_text(json.dumps(meta))
+    rows = _table_rows(_run(["compare", str(c)], capsys))
+    assert rows[str(c)][-1] == "`adaptformer test --ckpt C --overwrite --preset extended --samples 8`"
     # a folder without results of its own: one entry per sub-folder holding one
     rows = _table_rows(_run(["compare", str(tmp_path), "--digits", "0"], capsys))
     assert rows["a"][0] == "75" and rows["b"][0] == "25"

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -162,8 +163,9 @@ def cell(rec: dict | None, digits: int, show: list[str]) -> str:
 
 
 def short_command(rec: dict) -> str:
-    """The record's command without its --out (where the results went, not how they were made)."""
-    return (rec.get("command") or "").split(" --out ")[0]
+    """The record's command without its --out and that folder (where the results went, not how they
+    were made); the options after it stay."""
+    return re.sub(r" --out(?:=| +)\S+", "", rec.get("command") or "")
 
 
 def compare_main(argv=None) -> None:

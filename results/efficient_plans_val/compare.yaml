@@ -1,4 +1,4 @@
-# Sampler settings against path length on validation maps (README.md).
+# Sampler and conditioning settings against path length on validation maps (README.md).
 # adaptformer compare results/efficient_plans_val --out results/efficient_plans_val/table.md
 digits: 0
 count: episodes
@@ -6,11 +6,24 @@ columns: [success, spl, length, stall, command]
 pairs:
   - {a: extended, b: extended_s8, label: "S=8 against S=2"}
   - {a: extended, b: extended_temp0.7, label: "temperature 0.7 against 1"}
+  - {a: extended, b: extended_noise0, label: "no logit noise against the policy's own"}
+  - {a: extended, b: extended_oracle, label: "oracle goals against proposals"}
+  - {a: extended, b: extended_argmax, label: "argmax against sampling"}
 entries:
   - {path: paper, label: "paper preset (K=4, S=2)"}
   - {path: paper_s8, label: "paper preset, S=8"}
+  - {path: paper_noise0, label: "paper preset, action_noise 0"}
   - {path: extended, label: "extended preset (K=4, S=2)"}
   - {path: extended_s8, label: "extended, S=8"}
   - {path: extended_k8, label: "extended, K=8"}
   - {path: extended_temp0.7, label: "extended, temperature 0.7"}
   - {path: extended_temp0.5, label: "extended, temperature 0.5"}
+  - {path: extended_noise0.5, label: "extended, action_noise 0.5"}
+  - {path: extended_noise0, label: "extended, action_noise 0"}
+  - {path: extended_far-12, label: "extended, far_return -12"}
+  - {path: extended_far-20, label: "extended, far_return -20"}
+  - {path: extended_far-30, label: "extended, far_return -30"}
+  - {path: extended_goals1, label: "extended, n_goals 1"}
+  - {path: extended_argmax, label: "extended, argmax"}
+  - {path: extended_oracle, label: "extended, oracle goals"}
+  - {path: extended_oracle_argmax, label: "extended, oracle goals + argmax"}
