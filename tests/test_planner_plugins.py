@@ -300,3 +300,59 @@ def test_nearest_goal_orders_the_proposals_and_reach_changes_the_rule(model):
     assert mem.plugins["nearest_goal"] == (2, 1)  # committed until reached
     leave = GibbsPlanner(model, PlannerConfig(horizon=4, plugins={"reach": {"rule": "leave"}}), goal_augmentation=props)
     assert (plain.reach, near.reach, leave.reach) == ("mission", "mission", "leave")
+
+
+def test_novelty_counts_the_planned_poses_already_visited():
+    from plugins.planner import Novelty
+    from plugins.planner.base import Chains
+
+    p = Novelty(weight=2.0)
+    m = EpisodeMemory(0)
+    p.new_episode(m)
+    for x, y, d in ((1, 1, 0), (2, 1, 0), (2, 1, 1)):
+        p.observe({"pos": np.array([x, y]), "direction": d}, m)
+    pos = np.array([[[1, 1], [2, 1], [2, 1], [3, 1]],  # steps 1 and 2 visited (step 0 never counts)
+                    [[1, 1], [1, 2], [1, 3], [2, 1]]])  # step 3 visited but past the plan's length 3
+    dirs = np.array([[0, 0, 1, 0], [0, 1, 1, 0]])
+    penalty = p.chain_penalty(Chains(pos=pos, direction=dirs, length=np.array([4, 3])), None, m)
+    assert penalty.tolist() == [4.0, 0.0]
+    with pytest.raises(ValueError, match="novelty weight must be a number >= 0"):
+        PlannerConfig(plugins={"novelty": {"weight": -1}})
+
+
+def test_novelty_picks_the_chain_with_the_fewest_visited_planned_poses(model, ga):
+    """weight 0 plans as no plug-in; a large weight executes, in every env, a chain with the least
+    visited planned poses (the energy only breaking ties)."""
+    from plugins.planner.base import Chains
+
+    kw = dict(n_samples=4, iterations=2)
+    plain = core_planner(model, ga, **kw).plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    zero = core_planner(model, ga, plugins={"novelty": {"weight": 0}}, **kw)
+    mems = [zero.new_episode(i) for i in range(5)]
+    assert torch.equal(plain.actions, zero.plan(STATES, mems).actions)
+
+    big = core_planner(model, ga, plugins={"novelty": {"weight": 1e6}}, **kw)
+    mems = [big.new_episode(i) for i in range(5)]
+    for st, m in zip(STATES, mems):
+        x, y = (int(v) for v in st["pos"])
+        for dx in (-1, 0, 1):  # every pose around the agent visited once
+            for dy in (-1, 0, 1):
+                for d in range(4):
+                    m.plugins["novelty"][(x + dx, y + dy, d)] += 1
+    seen = {}
+
+    def spy(batch, *args):
+        seen["batch"] = {k: batch[k].clone() for k in ("pos", "direction", "valid")}
+        return type(big)._chain_penalty(big, batch, *args)
+
+    big._chain_penalty = spy
+    plan = big.plan(STATES, mems)
+    b = seen["batch"]
+    for n, m in enumerate(mems):
+        rows = slice(n * 4, n * 4 + 4)
+        chains = Chains(pos=b["pos"][rows].numpy(), direction=b["direction"][rows].numpy(),
+                        length=b["valid"][rows].sum(1).numpy())
+        counts = big.plugins[0].chain_penalty(chains, None, m) / 1e6
+        picked = [s for s in range(4) if torch.equal(b["pos"][n * 4 + s], plan.pos[n])
+                  and torch.equal(b["direction"][n * 4 + s], plan.direction[n])]
+        assert picked and min(counts[s] for s in picked) == counts.min()

@@ -21,9 +21,6 @@ import threading
 import time
 import types
 import uuid
-from collections import deque
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -113,66 +110,130 @@ class _WorkerProcess(mp.get_context("spawn").Process):
 
 
 class _Context(type(mp.get_context("spawn"))):
-    """The spawn context, with its processes started as ``_WorkerProcess`` and kept in ``started``."""
+    """The spawn context, with its processes started as ``_WorkerProcess``."""
 
-    def __init__(self):
-        super().__init__()
-        self.started: list[_WorkerProcess] = []
+    def Process(self, *args, **kwargs):
+        return _WorkerProcess(*args, **kwargs)
 
-    def Process(self, *args, **kwargs):  # the name ProcessPoolExecutor calls
-        p = _WorkerProcess(*args, **kwargs)
-        self.started.append(p)
-        return p
+
+def _serve(conn) -> None:
+    """A worker's loop: a job from the parent, ``_one`` of it back (or the exception it raised), until
+    the parent sends None or goes away."""
+    _worker_init()
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        if job is None:
+            return
+        try:
+            reply = ("ok", _one(job))
+        except Exception as e:  # the parent raises it, with its own type and message
+            reply = ("error", e)
+        try:
+            conn.send(reply)
+        except Exception as e:  # an exception that does not pickle: its text
+            conn.send(("error", RuntimeError(f"{type(e).__name__}: {e}")))
 
 
 class _Pool:
-    """``n`` worker processes (a ``ProcessPoolExecutor``) running ``_one``; results in job order."""
+    """``n`` spawned worker processes running ``_one``, one job each at a time over a pipe; results in
+    job order. No threads: Ctrl-C or SIGTERM in the parent stops it wherever it is, and ``close`` ends
+    the workers without waiting on any queue or pool thread."""
 
     def __init__(self, n: int, stall_timeout: float):
         self.context = _Context()
-        self.executor = ProcessPoolExecutor(n, mp_context=self.context, initializer=_worker_init)
-        self.window = 2 * n  # jobs in flight
+        self.n, self.window = n, 2 * n  # jobs dispatched and not yet consumed, at most
         self.stall_timeout = stall_timeout
+        self.workers: list[tuple[mp.Process, Any]] = []  # (process, the parent's end of its pipe)
+        self.busy: dict = {}  # the parent's end of a worker's pipe -> sequence number of its job
+
+    def _start(self) -> None:
+        for _ in range(self.n):
+            parent, child = self.context.Pipe()
+            p = self.context.Process(target=_serve, args=(child,), daemon=True)
+            self.workers.append((p, parent))
+            p.start()
+            child.close()
 
     def imap(self, jobs):
         """Results of ``jobs`` (read lazily), in order; an exception raised by a job is raised here,
         a worker that died, or no result for ``stall_timeout`` seconds, is a ``WorkerError``."""
-        jobs = iter(jobs)
-        pending: deque = deque()
-        try:
-            while True:
-                while len(pending) < self.window and (job := next(jobs, None)) is not None:
-                    pending.append(self.executor.submit(_one, job))
-                if not pending:
-                    return
-                fut = pending.popleft()
-                try:
-                    value = fut.result(timeout=self.stall_timeout)
-                except TimeoutError:
-                    if fut.done():  # the job's own TimeoutError
-                        raise
-                    raise WorkerError(f"no demonstration worker answered for {self.stall_timeout:.0f} s; "
-                                      f"rerun with --workers 1") from None
-                yield value
-        except BrokenProcessPool:
-            self.executor.shutdown(wait=True)  # the pool has ended the other workers: all exit codes are in
-            raise WorkerError(f"a demonstration worker process died (exit code {self._exit_code()}); "
-                              f"rerun with --workers 1 to see the error") from None
+        from multiprocessing.connection import wait
 
-    def _exit_code(self) -> int | str:
-        """The dead worker's exit code; the pool ends the others with SIGTERM once it sees one die."""
-        codes = [p.exitcode for p in self.context.started if p.exitcode is not None]
-        return next((c for c in codes if c != -signal.SIGTERM), codes[0] if codes else "unknown")
+        if not self.workers:
+            self._start()
+        jobs = iter(jobs)
+        idle = [conn for _, conn in self.workers]
+        busy = self.busy
+        done: dict = {}  # sequence number -> ("ok", value) | ("error", exception)
+        sent = consumed = 0
+        exhausted = False
+        while True:
+            while idle and not exhausted and sent - consumed < self.window:
+                job = next(jobs, None)
+                if job is None:
+                    exhausted = True
+                    break
+                conn = idle.pop()
+                conn.send(job)
+                busy[conn], sent = sent, sent + 1
+            if consumed in done:
+                status, value = done.pop(consumed)
+                consumed += 1
+                if status == "error":
+                    raise value
+                yield value
+                continue
+            if not busy:
+                return
+            sentinels = {p.sentinel: p for p, _ in self.workers}
+            ready = wait([*busy, *sentinels], timeout=self.stall_timeout)
+            if not ready:
+                raise WorkerError(f"no demonstration worker answered for {self.stall_timeout:.0f} s; "
+                                  f"rerun with --workers 1")
+            for r in ready:
+                if r in busy:
+                    try:
+                        done[busy[r]] = r.recv()
+                    except (EOFError, OSError):
+                        continue  # its process died: its sentinel says so (below, or the next wait)
+                    del busy[r]
+                    idle.append(r)
+            dead = [sentinels[r] for r in ready if r in sentinels]
+            if dead:
+                for p in dead:
+                    p.join(5)
+                raise WorkerError(f"a demonstration worker process died (exit code {self._exit_code(dead)}); "
+                                  f"rerun with --workers 1 to see the error")
+
+    @staticmethod
+    def _exit_code(dead) -> int | str:
+        codes = [p.exitcode for p in dead if p.exitcode is not None]
+        return codes[0] if codes else "unknown"
 
     def close(self, now: bool) -> None:
-        """Stop the workers: after their current episode, or with ``now`` (an error, Ctrl-C, SIGTERM)
-        killed at once. Either way the jobs not started are cancelled."""
-        if now:
-            for p in self.context.started:
-                if p.pid is not None:  # started
+        """Stop the workers: the idle ones asked to end, the others (an episode nobody will read) and,
+        with ``now`` (an error, Ctrl-C, SIGTERM), all of them killed at once."""
+        for p, conn in self.workers:
+            try:
+                if now or conn in self.busy:
+                    raise OSError
+                conn.send(None)
+            except (OSError, ValueError):
+                if p.pid is not None:
                     p.kill()
-                    p.join()
-        self.executor.shutdown(wait=True, cancel_futures=True)
+        for p, conn in self.workers:
+            if p.pid is None:  # interrupted before it started
+                conn.close()
+                continue
+            p.join(10)
+            if p.is_alive():  # did not end when asked: ended here
+                p.kill()
+                p.join(10)
+            conn.close()
+        self.workers, self.busy = [], {}
 
 
 def collect_episodes(

@@ -38,6 +38,7 @@ from adaptformer.planner.goals import EpisodeMemory, goal_tokens, propose_goals
 from adaptformer.planner.window import (MissionTokens, Plan, banned_actions, base_batch, chunked, current_state,
                                         pass_options, size_plans)
 from adaptformer.streams import P_ACT, P_DIR, P_EPS1, P_EPS2, P_MASK, P_X, P_Y, hash_uniform
+from plugins.planner.base import Chains, PlannerPlugin
 
 
 class GibbsPlanner:
@@ -183,7 +184,10 @@ class GibbsPlanner:
             energy = self._energy(batch, lam) if S > 1 else torch.full((B,), float("nan"), dtype=torch.float64,
                                                                           device=dev)
         trace = trace or [energy]
-        best = energy.view(N, S).nan_to_num(0.0).argmin(1)  # (N,) lowest index wins ties: deterministic
+        pick = energy
+        if S > 1 and any(type(p).chain_penalty is not PlannerPlugin.chain_penalty for p in self.plugins):
+            pick = energy + self._chain_penalty(batch, states, memories, N, S)
+        best = pick.view(N, S).nan_to_num(0.0).argmin(1)  # (N,) lowest index wins ties: deterministic
         rows = torch.arange(N, device=dev) * S + best  # (N,)
         plan = Plan(actions=batch["actions"][rows], pos=batch["pos"][rows], direction=batch["direction"][rows],
                     energy=energy[rows], energy_trace=torch.stack(trace, 1).view(N, S, -1),
@@ -198,6 +202,20 @@ class GibbsPlanner:
         return plan
 
     # ------------------------------------------------------------------ internals
+    def _chain_penalty(self, batch, states, memories, N, S) -> torch.Tensor:
+        """(B,) float64: the plug-ins' chain penalties (``PlannerPlugin.chain_penalty``), 0 where none."""
+        pos, dirs, lens = (t.cpu().numpy() for t in (batch["pos"], batch["direction"], batch["valid"].sum(1)))
+        out = np.zeros(N * S)
+        for n, (st, m) in enumerate(zip(states, memories)):
+            rows = slice(n * S, (n + 1) * S)
+            chains = Chains(pos=pos[rows], direction=dirs[rows], length=lens[rows])
+            for p in self.plugins:
+                extra = p.chain_penalty(chains, st, m)
+                if extra is not None:
+                    out[rows] += np.asarray(extra, dtype=np.float64)
+        return torch.as_tensor(out, device=batch["pos"].device)
+
+
     def _device(self):
         try:
             return next(self.model.parameters()).device

@@ -10,6 +10,9 @@ The planner calls every enabled plug-in, in the order of the spec, at these poin
 * ``order_goals(goals, state, memory)``: reorder the remaining proposed goals (G, 2) of one env;
 * ``seed_chains(batch, n, S, state, memory, banned)``: after the first proposal, overwrite chain rows
   ``n * S .. n * S + S - 1`` of the batch (e.g. with the previous plan);
+* ``chain_penalty(plans, state, memory)``: after the last iteration, with S > 1 chains: (S,) numbers
+  added to the chains' energies where the planner picks the one to execute (``plans``: the env's
+  chains as host arrays, see ``Chains``), or None;
 * ``planned(state, memory)``: after a replan, ``memory.queue`` holds the plan's actions; return an
   action to execute instead, or None;
 * ``chosen(state, memory, action)``: the action the agent executes this step.
@@ -21,7 +24,19 @@ replaces the default rule of when a goal counts as reached (``adaptformer.planne
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
+
 from plugins.registry import Registry
+
+
+class Chains(NamedTuple):
+    """One env's S chains after a replan's last iteration, on the host: planned poses and lengths."""
+
+    pos: np.ndarray  # (S, T, 2) planned cells, step 0 = the current one
+    direction: np.ndarray  # (S, T)
+    length: np.ndarray  # (S,) planned steps (the valid prefix)
 
 
 class PlannerPlugin:
@@ -49,6 +64,9 @@ class PlannerPlugin:
 
     def seed_chains(self, batch: dict, n: int, S: int, state: dict, memory, banned) -> None:
         pass
+
+    def chain_penalty(self, plans, state: dict, memory):
+        return None
 
     def planned(self, state: dict, memory) -> int | None:
         return None
