@@ -330,3 +330,28 @@ def test_perf_evaluation_times_today_against_the_preset(tiny_ckpt, tmp_path, cap
     assert rows[0]["success"] == rows[1]["success"] and rows[0]["steps"] == rows[1]["steps"]  # the view changes no action
     assert all(r["wall_s"] > 0 and len(r["groups"]) == 2 for r in rows)
     assert "2/2 episodes as the first" in capsys.readouterr().out.splitlines()[2]  # the view row
+
+
+def test_replay_progress_counts_steps_that_shorten_the_remaining_optimum(tmp_path, capsys):
+    """A shortest plan shortens the remaining optimum (BFS to what is left of the mission: both goals of
+    a G2 map) on every step; a left-right pair in front of it gives a step that does not and two steps
+    into poses visited before (the pair's turn back, and the plan's first step into that same pose or
+    the one the pair's first turn had)."""
+    from adaptformer.envs.experts import expert_episode
+
+    best = [int(a) for a in expert_episode("GoToObjMazeS4G2", 500_000, "bfs").actions]
+    eps = [{**_episode(500_000, True, length=len(best)), "actions": best},
+           {**_episode(500_000, False, length=len(best) + 2), "actions": [0, 1] + best}]
+    folder = tmp_path / "maze"
+    folder.mkdir()
+    data = {"meta": {}, "summaries": {"GoToObjMazeS4G2": {"episodes": 2}}, "episodes": {"GoToObjMazeS4G2": eps}}
+    (folder / "results.json").write_text(json.dumps(data))
+    n = len(best)
+    ok, failed = _run(["replay", str(folder), "--trace", "progress"], capsys).splitlines()
+    assert ok == (f"successful runs: 1, {n} steps; shortening the remaining optimum by one: 100.0 % (of {n} "
+                  f"steps where it is known); into a pose visited before: 0.0 %")
+    head, rest = failed.split("by one: ")
+    shorter = float(rest.split(" %")[0])
+    assert head == f"failed runs: 1, {n + 2} steps; shortening the remaining optimum "
+    assert shorter <= 100 * (n + 1) / (n + 2) + 0.05 and shorter >= 100 * n / (n + 2) - 0.05
+    assert rest.endswith(f"into a pose visited before: {100 * 2 / (n + 2):.1f} %")

@@ -51,7 +51,9 @@ class Problem:
 
 
 def _flatten(instr, env, objects_index, door_index):
-    """Return a list of stages (each a list of clauses) for a BabyAI instruction tree."""
+    """Return a list of stages (each a list of clauses) for a BabyAI instruction tree; the parts of an
+    And / Before / After its verifier has marked done are left out (a plan from mid-episode plans
+    what is left of the mission)."""
     from minigrid.envs.babyai.core.verifier import (
         AfterInstr,
         AndInstr,
@@ -69,18 +71,17 @@ def _flatten(instr, env, objects_index, door_index):
     if isinstance(instr, OpenInstr):
         ids = frozenset(door_index[id(o)] for o in instr.desc.obj_set if id(o) in door_index)
         return [[("open", ids)]]
+    def part(sub, done):  # the stages of a sub-instruction, none once the verifier marked it done
+        return [] if done == "success" else _flatten(sub, env, objects_index, door_index)
+
+    a_done, b_done = getattr(instr, "a_done", False), getattr(instr, "b_done", False)
     if isinstance(instr, AndInstr):
-        a = _flatten(instr.instr_a, env, objects_index, door_index)
-        b = _flatten(instr.instr_b, env, objects_index, door_index)
-        return [a[0] + b[0]]
+        a, b = part(instr.instr_a, a_done), part(instr.instr_b, b_done)
+        return [(a[0] if a else []) + (b[0] if b else [])]
     if isinstance(instr, BeforeInstr):
-        return _flatten(instr.instr_a, env, objects_index, door_index) + _flatten(
-            instr.instr_b, env, objects_index, door_index
-        )
+        return part(instr.instr_a, a_done) + part(instr.instr_b, b_done)
     if isinstance(instr, AfterInstr):
-        return _flatten(instr.instr_b, env, objects_index, door_index) + _flatten(
-            instr.instr_a, env, objects_index, door_index
-        )
+        return part(instr.instr_b, b_done) + part(instr.instr_a, a_done)
     raise UnsupportedMission(f"planner does not model instruction {type(instr).__name__}")
 
 

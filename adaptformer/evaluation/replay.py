@@ -12,6 +12,9 @@ evaluation writes the same file), or of a folder holding one. Traces:
          never passed, or in another room without reaching the goal
   loops  the in-place turn loops of the noop_explore plug-in's turn_loops rule (facing again, by turns
          alone, a direction already faced in the cell), of failed and of successful runs
+  progress  of successful and of failed runs: the steps that shorten the remaining shortest plan (BFS
+         from the state the step left, to what is left of the mission) by one, and the steps into a
+         pose (cell, direction) the run had already been in
 """
 
 from __future__ import annotations
@@ -214,7 +217,52 @@ def loops_report(episodes: list[dict]) -> list[str]:
     return lines
 
 
-TRACES = {"key": key_report, "doors": doors_report, "rooms": rooms_report, "loops": loops_report}
+def progress_trace(episode: dict) -> dict:
+    """Steps of one run that shorten the remaining BFS optimum by one (of those where it is known, the
+    step completing the mission included) and steps into a pose visited before."""
+    from adaptformer.envs.experts import bfs_plan
+
+    env, u = start(episode)
+
+    def optimum():
+        with contextlib.redirect_stdout(io.StringIO()):
+            plan = bfs_plan(env)
+        return None if plan is None else len(plan)
+
+    seen = {(tuple(int(v) for v in u.agent_pos), int(u.agent_dir))}
+    before, shorter, known, revisits = optimum(), 0, 0, 0
+    for action in episode["actions"]:
+        _, reward, term, _, _ = env.step(action)
+        pose = (tuple(int(v) for v in u.agent_pos), int(u.agent_dir))
+        revisits += pose in seen
+        seen.add(pose)
+        after = 0 if (term and reward > 0) else (None if term else optimum())
+        if before is not None and after is not None:
+            known += 1
+            shorter += after == before - 1
+        before = after
+        if term:
+            break
+    env.close()
+    return {"steps": len(episode["actions"]), "shorter": shorter, "known": known, "revisits": revisits}
+
+
+def progress_report(episodes: list[dict]) -> list[str]:
+    lines = []
+    for ok in (True, False):
+        runs = [progress_trace(e) for e in episodes if bool(e["success"]) == ok]
+        if not runs:
+            continue
+        steps, known = sum(r["steps"] for r in runs), sum(r["known"] for r in runs)
+        shorter, revisits = sum(r["shorter"] for r in runs), sum(r["revisits"] for r in runs)
+        lines.append(f"{'successful' if ok else 'failed'} runs: {len(runs)}, {steps} steps; shortening the "
+                     f"remaining optimum by one: {100 * shorter / max(known, 1):.1f} % (of {known} steps where "
+                     f"it is known); into a pose visited before: {100 * revisits / max(steps, 1):.1f} %")
+    return lines
+
+
+TRACES = {"key": key_report, "doors": doors_report, "rooms": rooms_report, "loops": loops_report,
+          "progress": progress_report}
 
 
 def replay_main(argv=None) -> None:
