@@ -27,3 +27,6 @@ entries:
   - {path: extended_argmax, label: "extended, argmax"}
   - {path: extended_oracle, label: "extended, oracle goals"}
   - {path: extended_oracle_argmax, label: "extended, oracle goals + argmax"}
+  - {path: extended_novelty1, label: "extended, novelty 1"}
+  - {path: extended_novelty1_s8, label: "extended, novelty 1, S=8"}
+  - {path: extended_novelty3_s8, label: "extended, novelty 3, S=8"}
