@@ -9,6 +9,7 @@ pairs:
   - {a: extended, b: extended_noise0, label: "no logit noise against the policy's own"}
   - {a: extended, b: extended_oracle, label: "oracle goals against proposals"}
   - {a: extended, b: extended_argmax, label: "argmax against sampling"}
+  - {a: extended, b: dart0.2_extended, label: "bot_noise0.2 demonstrations against the bot's"}
 entries:
   - {path: paper, label: "paper preset (K=4, S=2)"}
   - {path: paper_s8, label: "paper preset, S=8"}
@@ -30,3 +31,5 @@ entries:
   - {path: extended_novelty1, label: "extended, novelty 1"}
   - {path: extended_novelty1_s8, label: "extended, novelty 1, S=8"}
   - {path: extended_novelty3_s8, label: "extended, novelty 3, S=8"}
+  - {path: dart0.2_paper, label: "trained on bot_noise0.2 demos, paper preset"}
+  - {path: dart0.2_extended, label: "trained on bot_noise0.2 demos, extended preset"}
