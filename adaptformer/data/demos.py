@@ -109,13 +109,6 @@ class _WorkerProcess(mp.get_context("spawn").Process):
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-class _Context(type(mp.get_context("spawn"))):
-    """The spawn context, with its processes started as ``_WorkerProcess``."""
-
-    def Process(self, *args, **kwargs):
-        return _WorkerProcess(*args, **kwargs)
-
-
 def _serve(conn) -> None:
     """A worker's loop: a job from the parent, ``_one`` of it back (or the exception it raised), until
     the parent sends None or goes away."""
@@ -143,7 +136,7 @@ class _Pool:
     the workers without waiting on any queue or pool thread."""
 
     def __init__(self, n: int, stall_timeout: float):
-        self.context = _Context()
+        self.context = mp.get_context("spawn")
         self.n, self.window = n, 2 * n  # jobs dispatched and not yet consumed, at most
         self.stall_timeout = stall_timeout
         self.workers: list[tuple[mp.Process, Any]] = []  # (process, the parent's end of its pipe)
@@ -152,7 +145,7 @@ class _Pool:
     def _start(self) -> None:
         for _ in range(self.n):
             parent, child = self.context.Pipe()
-            p = self.context.Process(target=_serve, args=(child,), daemon=True)
+            p = _WorkerProcess(target=_serve, args=(child,), daemon=True)
             self.workers.append((p, parent))
             p.start()
             child.close()
@@ -217,13 +210,15 @@ class _Pool:
         """Stop the workers: the idle ones asked to end, the others (an episode nobody will read) and,
         with ``now`` (an error, Ctrl-C, SIGTERM), all of them killed at once."""
         for p, conn in self.workers:
-            try:
-                if now or conn in self.busy:
-                    raise OSError
-                conn.send(None)
-            except (OSError, ValueError):
-                if p.pid is not None:
-                    p.kill()
+            asked = False
+            if not now and conn not in self.busy:
+                try:
+                    conn.send(None)
+                    asked = True
+                except (OSError, ValueError):
+                    pass
+            if not asked and p.pid is not None:
+                p.kill()
         for p, conn in self.workers:
             if p.pid is None:  # interrupted before it started
                 conn.close()

@@ -162,12 +162,13 @@ def _bot_actions(env, limit: int, rng=None, p: float = 0.0):
 
     bot = BabyAIBot(env)
     done = int(env.unwrapped.actions.done)
-    left = [int(limit)]
+    left = int(limit)
 
     def suggest(taken):
-        if left[0] <= 0:
+        nonlocal left
+        if left <= 0:
             return None
-        left[0] -= 1
+        left -= 1
         try:
             a = int(bot.replan(taken))
         except Exception:

@@ -71,6 +71,7 @@ def _flatten(instr, env, objects_index, door_index):
     if isinstance(instr, OpenInstr):
         ids = frozenset(door_index[id(o)] for o in instr.desc.obj_set if id(o) in door_index)
         return [[("open", ids)]]
+
     def part(sub, done):  # the stages of a sub-instruction, none once the verifier marked it done
         return [] if done == "success" else _flatten(sub, env, objects_index, door_index)
 

@@ -229,13 +229,16 @@ def progress_trace(episode: dict) -> dict:
             plan = bfs_plan(env)
         return None if plan is None else len(plan)
 
-    seen = {(tuple(int(v) for v in u.agent_pos), int(u.agent_dir))}
+    def pose():
+        return tuple(int(v) for v in u.agent_pos), int(u.agent_dir)
+
+    seen = {pose()}
     before, shorter, known, revisits = optimum(), 0, 0, 0
     for action in episode["actions"]:
         _, reward, term, _, _ = env.step(action)
-        pose = (tuple(int(v) for v in u.agent_pos), int(u.agent_dir))
-        revisits += pose in seen
-        seen.add(pose)
+        here = pose()
+        revisits += here in seen
+        seen.add(here)
         after = 0 if (term and reward > 0) else (None if term else optimum())
         if before is not None and after is not None:
             known += 1

@@ -215,7 +215,6 @@ class GibbsPlanner:
                     out[rows] += np.asarray(extra, dtype=np.float64)
         return torch.as_tensor(out, device=batch["pos"].device)
 
-
     def _device(self):
         try:
             return next(self.model.parameters()).device
