@@ -417,12 +417,12 @@ def test_datamodule_batches(tmp_path):
     b = next(iter(dm.train_dataloader()))
     B, T = 16, 6
     shapes = {"grid": (B, 8, 8, 3), "pos": (B, T, 2), "direction": (B, T), "carrying": (B, T), "actions": (B, T),
-              "rtg": (B, T), "valid": (B, T), "mission": (B, 32), "mission_clauses": (B, 4, 32),
+              "rtg": (B, T), "valid": (B, T), "expert": (B, T), "mission": (B, 32), "mission_clauses": (B, 4, 32),
               "goals": (B, 4, 2), "subgoal": (B, 2)}
     assert set(b) == set(shapes)
     for k, s in shapes.items():
         assert tuple(b[k].shape) == s, k
-        want = torch.bool if k == "valid" else torch.float32 if k == "rtg" else torch.long
+        want = torch.bool if k in ("valid", "expert") else torch.float32 if k == "rtg" else torch.long
         assert b[k].dtype == want, k
     assert ((b["actions"] == PAD_ACTION) == ~b["valid"]).all()
     assert b["valid"][:, 0].all()
@@ -468,3 +468,42 @@ def test_recover_environment_observes_what_the_dataset_recorded(data_root, monke
     for key in ("grid", "pos", "direction", "carrying", "goals"):
         assert np.array_equal(obs[key], np.asarray(ep.observations[key][0])), key
     assert obs["mission"] == ep.observations["mission"][0]
+
+
+def test_a_perturbed_experts_random_actions_are_flagged_on_disk_and_left_out_of_the_targets(tmp_path):
+    """bot_noiseP datasets keep each action's flag (the expert's own or a random one); windows mark the
+    random actions as no target (batch["expert"] False) unless random_action_targets; a perturbed
+    dataset written without the flags is refused with the command that regenerates it."""
+    import h5py
+
+    from adaptformer.data.storage import DatasetError, _episode_metadata, _sha256, load_dataset
+
+    path = ensure_dataset("GoToObjMazeS4", 8, "bot_noise0.3", seed=0, root=tmp_path, workers=1, progress=False)
+    episodes, meta = load_dataset(path, "GoToObjMazeS4")
+    flags = [e.expert_action for e in episodes]
+    assert all(f is not None and f.shape == e.actions.shape for f, e in zip(flags, episodes))
+    assert not np.concatenate(flags).all() and np.concatenate(flags).any()
+    kw = dict(horizon=4, tokenizer=MissionTokenizer.from_dict(meta["tokenizer"]), max_mission_len=32, max_clauses=4)
+    ds = WindowDataset(episodes, **kw)
+    row = 0
+    for e in episodes:  # window t0, slot t is episode step t0 + t: its flag where valid, False past the end
+        T = len(e.actions)
+        for t0 in range(T):
+            want = np.array([e.expert_action[t0 + t] if t0 + t < T else False for t in range(4)])
+            assert np.array_equal(ds.expert[row].numpy(), want)
+            row += 1
+    assert (ds.expert <= ds.valid).all()
+    everything = WindowDataset(episodes, **kw, random_action_targets=True)
+    assert torch.equal(everything.expert, everything.valid)
+
+    # the same dataset without its flags (as written before they were recorded) is refused in one line
+    with h5py.File(path / "data" / "main_data.hdf5", "a") as f:
+        for name in f:
+            if "expert_action" in f[name].attrs:
+                del f[name].attrs["expert_action"]
+    side = json.loads((path / "adaptformer.json").read_text())
+    side["data_sha256"] = _sha256(path / "data" / "main_data.hdf5")
+    (path / "adaptformer.json").write_text(json.dumps(side))
+    with pytest.raises(DatasetError, match=r"without its per-step expert flags.*--expert bot_noise0.3 .*--overwrite"):
+        load_dataset(path, "GoToObjMazeS4")
+    assert _episode_metadata(episodes[0])["expert_action"].dtype == np.uint8

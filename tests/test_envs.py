@@ -306,6 +306,14 @@ def test_a_perturbed_expert_recovers_from_random_actions_and_is_seeded():
         assert sum(len(n.actions) for n in noisy) > sum(len(p.actions) for p in plain)
         again = expert_episode("GoToObjMazeS4", 3, f"{expert}_noise0.3")
         assert np.array_equal(again.actions, noisy[3].actions)
+        assert np.array_equal(again.expert_action, noisy[3].expert_action)
+        # each executed action is flagged: the expert's own, or the random one that replaced it
+        assert all(r.expert_action.dtype == bool and r.expert_action.shape == r.actions.shape for r in plain + noisy)
+        assert all(r.expert_action.all() for r in plain)
+        own = np.concatenate([r.expert_action for r in noisy])
+        assert 0.05 < 1 - own.mean() < 0.35  # P = 0.3, minus the draws equal to the expert's action
+        random_steps = np.concatenate([r.actions for r in noisy])[~own]
+        assert set(random_steps.tolist()) <= {0, 1, 2}  # left, right, forward
 
 
 def test_a_perturbed_experts_dataset_is_named_without_dots():

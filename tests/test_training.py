@@ -369,6 +369,34 @@ def test_subgoal_dropout_hides_the_sub_goal_of_training_windows_only(data_root):
         make_module(subgoal_dropout=1.5)
 
 
+def test_the_action_loss_skips_the_steps_that_are_not_expert_targets(data_root):
+    """batch["expert"] False (a perturbed expert's random action) takes the step out of both action
+    losses: all True is the loss without the key; in the planner's pass (every token masked) a
+    non-target step's action changes nothing, a target step's does."""
+    batch = fixed_batch(make_datamodule(data_root))
+    assert torch.equal(batch["expert"], batch["valid"])  # the bot's own actions throughout
+    torch.manual_seed(0)
+    m = make_module()
+
+    def losses(b):
+        torch.manual_seed(1)
+        with torch.no_grad():
+            return m._masked_losses(b, training=False)["nll"], m._plan_losses(b, training=False)["plan_nll"]
+
+    plain = {k: v for k, v in batch.items() if k != "expert"}
+    assert all(torch.equal(a, b) for a, b in zip(losses(batch), losses(plain)))
+    nll, plan = losses({**batch, "expert": torch.zeros_like(batch["valid"])})
+    assert nll == 0 and plan == 0
+    off = batch["valid"].clone()
+    off[:, 1] = False
+    flagged = {**batch, "expert": off}
+    other = batch["actions"].clone()
+    other[:, 1] = (other[:, 1] + 1) % 3
+    _, plan_off = losses(flagged)
+    assert torch.equal(plan_off, losses({**flagged, "actions": other})[1])
+    assert not torch.equal(losses(batch)[1], losses({**batch, "actions": other})[1])
+
+
 def test_subgoal_dropout_is_the_default_and_draws_nothing_without_goal_tokens(data_root):
     """Adaptformer hides half the training windows' sub-goals by default; a model without goal
     tokens (LEAP without GC, the "w/o GC" ablation) draws no dropout numbers, so it trains exactly as

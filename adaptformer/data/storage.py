@@ -197,6 +197,16 @@ def _buffer(r: Any, i: int):
     )
 
 
+def _episode_metadata(r: Any) -> dict:
+    """Per-episode attributes: success and, where the record has them, the expert-action flags (one per
+    action, 1 = the demonstrator's own, 0 = a perturbed expert's random action)."""
+    m = {"success": bool(r.success)}
+    flags = getattr(r, "expert_action", None)
+    if flags is not None:
+        m["expert_action"] = np.asarray(flags, dtype=np.uint8)
+    return m
+
+
 def write_dataset(
     records: Sequence[Any],
     out_dir: str | os.PathLike,
@@ -275,7 +285,7 @@ def write_dataset(
                 ),
                 jpeg_encoding=False,
             )
-            ds.storage.update_episode_metadata([{"success": s} for s in successes], range(len(records)))
+            ds.storage.update_episode_metadata([_episode_metadata(r) for r in records], range(len(records)))
             ds.storage.update_metadata(
                 {"adaptformer_schema_version": SCHEMA_VERSION, "adaptformer_env_id": env_id}
             )
@@ -356,6 +366,23 @@ def _check_values(p: Path, i: int, e) -> None:
         problems.append("a goal cell off the grid")
     if problems:
         raise DatasetError(f"{p}: episode {i} holds {problems[0]}: the file is damaged; delete it and regenerate it")
+
+
+def _check_flags(p: Path, meta: dict, episodes: list) -> None:
+    """A perturbed expert's dataset must say which actions were the random ones (datasets written before
+    the flags were recorded do not): training leaves those out of the action loss."""
+    from adaptformer.envs.experts import ExpertError, parse_expert
+
+    try:
+        _, noise = parse_expert(str(meta.get("expert")))
+    except ExpertError:
+        return  # not one of the suite's experts (e.g. "unknown"): nothing to check
+    if noise and any(e.expert_action is None for e in episodes):
+        raise DatasetError(
+            f"{p} is a {meta.get('expert')} dataset written without its per-step expert flags (which actions "
+            f"were random); regenerate it: adaptformer demos --env {meta.get('env_id')} --expert "
+            f"{meta.get('expert')} --episodes {meta.get('episodes')} --seed {meta.get('seed', 0)} --overwrite"
+        )
 
 
 def _clean_stale_tmp(parent: Path, name: str = "*") -> None:
@@ -475,13 +502,17 @@ def _read_episodes(p: Path, meta: dict) -> list[StoredEpisode]:
                     env_id=env_id,
                     seed=int(m.get("seed", -1)),
                     success=bool(m.get("success", bool(np.asarray(ep["terminations"])[-1]))),
+                    expert_action=(None if m.get("expert_action") is None
+                                   else np.asarray(m["expert_action"]).astype(bool).reshape(-1)),
                 )
             )
         for i, e in enumerate(out):
             t = e.actions.shape[0]
-            if e.grid.shape[0] != t + 1 or e.pos.shape[0] != t + 1 or e.goals.shape[0] != t + 1:
+            if (e.grid.shape[0] != t + 1 or e.pos.shape[0] != t + 1 or e.goals.shape[0] != t + 1
+                    or (e.expert_action is not None and e.expert_action.shape[0] != t)):
                 raise DatasetError(f"{p}: episode {i} has inconsistent lengths; the file is corrupt, delete it and regenerate it")
             _check_values(p, i, e)
+        _check_flags(p, meta, out)
         return out
     except DatasetError:
         raise

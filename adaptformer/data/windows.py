@@ -9,6 +9,11 @@ its last action).
 Rewards for the return-to-go: ``r_t = +1`` on the step that completes the mission (the last
 step of a successful episode), ``-1`` on every other step; ``rtg_t = sum_{k >= t} r_k`` to the
 episode's end. ``subgoal`` is the agent position at the window's last valid step.
+
+``expert`` marks the valid steps whose action is a training target: every valid step, except the
+random actions of a perturbed expert (``bot_noiseP`` / ``bfs_noiseP``, flagged per step in the
+dataset), which stay in the window as context (the states they led to are real) but are not taught
+as the policy's actions, unless ``random_action_targets``.
 """
 
 from __future__ import annotations
@@ -95,6 +100,7 @@ class WindowDataset(Dataset):
         max_mission_len: int,
         max_clauses: int,
         grid_size: tuple[int, int] | None = None,
+        random_action_targets: bool = False,
     ):
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
@@ -119,6 +125,7 @@ class WindowDataset(Dataset):
         actions = np.full((n, H), PAD_ACTION, np.int64)
         rtg = np.zeros((n, H), np.float32)
         valid = np.zeros((n, H), bool)
+        expert = np.zeros((n, H), bool)
         goals = np.full((n, g, 2), -1, np.int64)
         subgoal = np.zeros((n, 2), np.int64)
         ep_index = np.zeros(n, np.int64)
@@ -139,6 +146,9 @@ class WindowDataset(Dataset):
             e_car = np.asarray(e.carrying)[idx]
             e_act = np.concatenate([np.asarray(e.actions, np.int64), np.full(H, PAD_ACTION, np.int64)])
             e_rtg = np.concatenate([ertg, np.zeros(H, np.float32)])
+            own = getattr(e, "expert_action", None)
+            own = np.ones(T, bool) if own is None or random_action_targets else np.asarray(own, bool)
+            e_own = np.concatenate([own, np.zeros(H, bool)])
             gw, gh = e.grid.shape[1], e.grid.shape[2]
             self._grid[row : row + T, :gw, :gh] = torch.from_numpy(np.ascontiguousarray(e.grid[:T]))
             ge = reached_first(np.asarray(e.goals), np.asarray(e.pos), np.asarray(e.direction))[:T]
@@ -151,6 +161,7 @@ class WindowDataset(Dataset):
             actions[sl] = e_act[win]
             rtg[sl] = e_rtg[win]
             valid[sl] = win < T
+            expert[sl] = e_own[win]
             last = np.minimum(np.arange(T) + H - 1, T - 1)
             subgoal[sl] = np.asarray(e.pos)[last]
             ep_index[sl] = ei
@@ -163,6 +174,7 @@ class WindowDataset(Dataset):
         self.actions = torch.from_numpy(actions)
         self.rtg = torch.from_numpy(rtg)
         self.valid = torch.from_numpy(valid)
+        self.expert = torch.from_numpy(expert)
         self.goals = torch.from_numpy(goals)
         self.subgoal = torch.from_numpy(subgoal)
         self.episode_index = torch.from_numpy(ep_index)
@@ -188,6 +200,7 @@ class WindowDataset(Dataset):
             "actions": self.actions[index],
             "rtg": self.rtg[index],
             "valid": self.valid[index],
+            "expert": self.expert[index],
             "mission": self._mission[e],
             "mission_clauses": self._clauses[e],
             "goals": self.goals[index],

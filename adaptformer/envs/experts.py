@@ -15,7 +15,8 @@ RANDOM_WALK_STEPS = 100
 RANDOM_WALK_ACTIONS = (0, 1, 2)  # left, right, forward
 # "bot_noise0.1": the bot (or bfs) whose action is replaced, with probability 0.1 per step, by a uniform
 # left / right / forward; the expert then goes on from the state that action led to, so the episode
-# shows recoveries from states off the expert's own path (the executed actions are recorded)
+# shows recoveries from states off the expert's own path (the executed actions are recorded, each
+# flagged in EpisodeRecord.expert_action as the expert's own or the random one)
 NOISE_TAG = "_noise"
 
 
@@ -54,6 +55,9 @@ class EpisodeRecord:
     env_id: str
     seed: int
     success: bool
+    # (T,) bool: True where the action is the demonstrator's own, False where a perturbed expert
+    # (bot_noiseP / bfs_noiseP) executed a random one instead; None: every action is the demonstrator's
+    expert_action: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -62,19 +66,21 @@ class EpisodeRecord:
 class _Recorder:
     def __init__(self, env):
         self.env = env
-        self.states, self.goals, self.actions, self.rewards = [], [], [], []
+        self.states, self.goals, self.actions, self.rewards, self.own = [], [], [], [], []
         self._snap()
 
     def _snap(self):
         self.states.append(extract_state(self.env))
         self.goals.append(padded_goals(self.env, G_MAX))
 
-    def step(self, a):
+    def step(self, a, own: bool = True):
+        """Execute action a (own: the demonstrator's own action, not a perturbation's)."""
         a = int(a)
         if not 0 <= a <= 5:
             raise ValueError(f"expert produced action {a} outside 0..5")
         _, r, term, trunc, _ = self.env.step(a)
         self.actions.append(a)
+        self.own.append(bool(own))
         self.rewards.append(float(r))
         self._snap()
         return r, term, trunc
@@ -93,6 +99,7 @@ class _Recorder:
             env_id=env_id,
             seed=int(seed),
             success=bool(success),
+            expert_action=np.array(self.own, dtype=bool),
         )
 
 
@@ -116,10 +123,12 @@ def bfs_optimal_length(env_id: str, seed: int, start_index: int = 0, env_kwargs:
         env.close()
 
 
-def _perturbed(suggest, rng, p: float):
+def _perturbed(suggest, rng, p: float, own: list | None = None):
     """Executed actions from an expert's suggestions: ``suggest(taken)`` returns its next action (None: it
     gave up or is done), told the last executed action where that was not its own suggestion (else
-    None); with probability p the executed action is a uniform left / right / forward instead."""
+    None); with probability p the executed action is a uniform left / right / forward instead.
+    ``own``: a list that gets, per yielded action, whether it is the expert's suggestion (a random draw
+    equal to the suggestion counts as the expert's)."""
     taken = None
     while True:
         a = suggest(taken)
@@ -130,6 +139,8 @@ def _perturbed(suggest, rng, p: float):
         if p and rng.random() < p:
             b = RANDOM_WALK_ACTIONS[int(rng.integers(len(RANDOM_WALK_ACTIONS)))]
             taken, a = (b if b != a else None), b
+        if own is not None:
+            own.append(taken is None)
         yield a
 
 
@@ -155,9 +166,9 @@ def check_expert(env_id: str, expert: str) -> None:
         env.close()
 
 
-def _bot_actions(env, limit: int, rng=None, p: float = 0.0):
+def _bot_actions(env, limit: int, rng=None, p: float = 0.0, own: list | None = None):
     """BabyAI's bot, replanned before every step (told the action taken when it was not its own);
-    yields None when it fails or says done."""
+    yields None when it fails or says done. ``own``: see ``_perturbed``."""
     from minigrid.utils.baby_ai_bot import BabyAIBot
 
     bot = BabyAIBot(env)
@@ -175,10 +186,10 @@ def _bot_actions(env, limit: int, rng=None, p: float = 0.0):
             return None
         return None if a == done else a
 
-    return _perturbed(suggest, rng, p)
+    return _perturbed(suggest, rng, p, own)
 
 
-def _bfs_actions(env, plan: list[int], rng, p: float):
+def _bfs_actions(env, plan: list[int], rng, p: float, own: list | None = None):
     """``plan`` (the shortest from the start) executed, planned again from where a random action led."""
     queue = list(plan)
 
@@ -188,7 +199,7 @@ def _bfs_actions(env, plan: list[int], rng, p: float):
             queue = bfs_plan(env) or []
         return queue.pop(0) if queue else None
 
-    return _perturbed(suggest, rng, p)
+    return _perturbed(suggest, rng, p, own)
 
 
 def expert_episode(
@@ -218,14 +229,15 @@ def expert_episode(
         u = env.unwrapped
         limit = u.max_steps if max_steps is None else min(int(max_steps), u.max_steps)
         rec = _Recorder(env)
+        own: list[bool] = []  # per executed action of a perturbed expert: its own, or the random one
         if expert == "bot":
             _check_bot(env, name)
-            actions = _bot_actions(env, limit, rng, noise)
+            actions = _bot_actions(env, limit, rng, noise, own)
         elif expert == "bfs":
             plan = bfs_plan(env)
             if plan is None or (not noise and len(plan) > limit):
                 return None
-            actions = _bfs_actions(env, plan, rng, noise) if noise else iter(plan)
+            actions = _bfs_actions(env, plan, rng, noise, own) if noise else iter(plan)
         else:
             rng = np.random.default_rng([int(seed), int(start_index), 0xA11])
             n = RANDOM_WALK_STEPS if max_steps is None else min(RANDOM_WALK_STEPS, int(max_steps))
@@ -236,7 +248,7 @@ def expert_episode(
         for a in actions:
             if a is None:  # the bot gave up
                 return None
-            r, term, trunc = rec.step(a)
+            r, term, trunc = rec.step(a, own=own[len(rec.actions)] if own else True)
             if term or trunc:
                 success = bool(term and r > 0)
                 break

@@ -177,7 +177,10 @@ class AdaptformerModule(pl.LightningModule):
         copies, mask, out = self.model.masked_forward(batch, copies=self.hparams.masked_copies)
         sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
         n = self._count(sel, training)
-        nll = (self.model.action_nll(out, copies["actions"], training=training) * sel).sum() / n
+        # the action loss skips a perturbed expert's random actions (batch["expert"] False there)
+        act_sel = sel & copies["expert"] if "expert" in copies else sel
+        nll = (self.model.action_nll(out, copies["actions"], training=training) * act_sel).sum() / self._count(
+            act_sel, training)
         entropy_plugin = self.plugin("entropy")
         measure = entropy_plugin.measure if entropy_plugin is not None else "gaussian"
         entropy = (self.model.action_entropy(out, measure, training=training) * sel).sum() / n
@@ -221,14 +224,17 @@ class AdaptformerModule(pl.LightningModule):
         # ends, so the number of unpadded steps must not tell the model the return-to-go
         everything = torch.ones_like(valid)
         out = self.model({**batch, "valid": everything}, everything, state_visible=first)
-        n_a = self._count(valid, training)
-        plan_nll = (self.model.action_nll(out, batch["actions"], training=training) * valid).sum() / n_a
+        targets = valid & batch["expert"] if "expert" in batch else valid  # (B, T) the actions taught
+        n_a = self._count(targets, training)
+        plan_nll = (self.model.action_nll(out, batch["actions"], training=training) * targets).sum() / n_a
         future = valid & ~first  # (B, T) states the model has to predict
         plan_state_nll = self._state_nll(out, batch, future) / self._count(future, training)
         togo0 = self.model.steps_to_go(batch["rtg"][:, 0])  # (B,) R_0 is hidden at step 0 too
         plan_state_nll = plan_state_nll + F.cross_entropy(out.togo_logits[:, 0], togo0)
         with torch.no_grad():
-            acc0 = (out.action_mean[:, 0].argmax(-1) == batch["actions"][:, 0]).float().mean()
+            hit0 = (out.action_mean[:, 0].argmax(-1) == batch["actions"][:, 0]).float()  # (B,)
+            t0 = targets[:, 0].float()
+            acc0 = (hit0 * t0).sum() / t0.sum().clamp(min=1)
         return {"plan_nll": plan_nll, "plan_state_nll": plan_state_nll, "plan_acc0": acc0, "plan_out": out}
 
     @staticmethod
