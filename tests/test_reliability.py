@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import errno
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import textwrap
@@ -166,6 +168,47 @@ def test_sigterm_stops_fit_with_one_line_and_resumable_checkpoint(data_root, tmp
     assert _final_state(run)["global_step"] > state["global_step"]
 
 
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc/PID/status")
+def test_every_demos_worker_starts_with_ctrl_c_blocked():
+    """Each spawned worker, the first included, comes up with SIGINT blocked, so a Ctrl-C while it
+    imports gives no traceback from it (launching multiprocessing's resource tracker unblocks SIGINT
+    in the parent: it must not happen while the first worker is made)."""
+    from adaptformer.data.demos import _Pool
+
+    pool = _Pool(2, stall_timeout=60)
+    try:
+        pool._start()
+        for p, _ in pool.workers:
+            status = dict(line.split(":", 1) for line in Path(f"/proc/{p.pid}/status").read_text().splitlines())
+            assert int(status["SigBlk"], 16) & (1 << (signal.SIGINT - 1)), (p.pid, status["SigBlk"])
+    finally:
+        pool.close(now=True)
+
+
+def _hang_report(pids: list[int]) -> str:
+    """Per process: its command line, state, kernel wait channel and threads, and its Python stacks
+    where py-spy is installed: what a test that timed out waiting for a process tree needs to say."""
+    lines = []
+    for pid in pids:
+        status = {}
+        with contextlib.suppress(OSError):
+            for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+                key, _, value = line.partition(":")
+                status[key] = value.strip()
+        wchan = ""
+        with contextlib.suppress(OSError):
+            wchan = Path(f"/proc/{pid}/wchan").read_text()
+        cmd = _cmdline(pid).replace(b"\0", b" ").decode(errors="replace")[:160]
+        lines.append(f"pid {pid} state {status.get('State')} wchan {wchan} threads {status.get('Threads')} "
+                     f"SigBlk {status.get('SigBlk')} SigIgn {status.get('SigIgn')} SigPnd {status.get('ShdPnd')}: {cmd}")
+        spy = shutil.which("py-spy") or (str(Path(sys.executable).parent / "py-spy")
+                                          if (Path(sys.executable).parent / "py-spy").exists() else None)
+        if spy:
+            dump = subprocess.run([spy, "dump", "--pid", str(pid)], capture_output=True, text=True, timeout=30)
+            lines.append(dump.stdout[-3000:] or dump.stderr[-500:])
+    return "\n".join(lines)
+
+
 def _cmdline(pid: int) -> bytes:
     try:
         return Path(f"/proc/{pid}/cmdline").read_bytes()
@@ -220,7 +263,16 @@ def test_sigterm_while_generating_demos_stops_the_workers_too(tmp_path, command)
         os.killpg(proc.pid, signal.SIGINT)  # as a terminal does
     else:
         proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=120)
+    try:
+        out, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired as e:  # say where each process of the tree waits, then clean up
+        report = _hang_report([proc.pid, *descendants(proc.pid)])
+        tail = (e.stderr or b"")[-1500:]
+        for pid in [proc.pid, *descendants(proc.pid)]:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail(f"no exit 120 s after the signal; stderr tail {tail!r}\n{report}")
     time.sleep(0.5)
     left = [pid for pid in workers if pid in live_processes()]
     for pid in left:  # do not leave them running after a failure

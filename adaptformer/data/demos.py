@@ -130,6 +130,9 @@ def _serve(conn) -> None:
             conn.send(("error", RuntimeError(f"{type(e).__name__}: {e}")))
 
 
+WAIT_SLICE = 0.5  # seconds: how long the parent's wait for a worker lasts before it looks at signals
+
+
 class _Pool:
     """``n`` spawned worker processes running ``_one``, one job each at a time over a pipe; results in
     job order. No threads: Ctrl-C or SIGTERM in the parent stops it wherever it is, and ``close`` ends
@@ -143,6 +146,11 @@ class _Pool:
         self.busy: dict = {}  # the parent's end of a worker's pipe -> sequence number of its job
 
     def _start(self) -> None:
+        from multiprocessing import resource_tracker
+
+        # the tracker first: launching it unblocks SIGINT (its own SIG_BLOCK / SIG_UNBLOCK), which would
+        # undo the block _WorkerProcess.start holds while the first worker is made
+        resource_tracker.ensure_running()
         for _ in range(self.n):
             parent, child = self.context.Pipe()
             p = _WorkerProcess(target=_serve, args=(child,), daemon=True)
@@ -182,10 +190,7 @@ class _Pool:
             if not busy:
                 return
             sentinels = {p.sentinel: p for p, _ in self.workers}
-            ready = wait([*busy, *sentinels], timeout=self.stall_timeout)
-            if not ready:
-                raise WorkerError(f"no demonstration worker answered for {self.stall_timeout:.0f} s; "
-                                  f"rerun with --workers 1")
+            ready = self._wait(wait, [*busy, *sentinels])
             for r in ready:
                 if r in busy:
                     try:
@@ -200,6 +205,21 @@ class _Pool:
                     p.join(5)
                 raise WorkerError(f"a demonstration worker process died (exit code {self._exit_code(dead)}); "
                                   f"rerun with --workers 1 to see the error")
+
+    def _wait(self, wait, conns) -> list:
+        """The ready ones of conns, waiting in slices of at most WAIT_SLICE seconds: a Ctrl-C or SIGTERM
+        the kernel hands to another thread of this process (tqdm's monitor, say) does not wake this
+        one's wait, and Python runs the handler only when the wait returns. No answer for
+        ``stall_timeout`` seconds is a ``WorkerError``."""
+        t0 = time.monotonic()
+        while True:
+            left = self.stall_timeout - (time.monotonic() - t0)
+            if left <= 0:
+                raise WorkerError(f"no demonstration worker answered for {self.stall_timeout:.0f} s; "
+                                  f"rerun with --workers 1")
+            ready = wait(conns, timeout=min(WAIT_SLICE, left))
+            if ready:
+                return ready
 
     @staticmethod
     def _exit_code(dead) -> int | str:
