@@ -185,6 +185,13 @@ def test_every_demos_worker_starts_with_ctrl_c_blocked():
         pool.close(now=True)
 
 
+def _default_sigint() -> None:
+    """In the child before exec: Ctrl-C at its default, as in a terminal's foreground job. A test run
+    started in the background by a shell without job control inherits SIGINT ignored, and Python
+    keeps an ignored SIGINT ignored: the CLI would then never see the Ctrl-C this test sends."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _hang_report(pids: list[int]) -> str:
     """Per process: its command line, state, kernel wait channel and threads, and its Python stacks
     where py-spy is installed: what a test that timed out waiting for a process tree needs to say."""
@@ -240,7 +247,8 @@ def test_sigterm_while_generating_demos_stops_the_workers_too(tmp_path, command)
         last = "adaptformer demos: interrupted; no dataset was written"
     proc = subprocess.Popen([*CLI, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "OMP_NUM_THREADS": "1", "ADAPTFORMER_DATA": str(data)},
-                            cwd=Path(__file__).resolve().parents[1], start_new_session=ctrl_c)
+                            cwd=Path(__file__).resolve().parents[1], start_new_session=ctrl_c,
+                            preexec_fn=_default_sigint if ctrl_c else None)
 
     def descendants(root: int) -> list[int]:
         parent = live_processes()
