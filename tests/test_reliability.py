@@ -207,9 +207,8 @@ def _hang_report(pids: list[int]) -> str:
             wchan = Path(f"/proc/{pid}/wchan").read_text()
         cmd = _cmdline(pid).replace(b"\0", b" ").decode(errors="replace")[:160]
         lines.append(f"pid {pid} state {status.get('State')} wchan {wchan} threads {status.get('Threads')} "
-                     f"SigBlk {status.get('SigBlk')} SigIgn {status.get('SigIgn')} SigPnd {status.get('ShdPnd')}: {cmd}")
-        spy = shutil.which("py-spy") or (str(Path(sys.executable).parent / "py-spy")
-                                          if (Path(sys.executable).parent / "py-spy").exists() else None)
+                     f"SigBlk {status.get('SigBlk')} SigIgn {status.get('SigIgn')} ShdPnd {status.get('ShdPnd')}: {cmd}")
+        spy = shutil.which("py-spy") or shutil.which("py-spy", path=str(Path(sys.executable).parent))
         if spy:
             dump = subprocess.run([spy, "dump", "--pid", str(pid)], capture_output=True, text=True, timeout=30)
             lines.append(dump.stdout[-3000:] or dump.stderr[-500:])
@@ -274,9 +273,10 @@ def test_sigterm_while_generating_demos_stops_the_workers_too(tmp_path, command)
     try:
         out, err = proc.communicate(timeout=120)
     except subprocess.TimeoutExpired as e:  # say where each process of the tree waits, then clean up
-        report = _hang_report([proc.pid, *descendants(proc.pid)])
+        tree = [proc.pid, *descendants(proc.pid)]
+        report = _hang_report(tree)
         tail = (e.stderr or b"")[-1500:]
-        for pid in [proc.pid, *descendants(proc.pid)]:
+        for pid in tree:
             with contextlib.suppress(OSError):
                 os.kill(pid, signal.SIGKILL)
         proc.communicate()

@@ -248,7 +248,7 @@ def expert_episode(
         for a in actions:
             if a is None:  # the bot gave up
                 return None
-            r, term, trunc = rec.step(a, own=own[len(rec.actions)] if own else True)
+            r, term, trunc = rec.step(a, own=own[-1] if own else True)  # own[-1]: this action's flag
             if term or trunc:
                 success = bool(term and r > 0)
                 break
