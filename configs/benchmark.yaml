@@ -11,7 +11,8 @@ tables:
 # Expected minutes of one training with its rows' evaluations (both planners): the train_seconds and
 # eval_seconds recorded in results/table1.json, each job one of two 1-thread lanes on a 2-core CPU
 # with other work sharing the cores (an idle machine is faster). Used only to start the longest
-# first under --jobs N and for the wall-time estimate of --dry-run; an ablation counts as adaptformer.
+# first under --jobs N and for the wall-time estimate of --dry-run; an ablation or variant counts as
+# adaptformer.
 minutes:
   maze: {adaptformer: 105, leap: 58, leap_no_gc: 61}
   keycorridor: {adaptformer: 65, leap: 53, leap_no_gc: 27}

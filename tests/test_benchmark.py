@@ -209,6 +209,42 @@ def test_table2_and_demos_outputs(fake):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_table2_variants_run_on_request_beside_the_full_model(fake):
+    """The variants of configs/variants/ are Table 2 methods that only run when --methods names them;
+    each trains its own overlay and is compared with the full model over the seeds both have."""
+    calls, tmp = fake
+    assert not set(bm.VARIANTS) & {j.method for j in bm.plan_jobs("2", planners=["paper"], seeds=[0])}
+    for v in bm.VARIANTS:
+        spec = bm.TrainSpec("maze", v)
+        assert spec.overlay == bm.CONFIG_DIR / "variants" / f"{v}.yaml" and (REPO / spec.overlay).exists()
+        assert spec.digest() != bm.TrainSpec("maze", "adaptformer").digest()
+    _run(tmp, "--table", "2", "--rows", "GoToSeqS5R2", "--methods", "adaptformer", *bm.VARIANTS,
+         "--episodes", "2", "--seeds", "1", "--train-seeds", "0", "1")
+    assert sorted(m for _, m, _ in calls["train"]) == sorted(["adaptformer", *bm.VARIANTS] * 2)
+    body = json.loads((tmp / "out" / "table2.json").read_text())
+    assert {r["method"]: r["paper"] for r in body["rows"]} == {"adaptformer": 0.45, "entropy_policy": None,
+                                                              "disc_plan": None}
+    summary = {r["method"]: r for r in body["summary"]}
+    assert summary["entropy_policy"]["drop_seeds"] == [0, 1] and summary["entropy_policy"]["drop_mean"] == 0.0
+    md = (tmp / "out" / "table2.md").read_text()
+    assert "| GoToSeqS5R2 | config | full, entropy of π (measure: policy) | 2 | 50.0 ± 0.0 (-) | 0.0 ± 0.0 (paper -) |" in md
+    assert "full, plan fakes (fakes: plan)" in md and "configs/variants/" in md
+
+
+def test_variant_overlays_change_one_plugin_setting_of_the_full_model():
+    """Each variant is configs/methods/adaptformer.yaml with one plug-in setting changed, so its row
+    differs from the full model's by that setting alone."""
+    import yaml
+
+    full = yaml.safe_load((REPO / "configs" / "methods" / "adaptformer.yaml").read_text())["model"]
+    changed = {"entropy_policy": ("entropy", {"measure": "policy"}), "disc_plan": ("discriminator", {"fakes": "plan"})}
+    assert set(changed) == set(bm.VARIANTS)
+    for v, (plugin, setting) in changed.items():
+        model = yaml.safe_load((REPO / "configs" / "variants" / f"{v}.yaml").read_text())["model"]
+        want = {**full, "plugins": {**full["plugins"], plugin: {**full["plugins"][plugin], **setting}}}
+        assert model == want, v
+
+
 def test_overlay_caps_validation_and_fixes_dirs(tmp_path, monkeypatch):
     monkeypatch.chdir(REPO)
     spec = bm.TrainSpec("maze", "leap")

@@ -36,10 +36,10 @@ Tables go to ``--out`` (default results/).
 from adaptformer.evaluation.benchmark.cache import (cached_row, find_row, read_json, read_output_rows, row_paths,
                                                     settings_tag, with_cached_rows)
 from adaptformer.evaluation.benchmark.jobs import (ABLATIONS, CONFIG_DIR, DEMOS_ROW, METHODS, OWN_PLANNER, ROW_CONFIG,
-                                                   STOCHASTIC_P, STOCHASTIC_ROWS, TABLE1_ROWS, TABLE2_ROWS, TABLES,
+                                                   STOCHASTIC_P, STOCHASTIC_ROWS, TABLE1_ROWS, TABLE2_ROWS, TABLES, VARIANTS,
                                                    BenchmarkError, Job, Settings, TrainSpec, config_demos,
                                                    parse_overrides, plan_jobs, planner_preset, planner_presets,
-                                                   table_defaults, valid_methods, valid_rows)
+                                                   default_methods, table_defaults, valid_methods, valid_rows)
 from adaptformer.evaluation.benchmark.main import benchmark_main, build_parser
 from adaptformer.evaluation.benchmark.runner import entry_command, evaluate_checkpoint, make_entry, run_jobs
 from adaptformer.evaluation.benchmark.scheduler import group_argv, packed_wall_minutes, training_groups

@@ -25,6 +25,9 @@ TABLE1_ROWS = tuple(ROW_CONFIG)
 STOCHASTIC_ROWS = ("GoToLocalS8N7G2", "GoToObjMazeS4G2")  # also evaluated with --stochastic 0.2
 METHODS = ("adaptformer", "leap", "leap_no_gc")  # configs/methods/<name>.yaml
 ABLATIONS = ("no_gc", "no_action_rtg", "no_entropy", "no_discriminator")  # configs/ablations/<name>.yaml
+# the full model with one plug-in as the paper's text writes it (configs/variants/<name>.yaml); Table 2
+# runs them when --methods names them, beside the full model they are compared with
+VARIANTS = ("entropy_policy", "disc_plan")
 TABLE2_ROWS = ("GoToObjMazeS4G2", "GoToSeqS5R2")
 DEMOS_ROW = "GoToObjMazeS4G2"
 DEMOS_METHODS = ("adaptformer", "leap")
@@ -58,7 +61,7 @@ class TrainSpec:
 
     @property
     def overlay(self) -> Path:
-        sub = "ablations" if self.method in ABLATIONS else "methods"
+        sub = "ablations" if self.method in ABLATIONS else "variants" if self.method in VARIANTS else "methods"
         return CONFIG_DIR / sub / f"{self.method}.yaml"
 
     @property
@@ -128,7 +131,7 @@ def planner_preset(name: str) -> dict:
 
 def valid_methods(table: str) -> tuple[str, ...]:
     if table == "2":
-        return ("adaptformer",) + ABLATIONS
+        return ("adaptformer",) + ABLATIONS + VARIANTS
     if table == "demos":
         return DEMOS_METHODS
     if table == "landscape":
@@ -144,9 +147,14 @@ def valid_rows(table: str) -> tuple[str, ...]:
     return TABLE1_ROWS
 
 
-def _check_names(kind: str, given, valid) -> list[str]:
+def default_methods(table: str) -> tuple[str, ...]:
+    """The methods a table runs when --methods is not given: the paper's (Table 2 without the variants)."""
+    return tuple(m for m in valid_methods(table) if m not in VARIANTS)
+
+
+def _check_names(kind: str, given, valid, default=None) -> list[str]:
     if given is None:
-        return list(valid)
+        return list(default if default is not None else valid)
     bad = [g for g in given if g not in valid]
     if bad:
         raise BenchmarkError(f"unknown {kind} {', '.join(map(repr, bad))}; valid {kind}s: {', '.join(valid)}")
@@ -181,7 +189,7 @@ def config_seed(spec: TrainSpec) -> int:
 
 def expected_minutes(spec: TrainSpec, minutes: dict) -> float:
     """The recorded minutes of a training like spec with its rows (configs/benchmark.yaml), for packing;
-    an ablation counts as adaptformer, an unknown one as the longest recorded."""
+    an ablation or variant counts as adaptformer, an unknown one as the longest recorded."""
     known = minutes.get(spec.config) or {}
     method = spec.method if spec.method in known else "adaptformer"
     longest = max((m for row in minutes.values() for m in row.values()), default=30)
@@ -209,7 +217,7 @@ def plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS, planners
 
 def _plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS) -> list[Job]:
     rows = _check_names("row", rows, valid_rows(table))
-    methods = _check_names("method", methods, valid_methods(table))
+    methods = _check_names("method", methods, valid_methods(table), default_methods(table))
     jobs = []
     if table == "1":
         for stochastic in (False, True):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from adaptformer.evaluation.benchmark.cache import read_output_rows, with_cached_rows
 from adaptformer.evaluation.benchmark.jobs import (ABLATIONS, DEMOS_METHODS, DEFAULT_DEMOS, DESCRIPTION, METHODS,
-                                                   TABLE1_ROWS, TABLE2_ROWS, TABLES, BenchmarkError, Settings,
+                                                   TABLE1_ROWS, TABLE2_ROWS, TABLES, VARIANTS, BenchmarkError, Settings,
                                                    parse_overrides, plan_jobs, table_defaults)
 from adaptformer.evaluation.benchmark.runner import run_jobs
 from adaptformer.evaluation.benchmark.scheduler import dry_run, run_parallel, training_groups
@@ -24,7 +24,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rows", nargs="+", default=None, metavar="ROW",
                    help=f"rows to run (Table 1: {', '.join(TABLE1_ROWS)}; Table 2: {', '.join(TABLE2_ROWS)})")
     p.add_argument("--methods", nargs="+", default=None, metavar="M",
-                   help=f"methods (Table 1: {', '.join(METHODS)}; Table 2: adaptformer {' '.join(ABLATIONS)}; "
+                   help=f"methods (Table 1: {', '.join(METHODS)}; Table 2: adaptformer {' '.join(ABLATIONS)}, "
+                        f"and on request the variants {' '.join(VARIANTS)}; "
                         f"demos: {' '.join(DEMOS_METHODS)})")
     p.add_argument("--demos", nargs="+", type=int, default=list(DEFAULT_DEMOS), metavar="N",
                    help="--table demos: numbers of training demonstrations (default 50 100 250 500 1000)")

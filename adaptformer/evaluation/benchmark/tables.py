@@ -165,6 +165,13 @@ def _pm(m, se) -> str:
     return f"{100 * m:.1f}" + ("" if se is None else f" ± {100 * se:.1f}")
 
 
+# Table 2 rows of the variants in configs/variants/ (the paper's table has none)
+VARIANT_LABELS = {
+    "entropy_policy": "full, entropy of π (measure: policy)",
+    "disc_plan": "full, plan fakes (fakes: plan)",
+}
+
+
 def table2_markdown(entries: list[dict], command: str) -> str:
     lines = _md_header(
         "Table 2: ablations of Adaptformer, ours beside the paper's",
@@ -172,11 +179,14 @@ def table2_markdown(entries: list[dict], command: str) -> str:
         "Each ablation is an overlay in configs/ablations/ on the row's config; `full` is Adaptformer "
         "itself (Table 1). Success: mean over training seeds ± its standard error (none with one seed: "
         "an anecdote), each seed's success being over the protocol's episodes. Drop: full minus "
-        "ablation, paired over the seeds both have, ± its standard error; in brackets the paper's.")
+        "ablation, paired over the seeds both have, ± its standard error; in brackets the paper's. "
+        "A variant (configs/variants/) is the full model with one plug-in as the paper's text writes it; "
+        "its drop is full minus variant (negative: the variant is better); the paper has no such row.")
     lines += ["| env | planner | ablation | seeds | success % (paper) | drop, points (paper) | per seed | SPL |",
               "|---|---|---|---|---|---|---|---|"]
     for r in seed_summary(entries):
-        label = "full (Adaptformer)" if r["method"] == "adaptformer" else paper.ABLATION_LABELS.get(r["method"], r["method"])
+        label = ("full (Adaptformer)" if r["method"] == "adaptformer"
+                 else paper.ABLATION_LABELS.get(r["method"]) or VARIANT_LABELS.get(r["method"], r["method"]))
         ref = paper.TABLE2.get(r["env"], {}).get(r["method"])
         full_ref = paper.paper_value(r["env"], "adaptformer", False) if r["method"] == "adaptformer" else None
         ref_s = _pct(ref["mean"], ref["std"]) if ref else (_pct(full_ref["mean"], full_ref["std"]) if full_ref else "-")
