@@ -106,19 +106,21 @@ def _lightning_cli(argv: list[str]) -> None:
             cfg = self.config_init[subcommand]
             if cfg.get("ckpt_path") != "last":
                 return
+            from adaptformer.training.interrupt import newest_last_checkpoint
+
             root = Path(self.trainer.default_root_dir)
-            found = sorted(root.rglob("last.ckpt"), key=lambda p: p.stat().st_mtime)
-            if not found:
+            found = newest_last_checkpoint(root, recursive=True)
+            if found is None:
                 raise CLIError(f"--ckpt_path last: no last.ckpt under {root}; train first or pass a checkpoint path")
             from adaptformer.training.checkpoint import read_checkpoint
 
-            read_checkpoint(found[-1])  # a damaged last.ckpt: one line here, not the unpickler's traceback
-            cfg["ckpt_path"] = str(found[-1])
+            read_checkpoint(found)  # a damaged last.ckpt: one line here, not the unpickler's traceback
+            cfg["ckpt_path"] = str(found)
             if subcommand == "fit":
                 from adaptformer.training.resume import continue_run
 
-                continue_run(self.trainer, found[-1])  # the same version folder, its metrics kept
-            print(f"resuming from {found[-1]}", file=sys.stderr)
+                continue_run(self.trainer, found)  # the same version folder, its metrics kept
+            print(f"resuming from {found}", file=sys.stderr)
 
     AdaptformerCLI(
         AdaptformerModule,

@@ -139,6 +139,66 @@ def test_sigterm_mid_epoch_saves_last_and_resumes_exactly(data_root, tmp_path, s
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("style", ["named_last", "save_last"])
+def test_a_fit_stopped_before_its_first_checkpoint_resumes_into_the_same_last_ckpt(data_root, tmp_path, style):
+    """SIGTERM in epoch 0, before the checkpoint callback saved anything: the last.ckpt written at the
+    stop is the callback's own, so the resumed fit overwrites it (no last-v1.ckpt beside a stale
+    last.ckpt) and a second stop and resume continue from the newest state, ending with exactly the
+    weights of an uninterrupted run. `named_last` is the row configs' ModelCheckpoint(filename=last)."""
+    (tmp_path / "term.py").write_text(TERMINATOR)
+    pp = {"PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+
+    def config(run, term_at):
+        ck = run / "ckpt"
+        cb = ({"class_path": "lightning.pytorch.callbacks.ModelCheckpoint",
+               "init_args": {"dirpath": str(ck), "filename": "last"}} if style == "named_last"
+              else checkpoint_callback(ck))
+        callbacks = [cb]
+        if term_at is not None:
+            callbacks.append({"class_path": "term.TermAt", "init_args": {"at": term_at, "batches_per_epoch": 5}})
+        cfg = tiny_config(run, data_root, callbacks=callbacks, logger=False,
+                          trainer={"max_epochs": 3, "limit_train_batches": 5, "limit_val_batches": 1})
+        return write_config(run / "cfg.yaml", cfg)
+
+    ref, stop = tmp_path / "ref", tmp_path / "stop"
+    ref.mkdir(), stop.mkdir()
+    proc = _run_cli(["fit", "--config", str(config(ref, None))], pp)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = _run_cli(["fit", "--config", str(config(stop, 2))], pp)  # epoch 0, batch 2: nothing saved yet
+    assert proc.returncode == 143, proc.stderr[-2000:]
+    assert _final_state(stop)["global_step"] == 6
+    proc = _run_cli(["fit", "--config", str(config(stop, 8)), "--ckpt_path", "last"], pp)  # epoch 1, batch 3
+    assert proc.returncode == 143, proc.stderr[-2000:]
+    assert sorted(p.name for p in (stop / "ckpt").glob("last*.ckpt")) == ["last.ckpt"]
+    assert _final_state(stop)["global_step"] == 18
+    proc = _run_cli(["fit", "--config", str(config(stop, None)), "--ckpt_path", "last"], pp)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert sorted(p.name for p in (stop / "ckpt").glob("last*.ckpt")) == ["last.ckpt"]
+    a, b = _final_state(ref), _final_state(stop)
+    assert a["global_step"] == b["global_step"] == 30
+    for k in a["state_dict"]:
+        assert torch.equal(a["state_dict"][k], b["state_dict"][k]), k  # the same computation: exact
+
+
+def test_resume_takes_the_newest_last_checkpoint_of_a_folder(tmp_path):
+    """A folder an older version left with last.ckpt and a newer last-v1.ckpt resumes from the newer
+    one, in the CLI's --ckpt_path last and the benchmark's resume alike; other names are not resumed."""
+    from adaptformer.evaluation.benchmark.training import resume_checkpoint, select_checkpoint
+    from adaptformer.training.interrupt import newest_last_checkpoint
+
+    ck = tmp_path / "run" / "checkpoints"
+    ck.mkdir(parents=True)
+    assert newest_last_checkpoint(ck) is None and resume_checkpoint(tmp_path / "run") == ck / "last.ckpt"
+    for i, name in enumerate(["last.ckpt", "last-v1.ckpt", "lastly.ckpt", "last-v1.ckpt.tmp"]):
+        (ck / name).write_text(name)
+        os.utime(ck / name, (1000 + i, 1000 + i))
+    assert newest_last_checkpoint(ck) == ck / "last-v1.ckpt"
+    assert newest_last_checkpoint(tmp_path, recursive=True) == ck / "last-v1.ckpt"
+    assert resume_checkpoint(tmp_path / "run") == ck / "last-v1.ckpt"
+    assert select_checkpoint(tmp_path / "run") == (ck / "last-v1.ckpt", "last")
+
+
+@pytest.mark.slow
 def test_sigterm_stops_fit_with_one_line_and_resumable_checkpoint(data_root, tmp_path):
     """SIGTERM (what a scheduler or `kill` sends) stops a fit after its current batch: exit 143, one line saying
     how to resume, and the last checkpoint loads and resumes."""

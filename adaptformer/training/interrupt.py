@@ -10,6 +10,7 @@ interrupts at once as before.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import threading
 from pathlib import Path
@@ -29,6 +30,34 @@ def last_checkpoint_path(trainer) -> Path | None:
         if getattr(cb, "filename", None) == "last" or getattr(cb, "save_last", False):
             return Path(dirpath) / f"{getattr(cb, 'CHECKPOINT_NAME_LAST', 'last')}{getattr(cb, 'FILE_EXTENSION', '.ckpt')}"
     return None
+
+
+LAST_NAME = re.compile(r"last(-v\d+)?\.ckpt")  # ModelCheckpoint's last.ckpt and its versioned copies
+
+
+def newest_last_checkpoint(root: Path, recursive: bool = False) -> Path | None:
+    """The newest last.ckpt (or last-vN.ckpt, which a fit writes beside a last.ckpt it does not own)
+    under root, the checkpoint a resume continues from (as Lightning's ckpt_path="last"); None if none."""
+    root = Path(root)
+    files = root.rglob("last*.ckpt") if recursive else root.glob("last*.ckpt")
+    found = [p for p in files if LAST_NAME.fullmatch(p.name) and p.is_file()]
+    return max(found, key=lambda p: p.stat().st_mtime) if found else None
+
+
+def _own_last_checkpoint(trainer, path: Path) -> None:
+    """Record path as the checkpoint the "last" callbacks wrote, in the state the interrupt saves.
+
+    A ModelCheckpoint overwrites a file only when it is its own (best_model_path for a callback named
+    "last", last_model_path for save_last); a last.ckpt written here before the callback's first save
+    would otherwise be versioned around by the resumed fit (last-v1.ckpt), and the next resume would
+    start from the stale one."""
+    for cb in trainer.checkpoint_callbacks:
+        if not getattr(cb, "dirpath", None) or Path(cb.dirpath) != path.parent:
+            continue
+        if getattr(cb, "filename", None) == "last" and getattr(cb, "monitor", None) is None:
+            cb.best_model_path = str(path)
+        if getattr(cb, "save_last", False):
+            cb.last_model_path = str(path)
 
 
 class SaveOnInterrupt(L.Callback):
@@ -61,6 +90,7 @@ class SaveOnInterrupt(L.Callback):
         path = last_checkpoint_path(trainer)
         if path is None:
             return
+        _own_last_checkpoint(trainer, path)
         tmp = path.with_name(f".{path.name}.interrupt-{os.getpid()}")
         trainer.save_checkpoint(tmp, weights_only=False)  # the full state: a resume needs the optimizers and loops
         if trainer.is_global_zero and tmp.exists():

@@ -66,8 +66,9 @@ def select_checkpoint(rdir: Path) -> tuple[Path, str]:
     best = sorted(ck.glob("best-*.ckpt"), key=lambda p: p.stat().st_mtime)
     if best:
         return best[-1], "best val/success"
-    if (ck / "last.ckpt").exists():
-        return ck / "last.ckpt", "last"
+    last = resume_checkpoint(rdir)
+    if last.exists():
+        return last, "last"
     others = sorted(ck.glob("*.ckpt"), key=lambda p: p.stat().st_mtime)
     if others:
         return others[-1], "last"
@@ -144,8 +145,12 @@ def stale_digest(rdir: Path, spec: TrainSpec) -> str | None:
 
 
 def resume_checkpoint(rdir: Path) -> Path:
-    """The checkpoint an interrupted fit in rdir resumes from (train resumes when it exists)."""
-    return Path(rdir) / "checkpoints" / "last.ckpt"
+    """The checkpoint an interrupted fit in rdir resumes from (train resumes when it exists): the
+    newest of its last.ckpt and last-vN.ckpt."""
+    from adaptformer.training.interrupt import newest_last_checkpoint
+
+    ck = Path(rdir) / "checkpoints"
+    return newest_last_checkpoint(ck) or ck / "last.ckpt"
 
 
 def finished_training(rdir: Path) -> dict | None:
