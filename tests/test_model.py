@@ -285,3 +285,96 @@ def test_energy_runs_only_planned_steps_and_equals_all_copies_bit_for_bit(weight
         ref = model.energy(batch, entropy_weight=weight, entropy_measure="policy", all_copies=True)
     assert calls == [int(batch["valid"].sum()), 4 * 6]
     assert torch.equal(fast, ref) and fast[3] == 0
+
+
+# ---------------------------------------------------------------- value iteration (model.value_iteration)
+def _bfs_distances(free, target):
+    """Shortest 4-connected path lengths over the free cells of a (W, H) bool map (None: unreachable)."""
+    from collections import deque
+
+    W, H = free.shape
+    dist = {target: 0}
+    queue = deque([target])
+    while queue:
+        x, y = queue.popleft()
+        for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            n = (x + dx, y + dy)
+            if 0 <= n[0] < W and 0 <= n[1] < H and free[n] and n not in dist:
+                dist[n] = dist[(x, y)] + 1
+                queue.append(n)
+    return dist
+
+
+def test_value_iteration_can_compute_shortest_path_distances_through_walls():
+    """With the weights of an exact value iteration (reward -1 per free cell, a wall far below, 0 at
+    the target; q channels = stay and the 4 neighbours), K steps give v = -(BFS distance) on every
+    free cell within K of the target: the module can represent distances through the map's walls,
+    which is what it is for (and the W, H orientation of its convolutions is the grid's)."""
+    from adaptformer.model.transformer import ValueIteration
+
+    W, H, K = 7, 6, 20
+    free = torch.ones(W, H, dtype=torch.bool)
+    free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False  # border walls
+    free[3, 1:4] = False  # a wall with a gap at (3, 4): paths around it
+    target = (1, 1)
+    vi = ValueIteration(ModelConfig(grid_size=8, cnn_channels=4, value_iteration=K), q_channels=5)
+    reward = torch.where(free, -1.0, -1000.0)
+    reward[target] = 0.0
+    class Fixed(torch.nn.Module):
+        def forward(self, x):
+            return reward.expand(x.shape[0], 1, W, H)
+
+    vi.reward = Fixed()  # the reward map, fixed
+    with torch.no_grad():
+        vi.q_r.weight.zero_()
+        vi.q_r.weight[:, 0, 1, 1] = 1.0  # every channel: r of the cell itself
+        vi.q_v.weight.zero_()
+        taps = [(1, 1), (2, 1), (0, 1), (1, 2), (1, 0)]  # stay, x+1, x-1, y+1, y-1 (dims are W, H)
+        for ch, (i, j) in enumerate(taps):
+            vi.q_v.weight[ch, 0, i, j] = 1.0
+        v = vi(torch.zeros(1, W, H, 4), torch.tensor([target]))[0]
+    dist = _bfs_distances(free, target)
+    assert max(dist.values()) <= K
+    for cell, d in dist.items():
+        assert v[cell].item() == pytest.approx(-d), cell
+    assert v[3, 2].item() < -500  # a wall cell
+    # no target: no values at all
+    assert vi(torch.zeros(1, W, H, 4), torch.tensor([[-1, -1]])).abs().max() == 0
+
+
+def test_value_features_read_the_agents_cell_and_its_four_neighbours_in_its_frame():
+    """The state token's value features are v at (here, ahead, right, behind, left) of the pose, for
+    the first goal and then the sub-goal: read with a known value map and an identity projection."""
+    model, batch = tiny(value_iteration=3), make_batch()
+    W = H = 8
+    vmap = (torch.arange(W)[:, None] * 10 + torch.arange(H)[None, :]).float()  # v(x, y) = 10 x + y
+    model.value_iteration.forward = lambda emb, target: vmap.expand(target.shape[0], W, H) * (
+        1 + (torch.arange(target.shape[0]) >= target.shape[0] // 2).float()[:, None, None])  # sub-goal: 2 v
+    d = model.config.d_model
+    with torch.no_grad():
+        model.value_proj.weight.zero_()
+        model.value_proj.weight[:10, :10] = torch.eye(10)
+        model.value_proj.bias.zero_()
+    batch["pos"][:, 0] = torch.tensor([3, 4])
+    batch["direction"][:, 0] = 0  # facing +x: right of it is +y (MiniGrid), left -y
+    with torch.no_grad():
+        feats = model._value_features(batch)[:, 0]  # (B, d)
+    want = torch.tensor([34.0, 44.0, 35.0, 24.0, 33.0])  # here, ahead, right, behind, left
+    assert torch.equal(feats[0, :5], want) and torch.equal(feats[0, 5:10], 2 * want)
+    assert feats.shape[-1] == d and not feats[:, 10:].any()
+
+
+def test_value_iteration_is_off_by_default_and_trains_when_on():
+    """value_iteration 0 (the paper's model) adds no parameter; K > 0 adds the module, its gradient
+    reaches it through the NLL, and it changes the energy."""
+    base = tiny()
+    assert not any(n.startswith(("value_iteration", "value_proj")) for n, _ in base.named_parameters())
+    model, batch = tiny(value_iteration=4).train(), make_batch()
+    expanded, mask = model.masked_copies(batch)
+    nll = -(model.action_log_prob(model(expanded, mask), expanded["actions"]) * mask).sum()
+    nll.backward()
+    grads = {n: p.grad for n, p in model.named_parameters() if n.startswith(("value_iteration.", "value_proj."))}
+    assert grads and all(g is not None and torch.isfinite(g).all() for g in grads.values())
+    assert any(g.abs().sum() > 0 for n, g in grads.items() if n.startswith("value_iteration.reward"))
+    with pytest.raises(ValueError, match="value_iteration"):
+        ModelConfig(value_iteration=-1)

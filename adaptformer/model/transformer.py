@@ -44,12 +44,19 @@ class ModelConfig:
     rel_goal_clip: int = 7  # relative goal offsets clipped to [-clip, clip]; beyond, "far" suffices
     rtg_scale: float = 10.0  # returns-to-go are ~-20..1; divide so the RTG token starts near unit scale
     cnn_channels: int = 32  # map CNN width; small because a 10x10 symbolic grid needs little
+    # K > 0: a learned value iteration over the map toward the first goal and the sub-goal (K steps of
+    # a shared 3x3 convolution and a max, as a value iteration network) whose values at the agent's
+    # cell and its four neighbours join each state token; 0: off (the paper's model). K should be at
+    # least the longest path the plans must see through (about 2 x the grid side).
+    value_iteration: int = 0
 
     def __post_init__(self):
         if self.policy_head not in ("gaussian", "categorical"):
             raise ValueError(f"policy_head must be 'gaussian' or 'categorical', got {self.policy_head!r}")
         if self.d_model % self.n_heads:
             raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
+        if self.value_iteration < 0:
+            raise ValueError(f"value_iteration is a number of iterations >= 0 (0: off), got {self.value_iteration}")
 
     @classmethod
     def from_dict(cls, d: dict) -> "ModelConfig":
@@ -102,14 +109,50 @@ class GridEncoder(nn.Module):
         self.cell_proj = nn.Linear(2 * c, d)  # local embedding + conv context per cell
         self.map_proj = nn.Linear(2 * c, d)  # mean- and max-pooled conv features
 
+    def embed(self, grid: torch.Tensor) -> torch.Tensor:
+        """(B, W, H, 3) symbolic grid -> (B, W, H, c) per-cell embeddings (before the CNN)."""
+        return self.obj(grid[..., 0]) + self.color(grid[..., 1]) + self.state(grid[..., 2])
+
     def forward(self, grid: torch.Tensor):
         B, W, H, _ = grid.shape
-        e = self.obj(grid[..., 0]) + self.color(grid[..., 1]) + self.state(grid[..., 2])  # (B, W, H, c)
+        e = self.embed(grid)  # (B, W, H, c)
         h = self.conv(e.permute(0, 3, 1, 2))  # (B, c, W, H)
         h = h.permute(0, 2, 3, 1)  # (B, W, H, c)
         cells = self.cell_proj(torch.cat([e, h], -1)).reshape(B, W * H, -1)  # (B, W*H, d), cell = x*H + y
         pooled = torch.cat([h.mean((1, 2)), h.amax((1, 2))], -1)  # (B, 2c)
         return cells, self.map_proj(pooled)  # (B, W*H, d), (B, d)
+
+
+class ValueIteration(nn.Module):
+    """A learned value iteration toward a target cell (Tamar et al. 2016, value iteration networks).
+
+    A reward map r comes from the cell embeddings and the target's one-hot map; then K times
+    q = conv_r(r) + conv_v(v) (Q channels, 3x3) and v = max over the channels. Each step moves value
+    one cell further along the paths the learned reward lets through, so after K steps v ranks the
+    cells by how far the target is through the map, walls and obstacles included, which pooled or
+    local map features cannot tell a policy."""
+
+    def __init__(self, cfg: ModelConfig, q_channels: int = 8, hidden: int = 16):
+        super().__init__()
+        c = cfg.cnn_channels
+        self.iterations = int(cfg.value_iteration)
+        self.reward = nn.Sequential(nn.Conv2d(c + 1, hidden, 3, padding=1), nn.ReLU(), nn.Conv2d(hidden, 1, 1))
+        self.q_r = nn.Conv2d(1, q_channels, 3, padding=1, bias=False)
+        self.q_v = nn.Conv2d(1, q_channels, 3, padding=1, bias=False)
+
+    def forward(self, emb: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """emb (N, W, H, c) cell embeddings, target (N, 2) cells (-1: none) -> values (N, W, H)."""
+        N, W, H, _ = emb.shape
+        has = target[:, 0] >= 0  # (N,)
+        cell = target[:, 0].clamp(0, W - 1) * H + target[:, 1].clamp(0, H - 1)  # (N,)
+        goal = F.one_hot(cell, W * H).to(emb.dtype) * has[:, None].to(emb.dtype)  # (N, W*H)
+        x = torch.cat([emb.permute(0, 3, 1, 2), goal.reshape(N, 1, W, H)], 1)  # (N, c + 1, W, H)
+        r = self.reward(x)  # (N, 1, W, H)
+        qr = self.q_r(r)  # (N, Q, W, H), the same every iteration
+        v = torch.zeros_like(r)
+        for _ in range(self.iterations):
+            v = (qr + self.q_v(v)).amax(1, keepdim=True)  # (N, 1, W, H)
+        return v[:, 0] * has[:, None, None].to(v.dtype)  # no target: no values
 
 
 class TextEncoder(nn.Module):
@@ -149,6 +192,9 @@ class EnergyTransformer(nn.Module):
         self.carry_embed = nn.Embedding(cfg.n_carry_types, d)
         self.here_proj = nn.Linear(d, d)  # map features of the agent's own cell ...
         self.ahead_proj = nn.Linear(d, d)  # ... and of the cell in front of it
+        if cfg.value_iteration > 0:  # values toward the first goal and the sub-goal at 5 cells each
+            self.value_iteration = ValueIteration(cfg)
+            self.value_proj = nn.Linear(2 * 5, d)
         n_rel = 2 * cfg.rel_goal_clip + 2  # offsets -clip..clip, plus one "no goal" index
         self.rel_forward = nn.Embedding(n_rel, d)
         self.rel_right = nn.Embedding(n_rel, d)
@@ -223,7 +269,27 @@ class EnergyTransformer(nn.Module):
         here = pos[..., 0].clamp(0, W - 1) * H + pos[..., 1].clamp(0, H - 1)  # (B, T) cell index x*H + y
         ahead = front[..., 0].clamp(0, W - 1) * H + front[..., 1].clamp(0, H - 1)  # (B, T)
         pick = lambda idx: cells.gather(1, idx[..., None].expand(-1, -1, cells.shape[-1]))  # noqa: E731
-        return self.here_proj(pick(here)) + self.ahead_proj(pick(ahead))  # (B, T, d)
+        local = self.here_proj(pick(here)) + self.ahead_proj(pick(ahead))  # (B, T, d)
+        if self.config.value_iteration > 0 and self.config.use_goal_conditioning:
+            local = local + self._value_features(batch)
+        return local
+
+    def _value_features(self, batch) -> torch.Tensor:
+        """Learned values toward the first goal and the sub-goal at the agent's cell and the cells
+        ahead, right, behind and left of it, per step -> (B, T, d)."""
+        W, H = batch["grid"].shape[1:3]
+        pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
+        goals, subgoal = self._goals(batch)
+        first = goals[:, 0] if goals.shape[1] else torch.full_like(subgoal, -1)  # (B, 2)
+        B = pos.shape[0]
+        emb = self.grid_encoder.embed(batch["grid"])  # (B, W, H, c)
+        v = self.value_iteration(torch.cat([emb, emb]), torch.cat([first, subgoal]))  # (2B, W, H)
+        v = v.reshape(2, B, W * H).permute(1, 0, 2)  # (B, 2, W*H)
+        at = [pos] + [pos + self.dir_vec[(direction + k) % N_DIRECTIONS] for k in range(N_DIRECTIONS)]
+        idx = torch.stack([c[..., 0].clamp(0, W - 1) * H + c[..., 1].clamp(0, H - 1) for c in at], -1)  # (B, T, 5)
+        T = idx.shape[1]
+        vals = v[:, :, None, :].expand(-1, -1, T, -1).gather(3, idx[:, None].expand(-1, 2, -1, -1))  # (B, 2, T, 5)
+        return self.value_proj(vals.permute(0, 2, 1, 3).reshape(B, T, 10))  # (B, T, d)
 
     def encode_static(self, batch) -> tuple:
         """What depends on the map and the mission alone: (cells (B, W*H, d), map token (B, d), mission

@@ -56,6 +56,7 @@ class AdaptformerModule(pl.LightningModule):
         use_subgoal: bool = True,
         subgoal_dropout: float = 0.5,
         max_goals: int = 4,
+        value_iteration: int = 0,
         plugins: dict[str, Any] | None = None,
         goal_source: str = "augmentation",
         masked_copies: int | None = None,
@@ -86,6 +87,8 @@ class AdaptformerModule(pl.LightningModule):
                 0 is the paper's method (the token always on); 0.5 measured 8 to 14 points higher on the
                 maze rows and KeyCorridor of Table 1 and level on the others.
             max_goals: K, the most goals conditioned on / proposed (more than seen in training).
+            value_iteration: K > 0 adds a learned value iteration of K steps toward the first goal and
+                the sub-goal to every state token (a deviation: the paper's model has none); 0 is off.
             plugins: plug-in name -> init args, or false to switch it off. See `adaptformer plugins`.
             goal_source: where plans get goals: "augmentation" (Adaptformer), "oracle" (LEAP), "none".
             masked_copies: masked copies per window (None = all H, as Algorithm 1; fewer is faster).
@@ -119,6 +122,7 @@ class AdaptformerModule(pl.LightningModule):
             use_action_rtg_tokens=use_action_rtg_tokens,
             use_goal_conditioning=use_goal_conditioning,
             max_goals=max_goals,
+            value_iteration=value_iteration,
         )
         self.model = EnergyTransformer(self.config)
         defaults = {"d_model": d_model, "grid_size": grid_size, "horizon": horizon, "max_goals": max_goals}
