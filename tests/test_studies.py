@@ -332,6 +332,30 @@ def test_perf_evaluation_times_today_against_the_preset(tiny_ckpt, tmp_path, cap
     assert "2/2 episodes as the first" in capsys.readouterr().out.splitlines()[2]  # the view row
 
 
+def test_replay_distance_splits_the_steps_by_the_remaining_optimum(tmp_path, capsys):
+    """A shortest plan from a G2 start shortens the remaining optimum at every step, in every band of
+    steps to go; a full turn in place (four lefts) before it keeps or lengthens it at the start's band."""
+    from adaptformer.envs.experts import expert_episode
+
+    best = [int(a) for a in expert_episode("GoToObjMazeS4G2", 500_000, "bfs").actions]
+    n = len(best)
+    assert n >= 9  # every band is visited
+    eps = [{**_episode(500_000, True, length=n), "actions": best},
+           {**_episode(500_000, False, length=n + 4), "actions": [0, 0, 0, 0] + best[:-1]}]
+    folder = tmp_path / "maze"
+    folder.mkdir()
+    data = {"meta": {}, "summaries": {"GoToObjMazeS4G2": {"episodes": 2}}, "episodes": {"GoToObjMazeS4G2": eps}}
+    (folder / "results.json").write_text(json.dumps(data))
+    ok, failed = _run(["replay", str(folder), "--trace", "distance"], capsys).splitlines()
+    assert ok == ("successful runs, by the remaining optimum before a step: 0-3 to go: 3 steps, 100.0 % shorten, "
+                  "0.0 % keep, 0.0 % lengthen; 4-8 to go: 5 steps, 100.0 % shorten, 0.0 % keep, 0.0 % lengthen; "
+                  f">= 9 to go: {n - 8} steps, 100.0 % shorten, 0.0 % keep, 0.0 % lengthen")
+    far = failed.split(">= 9 to go: ")[1]
+    steps, shorten = int(far.split(" steps")[0]), float(far.split("steps, ")[1].split(" %")[0])
+    assert steps == n - 8 + 4 and shorten < 100.0  # the four turns: two at most shorten, the others do not
+    assert "0-3 to go: 2 steps, 100.0 % shorten" in failed  # the plan without its last step
+
+
 def test_replay_progress_counts_steps_that_shorten_the_remaining_optimum(tmp_path, capsys):
     """A shortest plan shortens the remaining optimum (BFS to what is left of the mission: both goals of
     a G2 map) on every step; a left-right pair in front of it gives a step that does not and two steps

@@ -15,6 +15,8 @@ evaluation writes the same file), or of a folder holding one. Traces:
   progress  of successful and of failed runs: the steps that shorten the remaining shortest plan (BFS
          from the state the step left, to what is left of the mission) by one, and the steps into a
          pose (cell, direction) the run had already been in
+  distance  of successful and of failed runs, by the remaining shortest plan before a step (0-3, 4-8,
+         9 or more steps to go): the steps that shorten it, keep it and lengthen it
 """
 
 from __future__ import annotations
@@ -264,8 +266,59 @@ def progress_report(episodes: list[dict]) -> list[str]:
     return lines
 
 
+DISTANCE_BANDS = ((0, 3), (4, 8), (9, None))  # remaining optimum before a step: near, within a window, beyond
+
+
+def distance_trace(episode: dict) -> list[tuple[int, int]]:
+    """(remaining BFS optimum before the step, its change by the step) for every step of one run where
+    both are known: -1 a step on a shortest path, 0 one that keeps the distance, > 0 one away from it."""
+    from adaptformer.envs.experts import bfs_plan
+
+    env, _ = start(episode)
+
+    def optimum():
+        with contextlib.redirect_stdout(io.StringIO()):
+            plan = bfs_plan(env)
+        return None if plan is None else len(plan)
+
+    out, before = [], optimum()
+    for action in episode["actions"]:
+        _, reward, term, _, _ = env.step(action)
+        after = 0 if (term and reward > 0) else (None if term else optimum())
+        if before is not None and after is not None:
+            out.append((before, after - before))
+        before = after
+        if term:
+            break
+    env.close()
+    return out
+
+
+def distance_report(episodes: list[dict]) -> list[str]:
+    """Per outcome, the steps taken at each band of remaining optimum and how many shorten it, keep it
+    or lengthen it: where in a run the steps off the shortest path are."""
+    lines = []
+    for ok in (True, False):
+        steps = [d for e in episodes if bool(e["success"]) == ok for d in distance_trace(e)]
+        if not steps:
+            continue
+        parts = []
+        for lo, hi in DISTANCE_BANDS:
+            band = [c for b, c in steps if b >= lo and (hi is None or b <= hi)]
+            if not band:
+                continue
+            n = len(band)
+            name = f"{lo}-{hi}" if hi is not None else f">= {lo}"
+            parts.append(f"{name} to go: {n} steps, {100 * sum(c < 0 for c in band) / n:.1f} % shorten, "
+                         f"{100 * sum(c == 0 for c in band) / n:.1f} % keep, {100 * sum(c > 0 for c in band) / n:.1f} % "
+                         "lengthen")
+        lines.append(f"{'successful' if ok else 'failed'} runs, by the remaining optimum before a step: "
+                     + "; ".join(parts))
+    return lines
+
+
 TRACES = {"key": key_report, "doors": doors_report, "rooms": rooms_report, "loops": loops_report,
-          "progress": progress_report}
+          "progress": progress_report, "distance": distance_report}
 
 
 def replay_main(argv=None) -> None:
