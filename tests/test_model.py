@@ -378,3 +378,7 @@ def test_value_iteration_is_off_by_default_and_trains_when_on():
     assert any(g.abs().sum() > 0 for n, g in grads.items() if n.startswith("value_iteration.reward"))
     with pytest.raises(ValueError, match="value_iteration"):
         ModelConfig(value_iteration=-1)
+    # without goal tokens there is no target: no module, so no parameter a distributed run leaves unused
+    no_gc = tiny(value_iteration=4, use_goal_conditioning=False)
+    assert not any(n.startswith(("value_iteration", "value_proj")) for n, _ in no_gc.named_parameters())
+    no_gc(make_batch(), torch.zeros(3, 6, dtype=torch.bool))

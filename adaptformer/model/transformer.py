@@ -192,7 +192,7 @@ class EnergyTransformer(nn.Module):
         self.carry_embed = nn.Embedding(cfg.n_carry_types, d)
         self.here_proj = nn.Linear(d, d)  # map features of the agent's own cell ...
         self.ahead_proj = nn.Linear(d, d)  # ... and of the cell in front of it
-        if cfg.value_iteration > 0:  # values toward the first goal and the sub-goal at 5 cells each
+        if cfg.value_iteration > 0 and cfg.use_goal_conditioning:  # values toward the first goal and the sub-goal, 5 cells each
             self.value_iteration = ValueIteration(cfg)
             self.value_proj = nn.Linear(2 * 5, d)
         n_rel = 2 * cfg.rel_goal_clip + 2  # offsets -clip..clip, plus one "no goal" index
