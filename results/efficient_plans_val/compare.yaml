@@ -10,6 +10,9 @@ pairs:
   - {a: extended, b: extended_oracle, label: "oracle goals against proposals"}
   - {a: extended, b: extended_argmax, label: "argmax against sampling"}
   - {a: extended, b: dart0.2_extended, label: "bot_noise0.2 demonstrations against the bot's"}
+  - {a: base_s0_extended, b: vi20_s0_extended, label: "value iteration (K=20) against none, extended"}
+  - {a: base_s0_paper, b: vi20_s0_paper, label: "value iteration (K=20) against none, paper"}
+  - {a: base_s0_extended_oracle, b: vi20_s0_extended_oracle, label: "value iteration (K=20) against none, extended, oracle goals"}
 entries:
   - {path: paper, label: "paper preset (K=4, S=2)"}
   - {path: paper_s8, label: "paper preset, S=8"}
@@ -33,3 +36,9 @@ entries:
   - {path: extended_novelty3_s8, label: "extended, novelty 3, S=8"}
   - {path: dart0.2_paper, label: "trained on bot_noise0.2 demos, paper preset"}
   - {path: dart0.2_extended, label: "trained on bot_noise0.2 demos, extended preset"}
+  - {path: base_s0_paper, label: "training seed 0, paper preset"}
+  - {path: base_s0_extended, label: "training seed 0, extended preset"}
+  - {path: vi20_s0_paper, label: "seed 0 + value_iteration 20, paper preset"}
+  - {path: vi20_s0_extended, label: "seed 0 + value_iteration 20, extended preset"}
+  - {path: base_s0_extended_oracle, label: "training seed 0, extended preset, oracle goals"}
+  - {path: vi20_s0_extended_oracle, label: "seed 0 + value_iteration 20, extended preset, oracle goals"}
