@@ -288,28 +288,12 @@ def test_energy_runs_only_planned_steps_and_equals_all_copies_bit_for_bit(weight
 
 
 # ---------------------------------------------------------------- value iteration (model.value_iteration)
-def _bfs_distances(free, target):
-    """Shortest 4-connected path lengths over the free cells of a (W, H) bool map (None: unreachable)."""
-    from collections import deque
-
-    W, H = free.shape
-    dist = {target: 0}
-    queue = deque([target])
-    while queue:
-        x, y = queue.popleft()
-        for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-            n = (x + dx, y + dy)
-            if 0 <= n[0] < W and 0 <= n[1] < H and free[n] and n not in dist:
-                dist[n] = dist[(x, y)] + 1
-                queue.append(n)
-    return dist
-
-
 def test_value_iteration_can_compute_shortest_path_distances_through_walls():
     """With the weights of an exact value iteration (reward -1 per free cell, a wall far below, 0 at
     the target; q channels = stay and the 4 neighbours), K steps give v = -(BFS distance) on every
     free cell within K of the target: the module can represent distances through the map's walls,
     which is what it is for (and the W, H orientation of its convolutions is the grid's)."""
+    from adaptformer.envs.cells import cell_distances
     from adaptformer.model.transformer import ValueIteration
 
     W, H, K = 7, 6, 20
@@ -333,7 +317,7 @@ def test_value_iteration_can_compute_shortest_path_distances_through_walls():
         for ch, (i, j) in enumerate(taps):
             vi.q_v.weight[ch, 0, i, j] = 1.0
         v = vi(torch.zeros(1, W, H, 4), torch.tensor([target]))[0]
-    dist = _bfs_distances(free, target)
+    dist = cell_distances(free, target)
     assert max(dist.values()) <= K
     for cell, d in dist.items():
         assert v[cell].item() == pytest.approx(-d), cell

@@ -65,6 +65,18 @@ def _resume_config(run: Path, data_root: Path, kill_at: int | None):
     return write_config(run / "cfg.yaml", cfg)
 
 
+def _term_config(run: Path, data_root: Path, checkpoint: dict, term_at: int | None, sig: str = "SIGTERM",
+                 max_epochs: int = 2) -> Path:
+    """A tiny fit of 5 batches per epoch with one checkpoint callback, signalled with sig at the start
+    of global batch term_at (None: never)."""
+    callbacks = [checkpoint]
+    if term_at is not None:
+        callbacks.append({"class_path": "term.TermAt", "init_args": {"at": term_at, "batches_per_epoch": 5, "sig": sig}})
+    cfg = tiny_config(run, data_root, callbacks=callbacks, logger=False,
+                      trainer={"max_epochs": max_epochs, "limit_train_batches": 5, "limit_val_batches": 1})
+    return write_config(run / "cfg.yaml", cfg)
+
+
 def _final_state(run: Path) -> dict:
     return torch.load(run / "ckpt" / "last.ckpt", map_location="cpu", weights_only=True)
 
@@ -112,13 +124,8 @@ def test_sigterm_mid_epoch_saves_last_and_resumes_exactly(data_root, tmp_path, s
     pp = {"PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
 
     def config(run, term_at):
-        callbacks = [checkpoint_callback(run / "ckpt")]  # last.ckpt at epoch ends only
-        if term_at is not None:
-            callbacks.append({"class_path": "term.TermAt",
-                              "init_args": {"at": term_at, "batches_per_epoch": 5, "sig": sig}})
-        cfg = tiny_config(run, data_root, callbacks=callbacks, logger=False,
-                          trainer={"max_epochs": 2, "limit_train_batches": 5, "limit_val_batches": 1})
-        return write_config(run / "cfg.yaml", cfg)
+        # last.ckpt at epoch ends only
+        return _term_config(run, data_root, checkpoint_callback(run / "ckpt"), term_at, sig=sig, max_epochs=2)
 
     ref, stop = tmp_path / "ref", tmp_path / "stop"
     ref.mkdir(), stop.mkdir()
@@ -153,12 +160,7 @@ def test_a_fit_stopped_before_its_first_checkpoint_resumes_into_the_same_last_ck
         cb = ({"class_path": "lightning.pytorch.callbacks.ModelCheckpoint",
                "init_args": {"dirpath": str(ck), "filename": "last"}} if style == "named_last"
               else checkpoint_callback(ck))
-        callbacks = [cb]
-        if term_at is not None:
-            callbacks.append({"class_path": "term.TermAt", "init_args": {"at": term_at, "batches_per_epoch": 5}})
-        cfg = tiny_config(run, data_root, callbacks=callbacks, logger=False,
-                          trainer={"max_epochs": 3, "limit_train_batches": 5, "limit_val_batches": 1})
-        return write_config(run / "cfg.yaml", cfg)
+        return _term_config(run, data_root, cb, term_at, max_epochs=3)
 
     ref, stop = tmp_path / "ref", tmp_path / "stop"
     ref.mkdir(), stop.mkdir()

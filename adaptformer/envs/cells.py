@@ -99,3 +99,20 @@ def wasted_turns(actions) -> int:
 def stalling_actions(actions, noops) -> int:
     """Stalling actions of one episode: steps that left the state unchanged + wasted turns."""
     return int(sum(bool(n) for n in noops)) + wasted_turns(actions)
+
+
+def cell_distances(free, target: tuple) -> dict:
+    """Shortest 4-connected path lengths from target over the cells where the (W, H) bool map free is
+    true: {cell: steps}, unreachable cells left out (the value-iteration probe's and tests' reference)."""
+    from collections import deque
+
+    W, H = free.shape
+    dist, queue = {tuple(target): 0}, deque([tuple(target)])
+    while queue:
+        x, y = queue.popleft()
+        for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            n = (x + dx, y + dy)
+            if 0 <= n[0] < W and 0 <= n[1] < H and free[n] and n not in dist:
+                dist[n] = dist[(x, y)] + 1
+                queue.append(n)
+    return dist

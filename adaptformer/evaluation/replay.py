@@ -219,9 +219,10 @@ def loops_report(episodes: list[dict]) -> list[str]:
     return lines
 
 
-def progress_trace(episode: dict) -> dict:
-    """Steps of one run that shorten the remaining BFS optimum by one (of those where it is known, the
-    step completing the mission included) and steps into a pose visited before."""
+def optimum_steps(episode: dict):
+    """Step one run's actions again and yield, per step, (pose before, pose after, remaining BFS optimum
+    before, after): the optimum from the state to what is left of the mission, 0 once it is complete,
+    None where it is unknown (no plan found, or the run ended without success)."""
     from adaptformer.envs.experts import bfs_plan
 
     env, u = start(episode)
@@ -234,21 +235,30 @@ def progress_trace(episode: dict) -> dict:
     def pose():
         return tuple(int(v) for v in u.agent_pos), int(u.agent_dir)
 
-    seen = {pose()}
-    before, shorter, known, revisits = optimum(), 0, 0, 0
-    for action in episode["actions"]:
-        _, reward, term, _, _ = env.step(action)
-        here = pose()
+    try:
+        before = optimum()
+        for action in episode["actions"]:
+            was = pose()
+            _, reward, term, _, _ = env.step(action)
+            after = 0 if (term and reward > 0) else (None if term else optimum())
+            yield was, pose(), before, after
+            before = after
+            if term:
+                return
+    finally:
+        env.close()
+
+
+def progress_trace(episode: dict) -> dict:
+    """Steps of one run that shorten the remaining BFS optimum by one (of those where it is known, the
+    step completing the mission included) and steps into a pose visited before."""
+    seen, shorter, known, revisits = set(), 0, 0, 0
+    for was, here, before, after in optimum_steps(episode):
+        seen.add(was)
         revisits += here in seen
-        seen.add(here)
-        after = 0 if (term and reward > 0) else (None if term else optimum())
         if before is not None and after is not None:
             known += 1
             shorter += after == before - 1
-        before = after
-        if term:
-            break
-    env.close()
     return {"steps": len(episode["actions"]), "shorter": shorter, "known": known, "revisits": revisits}
 
 
@@ -272,26 +282,8 @@ DISTANCE_BANDS = ((0, 3), (4, 8), (9, None))  # remaining optimum before a step:
 def distance_trace(episode: dict) -> list[tuple[int, int]]:
     """(remaining BFS optimum before the step, its change by the step) for every step of one run where
     both are known: -1 a step on a shortest path, 0 one that keeps the distance, > 0 one away from it."""
-    from adaptformer.envs.experts import bfs_plan
-
-    env, _ = start(episode)
-
-    def optimum():
-        with contextlib.redirect_stdout(io.StringIO()):
-            plan = bfs_plan(env)
-        return None if plan is None else len(plan)
-
-    out, before = [], optimum()
-    for action in episode["actions"]:
-        _, reward, term, _, _ = env.step(action)
-        after = 0 if (term and reward > 0) else (None if term else optimum())
-        if before is not None and after is not None:
-            out.append((before, after - before))
-        before = after
-        if term:
-            break
-    env.close()
-    return out
+    return [(before, after - before) for _, _, before, after in optimum_steps(episode)
+            if before is not None and after is not None]
 
 
 def distance_report(episodes: list[dict]) -> list[str]:

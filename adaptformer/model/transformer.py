@@ -192,8 +192,9 @@ class EnergyTransformer(nn.Module):
         self.carry_embed = nn.Embedding(cfg.n_carry_types, d)
         self.here_proj = nn.Linear(d, d)  # map features of the agent's own cell ...
         self.ahead_proj = nn.Linear(d, d)  # ... and of the cell in front of it
-        if cfg.value_iteration > 0 and cfg.use_goal_conditioning:  # values toward the first goal and the sub-goal, 5 cells each
-            self.value_iteration = ValueIteration(cfg)
+        # values toward the first goal and the sub-goal at 5 cells each; no goal tokens, nothing to aim at
+        self.value_iteration = ValueIteration(cfg) if cfg.value_iteration > 0 and cfg.use_goal_conditioning else None
+        if self.value_iteration is not None:
             self.value_proj = nn.Linear(2 * 5, d)
         n_rel = 2 * cfg.rel_goal_clip + 2  # offsets -clip..clip, plus one "no goal" index
         self.rel_forward = nn.Embedding(n_rel, d)
@@ -257,6 +258,12 @@ class EnergyTransformer(nn.Module):
             subgoal = torch.full((B, 2), -1, dtype=torch.long, device=dev)
         return goals, subgoal
 
+    def _first_goal(self, batch) -> tuple:
+        """The first goal token's cell (B, 2) (-1 where there is none) and the sub-goal's (B, 2)."""
+        goals, subgoal = self._goals(batch)
+        first = goals[:, 0] if goals.shape[1] else torch.full_like(subgoal, -1)
+        return first, subgoal
+
     def _local_features(self, cells: torch.Tensor, batch) -> torch.Tensor:
         """Map features of the agent's cell and of the cell it faces, per step -> (B, T, d).
 
@@ -270,7 +277,7 @@ class EnergyTransformer(nn.Module):
         ahead = front[..., 0].clamp(0, W - 1) * H + front[..., 1].clamp(0, H - 1)  # (B, T)
         pick = lambda idx: cells.gather(1, idx[..., None].expand(-1, -1, cells.shape[-1]))  # noqa: E731
         local = self.here_proj(pick(here)) + self.ahead_proj(pick(ahead))  # (B, T, d)
-        if self.config.value_iteration > 0 and self.config.use_goal_conditioning:
+        if self.value_iteration is not None:
             local = local + self._value_features(batch)
         return local
 
@@ -279,8 +286,7 @@ class EnergyTransformer(nn.Module):
         ahead, right, behind and left of it, per step -> (B, T, d)."""
         W, H = batch["grid"].shape[1:3]
         pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
-        goals, subgoal = self._goals(batch)
-        first = goals[:, 0] if goals.shape[1] else torch.full_like(subgoal, -1)  # (B, 2)
+        first, subgoal = self._first_goal(batch)
         B = pos.shape[0]
         emb = self.grid_encoder.embed(batch["grid"])  # (B, W, H, c)
         v = self.value_iteration(torch.cat([emb, emb]), torch.cat([first, subgoal]))  # (2B, W, H)
@@ -336,8 +342,7 @@ class EnergyTransformer(nn.Module):
         B, T = direction.shape
         s = self._pose_embed(pos, direction, batch["carrying"]) + local  # (B, T, d)
         if cfg.use_goal_conditioning:
-            goals, subgoal = self._goals(batch)
-            first = goals[:, 0] if goals.shape[1] else torch.full_like(subgoal, -1)  # (B, 2)
+            first, subgoal = self._first_goal(batch)
             f, r = self._relative(first, pos, direction)
             s = s + self.rel_forward(f) + self.rel_right(r)
             f, r = self._relative(subgoal, pos, direction)

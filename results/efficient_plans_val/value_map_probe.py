@@ -13,23 +13,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-from collections import deque
-
 import numpy as np
 import torch
-
-
-def bfs(free: np.ndarray, target: tuple) -> dict:
-    W, H = free.shape
-    dist, queue = {target: 0}, deque([target])
-    while queue:
-        x, y = queue.popleft()
-        for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-            n = (x + dx, y + dy)
-            if 0 <= n[0] < W and 0 <= n[1] < H and free[n] and n not in dist:
-                dist[n] = dist[(x, y)] + 1
-                queue.append(n)
-    return dist
 
 
 def ranks(a: np.ndarray) -> np.ndarray:
@@ -44,6 +29,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     from adaptformer.envs import make_env, reset_with_start
+    from adaptformer.envs.cells import cell_distances
     from adaptformer.envs.state import remaining_goals
     from adaptformer.evaluation.protocol import VAL_SEED_BASE
     from adaptformer.training.checkpoint import load_module
@@ -60,7 +46,7 @@ def main() -> None:
         target = tuple(int(v) for v in remaining_goals(env)[0])
         W, H = u.grid.width, u.grid.height
         free = np.array([[(c := u.grid.get(x, y)) is None or c.type == "door" for y in range(H)] for x in range(W)])
-        dist = bfs(free, target)
+        dist = cell_distances(free, target)
         grid = torch.as_tensor(u.grid.encode(), dtype=torch.long)[None]
         with torch.no_grad():
             v = model.value_iteration(model.grid_encoder.embed(grid), torch.tensor([target]))[0].numpy()
