@@ -25,7 +25,7 @@ from adaptformer.data.storage import (
     write_dataset,
 )
 from adaptformer.data.tokenizer import MissionTokenizer, split_clauses
-from adaptformer.data.windows import WindowDataset, episode_rtg, split_episodes
+from adaptformer.data.windows import WindowDataset, episode_rtg, goal_steps_to_go, split_episodes
 from adaptformer.envs import EpisodeRecord, UnknownEnvError, expert_episode
 from conftest import live_processes
 
@@ -392,6 +392,28 @@ def test_windows_padding_subgoal_and_rtg():
     assert torch.equal(b["actions"][1], w3["actions"]) and b["grid"].shape == (2, 7, 7, 3)
 
 
+def test_goal_steps_to_go_count_the_steps_to_the_next_goal_reached():
+    """goal_togo at step t: steps until the remaining-goal set changes (a goal reached); to the episode's
+    end for the last goal of a successful one (then it is 2 - rtg: actions left, this one included); -1
+    where no goal is reached."""
+    T = 6
+    goals = -np.ones((T + 1, 4, 2), np.int64)
+    goals[:, 0], goals[:, 1] = (3, 4), (1, 1)
+    goals[3:, 0], goals[3:, 1] = (1, 1), -1  # the first goal is reached in state 3
+    assert goal_steps_to_go(goals, success=True).tolist() == [3, 2, 1, 3, 2, 1]
+    assert goal_steps_to_go(goals, success=False).tolist() == [3, 2, 1, -1, -1, -1]
+    goals[T:] = -1  # the last goal leaves the set in the final state: reached, even without success
+    assert goal_steps_to_go(goals, success=False).tolist() == [3, 2, 1, 3, 2, 1]
+    e = _synthetic(5)
+    ds = WindowDataset([e], horizon=4, tokenizer=MissionTokenizer(), max_mission_len=8, max_clauses=3)
+    w0, w3 = ds[0], ds[3]
+    assert w0["goal_togo"].tolist() == (2 - w0["rtg"]).tolist() == [5, 4, 3, 2]
+    assert w3["goal_togo"].tolist() == [2, 1, -1, -1]  # padding: -1
+    failed = WindowDataset([_synthetic(5, success=False)], horizon=4, tokenizer=MissionTokenizer(),
+                           max_mission_len=8, max_clauses=3)
+    assert (failed.goal_togo == -1).all()  # the goal is never reached
+
+
 def test_split_by_episode():
     tr, va = split_episodes(50, 0.1, seed=0)
     assert len(va) == 5 and len(tr) == 45 and not set(tr) & set(va)
@@ -417,12 +439,12 @@ def test_datamodule_batches(tmp_path):
     b = next(iter(dm.train_dataloader()))
     B, T = 16, 6
     shapes = {"grid": (B, 8, 8, 3), "pos": (B, T, 2), "direction": (B, T), "carrying": (B, T), "actions": (B, T),
-              "rtg": (B, T), "valid": (B, T), "expert": (B, T), "mission": (B, 32), "mission_clauses": (B, 4, 32),
+              "rtg": (B, T), "goal_togo": (B, T), "valid": (B, T), "expert": (B, T), "mission": (B, 32), "mission_clauses": (B, 4, 32),
               "goals": (B, 4, 2), "subgoal": (B, 2)}
     assert set(b) == set(shapes)
     for k, s in shapes.items():
         assert tuple(b[k].shape) == s, k
-        want = torch.bool if k in ("valid", "expert") else torch.float32 if k == "rtg" else torch.long
+        want = torch.bool if k in ("valid", "expert") else torch.float32 if k in ("rtg", "goal_togo") else torch.long
         assert b[k].dtype == want, k
     assert ((b["actions"] == PAD_ACTION) == ~b["valid"]).all()
     assert b["valid"][:, 0].all()

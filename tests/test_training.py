@@ -397,6 +397,50 @@ def test_the_action_loss_skips_the_steps_that_are_not_expert_targets(data_root):
     assert not torch.equal(losses(batch)[1], losses({**batch, "actions": other})[1])
 
 
+def test_value_supervision_regresses_the_value_maps_onto_the_demonstrations_steps_to_go(data_root):
+    """model.value_supervision > 0: a Huber loss of the value map at the agent's cell against
+    -(steps to the next goal) / rtg_scale (first goal, where known) and -(steps to the window's last
+    valid step) / rtg_scale (sub-goal, where shown); checked against a loop over a known value map.
+    Off by default; on without value maps is one clear error; its gradient reaches the value module."""
+    import torch.nn.functional as F
+
+    batch = fixed_batch(make_datamodule(data_root))
+    batch["subgoal"][0] = -1  # a hidden sub-goal: no sub-goal terms for row 0
+    batch["goal_togo"][1, :] = -1  # unknown steps to go: no first-goal terms for row 1
+    torch.manual_seed(0)
+    m = make_module(value_iteration=4, value_supervision=1.0, subgoal_dropout=0.0)
+    assert "value_loss" not in make_module(value_iteration=4, subgoal_dropout=0.0)._masked_losses(batch, False)
+    B, W, H = batch["grid"].shape[:3]
+    vmap = torch.arange(2 * W * H, dtype=torch.float).reshape(1, 2, W, H) / -50.0
+    m.model.value_maps = lambda b: vmap.expand(b["grid"].shape[0], -1, -1, -1)
+    with torch.no_grad():
+        got = m._masked_losses(batch, training=False)["value_loss"]
+    total, n = 0.0, 0
+    for b in range(B):
+        valid = batch["valid"][b]
+        last = int(valid.sum()) - 1
+        for t in range(int(valid.shape[0])):
+            if not valid[t]:
+                continue
+            x, y = batch["pos"][b, t].tolist()
+            pairs = []
+            if batch["goal_togo"][b, t] >= 0 and batch["goals"][b, 0, 0] >= 0:
+                pairs.append((vmap[0, 0, x, y], -batch["goal_togo"][b, t] / 10.0))
+            if batch["subgoal"][b, 0] >= 0:
+                pairs.append((vmap[0, 1, x, y], torch.tensor(-(last - t) / 10.0)))
+            for v, target in pairs:
+                total, n = total + float(F.smooth_l1_loss(v, target)), n + 1
+    assert n > 0 and float(got) == pytest.approx(total / n, rel=1e-5)  # float sums in another order
+    # the real module: the loss trains the value iteration
+    m = make_module(value_iteration=4, value_supervision=1.0, subgoal_dropout=0.0)
+    m._masked_losses(batch, training=False)["value_loss"].backward()
+    assert m.model.value_iteration.reward[0].weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="value_iteration"):
+        make_module(value_supervision=1.0)
+    with pytest.raises(ValueError, match="value_supervision"):
+        make_module(value_iteration=4, value_supervision=-1.0)
+
+
 def test_subgoal_dropout_is_the_default_and_draws_nothing_without_goal_tokens(data_root):
     """Adaptformer hides half the training windows' sub-goals by default; a model without goal
     tokens (LEAP without GC, the "w/o GC" ablation) draws no dropout numbers, so it trains exactly as

@@ -8,7 +8,9 @@ its last action).
 
 Rewards for the return-to-go: ``r_t = +1`` on the step that completes the mission (the last
 step of a successful episode), ``-1`` on every other step; ``rtg_t = sum_{k >= t} r_k`` to the
-episode's end. ``subgoal`` is the agent position at the window's last valid step.
+episode's end. ``subgoal`` is the agent position at the window's last valid step. ``goal_togo``
+is the number of steps from each step to the one at which the demonstration reaches the goal that
+comes first (see ``reached_first``), -1 where it never does (and on padding).
 
 ``expert`` marks the valid steps whose action is a training target: every valid step, except the
 random actions of a perturbed expert (``bot_noiseP`` / ``bfs_noiseP``, flagged per step in the
@@ -42,6 +44,27 @@ def episode_rtg(n_actions: int, success: bool) -> np.ndarray:
     return np.cumsum(step_rewards(n_actions, success)[::-1])[::-1].astype(np.float32)
 
 
+def goal_change_steps(goals: np.ndarray) -> np.ndarray:
+    """``(T+1,)`` per step t of an episode with remaining goals ``(T+1, G, 2)``: the first state
+    from t on in which the remaining-goal set has changed (a goal was reached), else the last state."""
+    n = len(goals)
+    change = np.full(n, n - 1, np.int64)
+    for t in range(n - 2, -1, -1):
+        change[t] = t + 1 if not np.array_equal(goals[t], goals[t + 1]) else change[t + 1]
+    return change
+
+
+def goal_steps_to_go(goals: np.ndarray, success: bool) -> np.ndarray:
+    """``(T,)`` float32: steps from each step t < T to the state in which the demonstration reaches
+    its next goal (the first goal of ``reached_first``); -1 where none is reached from t on."""
+    n = len(goals)
+    change = goal_change_steps(goals)[:-1]  # (T,)
+    # a goal is reached when the set changes from t on, or the mission ends done
+    reached = np.array([not np.array_equal(goals[t], goals[change[t]]) for t in range(n - 1)], bool) | bool(success)
+    togo = (change - np.arange(n - 1)).astype(np.float32)
+    return np.where(reached, togo, -1.0).astype(np.float32)
+
+
 def reached_first(goals: np.ndarray, pos: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Goals (T+1, G, 2) reordered so that, at each step, the goal the demonstration reaches next comes first.
 
@@ -50,12 +73,10 @@ def reached_first(goals: np.ndarray, pos: np.ndarray, direction: np.ndarray) -> 
     the remaining-goal set next changes, or at the episode's end. Goal conditioning and the
     relative-goal feature read the first goal, so it has to be the one the actions lead to.
     """
+    changes = goal_change_steps(goals)  # the next state (from t on) in which a goal was reached, or the end
     goals = goals.copy()
-    n = len(goals)
-    change = n - 1  # the next state (from t on) in which a goal was reached, or the episode's end
-    for t in range(n - 1, -1, -1):
-        if t < n - 1 and not np.array_equal(goals[t], goals[t + 1]):
-            change = t + 1
+    for t in range(len(goals) - 1, -1, -1):
+        change = changes[t]
         front = pos[change] + np.asarray(DIR_VEC[int(direction[change]) % 4])
         g = goals[t]
         ok = g[:, 0] >= 0
@@ -124,6 +145,7 @@ class WindowDataset(Dataset):
         carrying = np.zeros((n, H), np.int64)
         actions = np.full((n, H), PAD_ACTION, np.int64)
         rtg = np.zeros((n, H), np.float32)
+        goal_togo = np.full((n, H), -1.0, np.float32)
         valid = np.zeros((n, H), bool)
         expert = np.zeros((n, H), bool)
         goals = np.full((n, g, 2), -1, np.int64)
@@ -146,6 +168,8 @@ class WindowDataset(Dataset):
             e_car = np.asarray(e.carrying)[idx]
             e_act = np.concatenate([np.asarray(e.actions, np.int64), np.full(H, PAD_ACTION, np.int64)])
             e_rtg = np.concatenate([ertg, np.zeros(H, np.float32)])
+            e_togo = np.concatenate([goal_steps_to_go(np.asarray(e.goals), bool(e.success)),
+                                     np.full(H, -1.0, np.float32)])
             own = getattr(e, "expert_action", None)
             own = np.ones(T, bool) if own is None or random_action_targets else np.asarray(own, bool)
             e_own = np.concatenate([own, np.zeros(H, bool)])
@@ -160,6 +184,7 @@ class WindowDataset(Dataset):
             carrying[sl] = e_car[win]
             actions[sl] = e_act[win]
             rtg[sl] = e_rtg[win]
+            goal_togo[sl] = e_togo[win]
             valid[sl] = win < T
             expert[sl] = e_own[win]
             last = np.minimum(np.arange(T) + H - 1, T - 1)
@@ -173,6 +198,7 @@ class WindowDataset(Dataset):
         self.carrying = torch.from_numpy(carrying)
         self.actions = torch.from_numpy(actions)
         self.rtg = torch.from_numpy(rtg)
+        self.goal_togo = torch.from_numpy(goal_togo)
         self.valid = torch.from_numpy(valid)
         self.expert = torch.from_numpy(expert)
         self.goals = torch.from_numpy(goals)
@@ -199,6 +225,7 @@ class WindowDataset(Dataset):
             "carrying": self.carrying[index],
             "actions": self.actions[index],
             "rtg": self.rtg[index],
+            "goal_togo": self.goal_togo[index],
             "valid": self.valid[index],
             "expert": self.expert[index],
             "mission": self._mission[e],

@@ -286,16 +286,24 @@ class EnergyTransformer(nn.Module):
         ahead, right, behind and left of it, per step -> (B, T, d)."""
         W, H = batch["grid"].shape[1:3]
         pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
-        first, subgoal = self._first_goal(batch)
         B = pos.shape[0]
-        emb = self.grid_encoder.embed(batch["grid"])  # (B, W, H, c)
-        v = self.value_iteration(torch.cat([emb, emb]), torch.cat([first, subgoal]))  # (2B, W, H)
-        v = v.reshape(2, B, W * H).permute(1, 0, 2)  # (B, 2, W*H)
+        v = self.value_maps(batch).reshape(B, 2, W * H)  # (B, 2, W*H)
         at = [pos] + [pos + self.dir_vec[(direction + k) % N_DIRECTIONS] for k in range(N_DIRECTIONS)]
         idx = torch.stack([c[..., 0].clamp(0, W - 1) * H + c[..., 1].clamp(0, H - 1) for c in at], -1)  # (B, T, 5)
         T = idx.shape[1]
         vals = v[:, :, None, :].expand(-1, -1, T, -1).gather(3, idx[:, None].expand(-1, 2, -1, -1))  # (B, 2, T, 5)
         return self.value_proj(vals.permute(0, 2, 1, 3).reshape(B, T, 10))  # (B, T, d)
+
+    def value_maps(self, batch) -> torch.Tensor:
+        """The learned value maps toward the first goal and the sub-goal -> (B, 2, W, H); zeros for a
+        missing target. Needs ``value_iteration`` on."""
+        if self.value_iteration is None:
+            raise ValueError("this model has no value maps: train it with model.value_iteration=K (K > 0)")
+        first, subgoal = self._first_goal(batch)
+        B, W, H = batch["grid"].shape[:3]
+        emb = self.grid_encoder.embed(batch["grid"])  # (B, W, H, c)
+        v = self.value_iteration(torch.cat([emb, emb]), torch.cat([first, subgoal]))  # (2B, W, H)
+        return v.reshape(2, B, W, H).transpose(0, 1)  # (B, 2, W, H)
 
     def encode_static(self, batch) -> tuple:
         """What depends on the map and the mission alone: (cells (B, W*H, d), map token (B, d), mission

@@ -57,6 +57,7 @@ class AdaptformerModule(pl.LightningModule):
         subgoal_dropout: float = 0.5,
         max_goals: int = 4,
         value_iteration: int = 0,
+        value_supervision: float = 0.0,
         plugins: dict[str, Any] | None = None,
         goal_source: str = "augmentation",
         masked_copies: int | None = None,
@@ -89,6 +90,10 @@ class AdaptformerModule(pl.LightningModule):
             max_goals: K, the most goals conditioned on / proposed (more than seen in training).
             value_iteration: K > 0 adds a learned value iteration of K steps toward the first goal and
                 the sub-goal to every state token (a deviation: the paper's model has none); 0 is off.
+            value_supervision: weight w > 0 of a regression of those value maps onto the demonstrations'
+                own steps to go (-k / rtg_scale at the agent's cell, k steps before the demonstration
+                reaches its next goal or its window's last step, the sub-goal); 0 (the default): the
+                maps learn from the action NLL alone. Needs value_iteration > 0 (a deviation).
             plugins: plug-in name -> init args, or false to switch it off. See `adaptformer plugins`.
             goal_source: where plans get goals: "augmentation" (Adaptformer), "oracle" (LEAP), "none".
             masked_copies: masked copies per window (None = all H, as Algorithm 1; fewer is faster).
@@ -105,6 +110,11 @@ class AdaptformerModule(pl.LightningModule):
             raise ValueError(f"goal_source must be 'augmentation', 'oracle' or 'none', not {goal_source!r}")
         if not 0.0 <= subgoal_dropout <= 1.0:
             raise ValueError(f"subgoal_dropout is a probability in [0, 1], not {subgoal_dropout!r}")
+        if value_supervision < 0:
+            raise ValueError(f"value_supervision is a loss weight >= 0 (0: off), got {value_supervision!r}")
+        if value_supervision > 0 and not (value_iteration > 0 and use_goal_conditioning):
+            raise ValueError("model.value_supervision needs value maps: set model.value_iteration=K (K > 0) "
+                             "with goal conditioning on, or value_supervision=0")
         plugin_spec = dict(DEFAULT_PLUGINS if plugins is None else plugins)
         self.save_hyperparameters()
         self.automatic_optimization = False
@@ -190,6 +200,8 @@ class AdaptformerModule(pl.LightningModule):
         entropy = (self.model.action_entropy(out, measure, training=training) * sel).sum() / n
         state_nll = self._state_nll(out, copies, sel) / n
         losses = {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
+        if self.hparams.get("value_supervision", 0.0) > 0:
+            losses["value_loss"] = self._value_loss(batch, training)
         disc = self.plugin("discriminator")
         if self.hparams.plan_loss_weight > 0 or (disc is not None and disc.fakes == "plan"):
             losses.update(self._plan_losses(batch, training))  # (its pass also makes the "plan" fakes)
@@ -214,6 +226,29 @@ class AdaptformerModule(pl.LightningModule):
             + F.cross_entropy(out.dir_logits[sel], batch["direction"][sel], reduction="sum")
             + F.cross_entropy(out.togo_logits[sel], togo[sel], reduction="sum")
         )
+
+    def _value_loss(self, batch: dict[str, torch.Tensor], training: bool) -> torch.Tensor:
+        """Huber loss of the value maps at the agent's cell against minus the steps to go, / rtg_scale:
+        toward the first goal, the steps until the demonstration reaches it (``goal_togo``, where known);
+        toward the sub-goal (the window's last valid position), the steps until that last step."""
+        v = self.model.value_maps(batch)  # (B, 2, W, H)
+        B, _, W, H = v.shape
+        pos, valid = batch["pos"], batch["valid"]  # (B, T, 2), (B, T)
+        T = valid.shape[1]
+        cell = pos[..., 0].clamp(0, W - 1) * H + pos[..., 1].clamp(0, H - 1)  # (B, T)
+        at = v.reshape(B, 2, W * H).gather(2, cell[:, None].expand(-1, 2, -1))  # (B, 2, T)
+        first, subgoal = self.model._first_goal(batch)
+        togo_first = batch.get("goal_togo")
+        if togo_first is None:
+            togo_first = torch.full(valid.shape, -1.0, device=valid.device)
+        sel_first = valid & (togo_first >= 0) & (first[:, 0] >= 0)[:, None]  # (B, T)
+        last = valid.long().sum(1, keepdim=True) - 1  # (B, 1) the window's last valid step
+        togo_sub = (last - torch.arange(T, device=valid.device)).float()  # (B, T)
+        sel_sub = valid & (subgoal[:, 0] >= 0)[:, None]  # (B, T)
+        scale = self.model.config.rtg_scale
+        err = (F.smooth_l1_loss(at[:, 0], -togo_first.float() / scale, reduction="none") * sel_first).sum() + (
+            F.smooth_l1_loss(at[:, 1], -togo_sub / scale, reduction="none") * sel_sub).sum()
+        return err / self._count(torch.cat([sel_first, sel_sub], 1), training)
 
     def _plan_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
         """NLL of the window as the planner first sees it: s_0 known, everything after it masked.
@@ -274,6 +309,8 @@ class AdaptformerModule(pl.LightningModule):
             if "plan_nll" in losses:
                 w = self.hparams.plan_loss_weight
                 loss = loss + w * (losses["plan_nll"] + self.hparams.state_loss_weight * losses["plan_state_nll"])
+            if "value_loss" in losses:
+                loss = loss + self.hparams.value_supervision * losses["value_loss"]
             if entropy_plugin is not None:
                 loss = loss + entropy_plugin.policy_term(losses["entropy"])
             fake = real = None
@@ -331,7 +368,7 @@ class AdaptformerModule(pl.LightningModule):
                 "train/batches": self.batches_seen.float(),
             }
         )
-        for key in ("plan_nll", "plan_state_nll", "plan_acc0"):
+        for key in ("plan_nll", "plan_state_nll", "plan_acc0", "value_loss"):
             if key in losses:
                 logs[f"train/{key}"] = losses[key].detach()
         self.log_dict(logs, prog_bar=False, on_step=True, on_epoch=True, batch_size=batch["actions"].shape[0])
@@ -344,7 +381,7 @@ class AdaptformerModule(pl.LightningModule):
         self.log("val/nll", losses["nll"], on_epoch=True, prog_bar=True, batch_size=b, sync_dist=True)
         self.log("val/state_nll", losses["state_nll"], on_epoch=True, batch_size=b, sync_dist=True)
         self.log("val/entropy", losses["entropy"], on_epoch=True, batch_size=b, sync_dist=True)
-        for key in ("plan_nll", "plan_acc0"):
+        for key in ("plan_nll", "plan_acc0", "value_loss"):
             if key in losses:
                 self.log(f"val/{key}", losses[key], on_epoch=True, batch_size=b, sync_dist=True)
         ga = self.plugin("goal_augmentation")
