@@ -326,6 +326,58 @@ def test_value_iteration_can_compute_shortest_path_distances_through_walls():
     assert vi(torch.zeros(1, W, H, 4), torch.tensor([[-1, -1]])).abs().max() == 0
 
 
+def test_shortest_path_values_are_minus_the_learned_path_cost_through_walls():
+    """value_iteration_kind "shortest_path": with cost 1 on free cells and 1000 on walls, K steps give
+    v = -(BFS distance) on every free cell within K moves (the test of the "vin" kind, without setting
+    any transition weight: the four moves are the module's structure); at initialisation every cell
+    costs about 0.1, so v is minus about a tenth of the grid distance; cells beyond K moves sit at -K."""
+    from adaptformer.envs.cells import cell_distances
+    from adaptformer.model.transformer import ShortestPathValues
+
+    W, H, K = 7, 6, 20
+    free = torch.ones(W, H, dtype=torch.bool)
+    free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
+    free[3, 1:4] = False  # a wall with a gap at (3, 4)
+    target = (1, 1)
+    cfg = ModelConfig(grid_size=8, cnn_channels=4, value_iteration=K, value_iteration_kind="shortest_path")
+    sp = ShortestPathValues(cfg)
+    with torch.no_grad():
+        v0 = sp(torch.zeros(1, W, H, 4), torch.tensor([target]))[0]
+    step = -v0[1, 4].item() / 3  # 3 moves away; every cell costs the same (a zero embedding)
+    assert 0.05 < step < 0.2 and v0[5, 1].item() == pytest.approx(-4 * step, rel=1e-5)  # 4 moves, wall ignored
+    cost = torch.where(free, 1.0, 1000.0)
+
+    class Fixed(torch.nn.Module):
+        def forward(self, x):
+            return torch.log(torch.expm1(cost)).expand(x.shape[0], 1, W, H)  # softplus^-1
+
+    sp.cost = Fixed()
+    with torch.no_grad():
+        v = sp(torch.zeros(1, W, H, 4), torch.tensor([target]))[0]
+    dist = cell_distances(free, target)
+    for cell, d in dist.items():
+        assert v[cell].item() == pytest.approx(-d, abs=1e-3), cell
+    assert v[3, 2].item() == -K  # a wall: beyond any path the iterations find
+    short = ShortestPathValues(ModelConfig(grid_size=8, cnn_channels=4, value_iteration=3,
+                                           value_iteration_kind="shortest_path"))
+    short.cost = Fixed()
+    with torch.no_grad():
+        assert short(torch.zeros(1, W, H, 4), torch.tensor([target]))[0][5, 4].item() == -3  # 7 moves away
+        assert sp(torch.zeros(1, W, H, 4), torch.tensor([[-1, -1]])).abs().max() == 0  # no target
+    with pytest.raises(ValueError, match="value_iteration_kind"):
+        ModelConfig(value_iteration_kind="bfs")
+
+
+def test_shortest_path_kind_trains_through_the_nll_and_the_state_token():
+    model, batch = tiny(value_iteration=6, value_iteration_kind="shortest_path").train(), make_batch()
+    expanded, mask = model.masked_copies(batch)
+    nll = -(model.action_log_prob(model(expanded, mask), expanded["actions"]) * mask).sum()
+    nll.backward()
+    grads = [p.grad for n, p in model.named_parameters() if n.startswith("value_iteration.cost")]
+    assert grads and all(g is not None and torch.isfinite(g).all() for g in grads)
+    assert any(g.abs().sum() > 0 for g in grads)
+
+
 def test_value_features_read_the_agents_cell_and_its_four_neighbours_in_its_frame():
     """The state token's value features are v at (here, ahead, right, behind, left) of the pose, for
     the first goal and then the sub-goal: read with a known value map and an identity projection."""

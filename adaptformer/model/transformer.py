@@ -19,6 +19,7 @@ from adaptformer.model.passes import PassOptions, compiled_trunk, sdpa_layers
 LOGVAR_MIN, LOGVAR_MAX = -5.0, 2.0
 N_DIRECTIONS = 4
 ENTROPY_MEASURES = ("gaussian", "policy")  # what the entropy constraint bounds (see action_entropy)
+VALUE_ITERATION_KINDS = ("vin", "shortest_path")  # how model.value_iteration computes its maps
 
 
 @dataclass
@@ -49,6 +50,10 @@ class ModelConfig:
     # cell and its four neighbours join each state token; 0: off (the paper's model). K should be at
     # least the longest path the plans must see through (about 2 x the grid side).
     value_iteration: int = 0
+    # "vin": a value iteration network (learned reward, 3x3 transition convolutions, max over channels);
+    # "shortest_path": K Bellman-Ford steps over the four moves with a learned cost >= 0 per cell, the
+    # target at 0, so the map is minus a learned path cost from the start of training
+    value_iteration_kind: str = "vin"
 
     def __post_init__(self):
         if self.policy_head not in ("gaussian", "categorical"):
@@ -57,6 +62,9 @@ class ModelConfig:
             raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
         if self.value_iteration < 0:
             raise ValueError(f"value_iteration is a number of iterations >= 0 (0: off), got {self.value_iteration}")
+        if self.value_iteration_kind not in VALUE_ITERATION_KINDS:
+            raise ValueError(f"unknown value_iteration_kind {self.value_iteration_kind!r}; "
+                             f"valid: {', '.join(VALUE_ITERATION_KINDS)}")
 
     @classmethod
     def from_dict(cls, d: dict) -> "ModelConfig":
@@ -155,6 +163,39 @@ class ValueIteration(nn.Module):
         return v[:, 0] * has[:, None, None].to(v.dtype)  # no target: no values
 
 
+class ShortestPathValues(nn.Module):
+    """A learned shortest-path cost to a target cell: K Bellman-Ford steps over the four moves.
+
+    A cost c >= 0 per cell comes from the cell embeddings (softplus of a 1x1 MLP, about 0.1 at the
+    start: a tenth of a step, the scale of the return-to-go token); then K times
+    v(s) = max(v(s), max over the 4 neighbours n of v(n) - c(s)), with v = 0 at the target and -K
+    elsewhere before the first step. v is minus the cheapest path cost to the target through cells
+    within K moves, -K beyond. Only the costs are learned, so from the first batch the map ranks the
+    cells by a path length through the map (where walls cost as much as free cells, at first) and
+    training raises the cost of what blocks the way."""
+
+    def __init__(self, cfg: ModelConfig, hidden: int = 16):
+        super().__init__()
+        self.iterations = int(cfg.value_iteration)
+        self.cost = nn.Sequential(nn.Conv2d(cfg.cnn_channels, hidden, 1), nn.ReLU(), nn.Conv2d(hidden, 1, 1))
+        nn.init.constant_(self.cost[2].bias, -2.25)  # softplus(-2.25) = 0.1
+
+    def forward(self, emb: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """emb (N, W, H, c) cell embeddings, target (N, 2) cells (-1: none) -> values (N, W, H)."""
+        N, W, H, _ = emb.shape
+        has = target[:, 0] >= 0  # (N,)
+        cost = F.softplus(self.cost(emb.permute(0, 3, 1, 2)))[:, 0]  # (N, W, H)
+        cell = target[:, 0].clamp(0, W - 1) * H + target[:, 1].clamp(0, H - 1)  # (N,)
+        goal = F.one_hot(cell, W * H).bool().reshape(N, W, H)
+        far = -float(self.iterations)
+        v = torch.where(goal, 0.0, far).to(cost.dtype)  # (N, W, H)
+        for _ in range(self.iterations):
+            p = F.pad(v, (1, 1, 1, 1), value=far)  # (N, W + 2, H + 2)
+            best = torch.stack([p[:, 2:, 1:-1], p[:, :-2, 1:-1], p[:, 1:-1, 2:], p[:, 1:-1, :-2]]).amax(0)
+            v = torch.where(goal, 0.0, torch.maximum(v, best - cost))
+        return v * has[:, None, None].to(v.dtype)  # no target: no values
+
+
 class TextEncoder(nn.Module):
     """A GRU over mission tokens, trained from scratch; returns the hidden state at the last token."""
 
@@ -193,7 +234,8 @@ class EnergyTransformer(nn.Module):
         self.here_proj = nn.Linear(d, d)  # map features of the agent's own cell ...
         self.ahead_proj = nn.Linear(d, d)  # ... and of the cell in front of it
         # values toward the first goal and the sub-goal at 5 cells each; no goal tokens, nothing to aim at
-        self.value_iteration = ValueIteration(cfg) if cfg.value_iteration > 0 and cfg.use_goal_conditioning else None
+        kind = ValueIteration if cfg.value_iteration_kind == "vin" else ShortestPathValues
+        self.value_iteration = kind(cfg) if cfg.value_iteration > 0 and cfg.use_goal_conditioning else None
         if self.value_iteration is not None:
             self.value_proj = nn.Linear(2 * 5, d)
         n_rel = 2 * cfg.rel_goal_clip + 2  # offsets -clip..clip, plus one "no goal" index

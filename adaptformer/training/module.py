@@ -57,6 +57,7 @@ class AdaptformerModule(pl.LightningModule):
         subgoal_dropout: float = 0.5,
         max_goals: int = 4,
         value_iteration: int = 0,
+        value_iteration_kind: str = "vin",
         value_supervision: float = 0.0,
         plugins: dict[str, Any] | None = None,
         goal_source: str = "augmentation",
@@ -90,6 +91,8 @@ class AdaptformerModule(pl.LightningModule):
             max_goals: K, the most goals conditioned on / proposed (more than seen in training).
             value_iteration: K > 0 adds a learned value iteration of K steps toward the first goal and
                 the sub-goal to every state token (a deviation: the paper's model has none); 0 is off.
+            value_iteration_kind: "vin" (a value iteration network) or "shortest_path" (Bellman-Ford
+                steps over the four moves with a learned cost per cell).
             value_supervision: weight w > 0 of a regression of those value maps onto the demonstrations'
                 own steps to go (-k / rtg_scale at the agent's cell, k steps before the demonstration
                 reaches its next goal or its window's last step, the sub-goal); 0 (the default): the
@@ -133,6 +136,7 @@ class AdaptformerModule(pl.LightningModule):
             use_goal_conditioning=use_goal_conditioning,
             max_goals=max_goals,
             value_iteration=value_iteration,
+            value_iteration_kind=value_iteration_kind,
         )
         self.model = EnergyTransformer(self.config)
         defaults = {"d_model": d_model, "grid_size": grid_size, "horizon": horizon, "max_goals": max_goals}
