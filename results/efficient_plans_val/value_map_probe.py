@@ -1,11 +1,19 @@
-"""Does a trained model.value_iteration map rank cells by their distance to the target?
+"""Does a model.value_iteration map rank cells by their distance to the target?
 
-For the first validation maps of an env (start 0), the learned value map toward the mission's first
+For the first validation maps of an env (start 0), the value map toward the mission's first
 remaining goal cell is compared with minus the BFS distance to that cell over the free cells (doors
 count as free): the Spearman rank correlation per map, then its mean, min and max. An exact value
 iteration gives 1.0 (tests/test_model.py sets its weights).
 
+Two sources of the map:
+
+    # a trained checkpoint's own value map
     python results/efficient_plans_val/value_map_probe.py --ckpt CKPT [--env GoToObjMazeS4G2] [--maps 20]
+    # can a value module learn distances from the demonstrations' steps to go at all? A fresh model
+    # (configs/maze.yaml's sizes), only its cell embeddings and value module trained, on the loss of
+    # model.value_supervision alone, for --fit-steps batches of the GoToObjMazeS4 demonstrations
+    python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind vin
+    python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind shortest_path
 """
 
 from __future__ import annotations
@@ -13,6 +21,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import time
+
 import numpy as np
 import torch
 
@@ -21,25 +31,16 @@ def ranks(a: np.ndarray) -> np.ndarray:
     return a.argsort(kind="stable").argsort(kind="stable").astype(float)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--ckpt", required=True)
-    ap.add_argument("--env", default="GoToObjMazeS4G2")
-    ap.add_argument("--maps", type=int, default=20)
-    args = ap.parse_args()
-    torch.set_num_threads(1)
+def probe(model, env_id: str, maps: int) -> list[float]:
+    """Spearman(v, -BFS distance to the first goal) over the free cells of each validation map."""
     from adaptformer.envs import make_env, reset_with_start
     from adaptformer.envs.cells import cell_distances
     from adaptformer.envs.state import remaining_goals
     from adaptformer.evaluation.protocol import VAL_SEED_BASE
-    from adaptformer.training.checkpoint import load_module
 
-    model = load_module(args.ckpt).eval().model
-    if getattr(model, "value_iteration", None) is None:
-        raise SystemExit(f"{args.ckpt}: trained without model.value_iteration; nothing to probe")
     cors = []
-    for seed in range(VAL_SEED_BASE, VAL_SEED_BASE + args.maps):
-        env = make_env(args.env)
+    for seed in range(VAL_SEED_BASE, VAL_SEED_BASE + maps):
+        env = make_env(env_id)
         with contextlib.redirect_stdout(io.StringIO()):
             reset_with_start(env, seed, 0)
         u = env.unwrapped
@@ -53,8 +54,65 @@ def main() -> None:
         cells = [c for c in dist if c != target]
         cors.append(np.corrcoef(ranks(np.array([v[c] for c in cells])), ranks(np.array([-dist[c] for c in cells])))[0, 1])
         env.close()
-    print(f"{args.env}, {len(cors)} validation maps: Spearman(v, -BFS distance to the first goal) over the free "
-          f"cells: mean {np.mean(cors):.3f}, min {np.min(cors):.3f}, max {np.max(cors):.3f}")
+    return cors
+
+
+def fit(kind: str, steps: int, lr: float, seed: int, K: int):
+    """A fresh module with configs/maze.yaml's model, its value map fitted by the value_supervision loss alone."""
+    from adaptformer.data.datamodule import AdaptformerDataModule
+    from adaptformer.training.module import AdaptformerModule
+
+    dm = AdaptformerDataModule("GoToObjMazeS4", episodes=500, horizon=8, batch_size=64)
+    dm.prepare_data()
+    dm.setup("fit")
+    torch.manual_seed(seed)
+    module = AdaptformerModule(grid_size=dm.grid_size, vocab_size=dm.vocab_size, horizon=8, value_iteration=K,
+                               value_iteration_kind=kind, value_supervision=1.0, plugins={},
+                               goal_source="oracle")
+    model = module.model
+    enc = model.grid_encoder
+    params = [*enc.obj.parameters(), *enc.color.parameters(), *enc.state.parameters(),
+              *model.value_iteration.parameters()]
+    opt = torch.optim.Adam(params, lr=lr)
+    g = torch.Generator().manual_seed(seed)
+    t0 = time.time()
+    for step in range(steps):
+        batch = dm.train_set.batch(torch.randint(0, len(dm.train_set), (64,), generator=g))
+        loss = module._value_loss(batch, training=False)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step % max(1, steps // 8) == 0 or step == steps - 1:
+            print(f"  step {step}: value loss {float(loss):.4f} ({time.time() - t0:.0f} s)", flush=True)
+    return model
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--ckpt", help="a checkpoint trained with model.value_iteration > 0")
+    src.add_argument("--fit-steps", type=int, help="fit a fresh value module for this many batches instead")
+    ap.add_argument("--kind", default="vin", choices=["vin", "shortest_path"], help="with --fit-steps")
+    ap.add_argument("--iterations", type=int, default=20, help="K, with --fit-steps")
+    ap.add_argument("--lr", type=float, default=3e-3, help="Adam's, with --fit-steps")
+    ap.add_argument("--seed", type=int, default=0, help="with --fit-steps")
+    ap.add_argument("--env", default="GoToObjMazeS4G2")
+    ap.add_argument("--maps", type=int, default=20)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    if args.ckpt:
+        from adaptformer.training.checkpoint import load_module
+
+        model = load_module(args.ckpt).eval().model
+        if getattr(model, "value_iteration", None) is None:
+            raise SystemExit(f"{args.ckpt}: trained without model.value_iteration; nothing to probe")
+        what = args.ckpt
+    else:
+        model = fit(args.kind, args.fit_steps, args.lr, args.seed, args.iterations).eval()
+        what = f"{args.kind} (K={args.iterations}) fitted for {args.fit_steps} batches, lr {args.lr}, seed {args.seed}"
+    cors = probe(model, args.env, args.maps)
+    print(f"{what}\n{args.env}, {len(cors)} validation maps: Spearman(v, -BFS distance to the first goal) over the "
+          f"free cells: mean {np.mean(cors):.3f}, min {np.min(cors):.3f}, max {np.max(cors):.3f}")
 
 
 if __name__ == "__main__":
