@@ -81,6 +81,11 @@ def _lightning_cli(argv: list[str]) -> None:
             from adaptformer.training.interrupt import SaveOnInterrupt
 
             self._resolve_last(self.subcommand)
+            if self.config_init[self.subcommand].get("ckpt_path"):
+                from adaptformer.training.resume import set_aside_metrics
+
+                logger = self.trainer.logger  # a fixed version folder (the benchmark's): its earlier rows kept
+                set_aside_metrics(getattr(logger, "log_dir", None) if logger is not None else None)
             self.trainer.callbacks.append(SaveOnInterrupt())  # SIGTERM / Ctrl-C: last.ckpt after the batch
 
         def before_validate(self):

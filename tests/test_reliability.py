@@ -731,6 +731,44 @@ def test_a_logger_whose_package_is_missing_names_the_package():
 
 
 @pytest.mark.slow
+def test_a_resumed_fit_with_a_fixed_logger_version_keeps_the_earlier_metrics(data_root, tmp_path):
+    """The benchmark's fits log to a fixed version folder and resume from an explicit last.ckpt
+    outside it; Lightning's CSV writer deletes the metrics.csv it finds there, so the rows of the
+    epochs before the stop were lost. They are set aside and merged back: every epoch is in metrics.csv."""
+    run = tmp_path / "run"
+    cb = {"class_path": "lightning.pytorch.callbacks.ModelCheckpoint",
+          "init_args": {"filename": "last", "dirpath": str(run / "checkpoints")}}
+    logger = {"class_path": "lightning.pytorch.loggers.CSVLogger",
+              "init_args": {"save_dir": str(run), "name": "logs", "version": 0}}
+    cfg = write_config(tmp_path / "cfg.yaml", tiny_config(run, data_root, callbacks=[cb],
+                                                          trainer={"max_epochs": 2, "logger": logger}))
+    first = _run_cli(["fit", "--config", str(cfg)])
+    assert first.returncode == 0, first.stderr[-2000:]
+    resumed = _run_cli(["fit", "--config", str(cfg), "--ckpt_path", str(run / "checkpoints" / "last.ckpt"),
+                        "--trainer.max_epochs", "3"])
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    with open(run / "logs" / "version_0" / "metrics.csv", newline="") as f:
+        epochs = {r["epoch"] for r in csv.DictReader(f)}
+    assert epochs == {"0", "1", "2"}
+    assert not list((run / "logs" / "version_0").glob("metrics.part*"))
+
+
+def test_probe_reads_the_set_aside_parts_of_a_fit_stopped_before_it_merged(tmp_path):
+    from adaptformer.evaluation.probe import run_metrics
+
+    logs = tmp_path / "run" / "logs" / "version_0"
+    logs.mkdir(parents=True)
+    (logs / "metrics.part0.csv").write_text("epoch,step,train/lambda1_epoch\n0,9,0.5\n1,19,0.25\n")
+    (logs / "metrics.part1.csv").write_text("epoch,step,train/lambda1_epoch\n1,19,0.2\n")
+    (logs / "metrics.csv").write_text("epoch,step,train/lambda1_epoch\n2,29,0.1\n")
+    ckpt = tmp_path / "run" / "checkpoints" / "last.ckpt"
+    ckpt.parent.mkdir()
+    ckpt.write_bytes(b"")
+    _, curves = run_metrics(str(ckpt))
+    assert curves["train/lambda1_epoch"] == {0: 0.5, 1: 0.2, 2: 0.1}  # the later part wins for epoch 1
+
+
+@pytest.mark.slow
 def test_a_resumed_fit_continues_in_its_own_run_folder(data_root, tmp_path):
     """`--ckpt_path last` resumes in the version folder the checkpoint was written in: no new
     version_N, no "dirpath has changed" warning (which meant the best-checkpoint record was dropped),

@@ -266,19 +266,23 @@ def run_metrics(ckpt: str):
 
     path = resolve_checkpoint(ckpt)
     for folder in [path.parent, *path.parents][:4]:
-        found = sorted(folder.glob("logs/version_*/metrics.csv")) or sorted(folder.glob("version_*/metrics.csv"))
+        found = sorted(folder.glob("logs/version_*/metrics*.csv")) or sorted(folder.glob("version_*/metrics*.csv"))
         if found:
             break
     else:
         raise CheckpointError(f"no logs/version_*/metrics.csv beside {path}: --measure training reads the curves "
                               "`adaptformer fit` logs (its CSV logger) in the run folder")
+    from adaptformer.training.resume import metrics_files
+
     curves: dict[str, dict[int, float]] = {}
-    with open(found[-1], newline="") as f:
-        for row in csv.DictReader(f):
-            for k, v in row.items():
-                if v not in ("", None) and row.get("epoch") not in ("", None):
-                    curves.setdefault(k, {})[int(float(row["epoch"]))] = float(v)
-    return found[-1], curves
+    folder = found[-1].parent
+    for part in metrics_files(folder):  # a resumed fit's earlier parts first, if not yet merged
+        with open(part, newline="") as f:
+            for row in csv.DictReader(f):
+                for k, v in row.items():
+                    if v not in ("", None) and row.get("epoch") not in ("", None):
+                        curves.setdefault(k, {})[int(float(row["epoch"]))] = float(v)
+    return folder / "metrics.csv", curves
 
 
 def probe_training(args) -> str:

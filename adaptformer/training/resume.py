@@ -4,8 +4,10 @@ Lightning's loggers open a new ``version_N`` for every fit, so a resumed run use
 checkpoints elsewhere and warn that the checkpoint's best-model record ("dirpath has changed") was
 not reloaded: a monitored best checkpoint could then be replaced by a worse one. ``continue_run``
 points the logger back at the checkpoint's version; Lightning's CSV writer deletes an existing
-``metrics.csv`` when it opens, so that file is first set aside as a numbered part, and
-``merge_metrics`` joins the parts and the new rows into ``metrics.csv`` when the fit ends.
+``metrics.csv`` when it opens, so on every resume (``--ckpt_path`` given) that file is first set
+aside as a numbered part, and ``merge_metrics`` joins the parts and the new rows into
+``metrics.csv`` when the fit ends (readers such as ``adaptformer probe`` read the parts too, for a
+fit stopped before it could merge).
 """
 
 from __future__ import annotations
@@ -35,11 +37,28 @@ def continue_run(trainer, ckpt: Path) -> Path | None:
         return None
     tail = version_dir.name[len("version_"):]
     logger._version = int(tail) if tail.isdigit() else version_dir.name
-    metrics = version_dir / "metrics.csv"
-    if metrics.is_file():
-        parts = [int(m.group(1)) for p in version_dir.iterdir() if (m := _PART.match(p.name))]
-        os.replace(metrics, version_dir / f"metrics.part{max(parts, default=-1) + 1}.csv")
+    set_aside_metrics(version_dir)
     return version_dir
+
+
+def set_aside_metrics(log_dir) -> None:
+    """Rename ``log_dir/metrics.csv`` to the next ``metrics.partN.csv``: a resumed fit whose logger
+    writes into the folder of the fit it continues (``continue_run``, or a logger with a fixed version
+    such as the benchmark's) would otherwise have its earlier rows deleted by Lightning's CSV writer."""
+    if not log_dir:
+        return
+    folder = Path(log_dir)
+    metrics = folder / "metrics.csv"
+    if metrics.is_file():
+        parts = [int(m.group(1)) for p in folder.iterdir() if (m := _PART.match(p.name))]
+        os.replace(metrics, folder / f"metrics.part{max(parts, default=-1) + 1}.csv")
+
+
+def metrics_files(log_dir) -> list[Path]:
+    """The metrics files of a log folder, oldest first: its set-aside parts, then metrics.csv."""
+    folder = Path(log_dir)
+    parts = sorted((int(m.group(1)), p) for p in folder.glob("metrics.part*.csv") if (m := _PART.match(p.name)))
+    return [p for _, p in parts] + ([folder / "metrics.csv"] if (folder / "metrics.csv").is_file() else [])
 
 
 def merge_metrics(log_dir) -> None:
@@ -47,10 +66,10 @@ def merge_metrics(log_dir) -> None:
     if not log_dir:
         return
     folder = Path(log_dir)
-    parts = sorted((int(m.group(1)), p) for p in folder.glob("metrics.part*.csv") if (m := _PART.match(p.name)))
+    files = metrics_files(folder)
+    parts = [p for p in files if p.name != "metrics.csv"]
     if not parts:
         return
-    files = [p for _, p in parts] + ([folder / "metrics.csv"] if (folder / "metrics.csv").is_file() else [])
     rows, keys = [], []
     for f in files:
         with open(f, newline="") as fh:
@@ -63,5 +82,5 @@ def merge_metrics(log_dir) -> None:
         writer.writeheader()
         writer.writerows(rows)
     os.replace(tmp, folder / "metrics.csv")
-    for _, p in parts:
+    for p in parts:
         p.unlink()
