@@ -15,6 +15,9 @@ forward pass at batch 1 vs at the batches a replan really uses, the share of pla
 calls, and the batched planner against its earlier forms (every proposal scored on all T masked
 copies; also the map and mission encoded in every pass and random numbers in int64 torch ops).
 
+models: the cost of one planning pass for randomly initialised models that differ in one model
+option (the value_iteration forms), per sequence at batch 8 and 64, against the paper's model.
+
 evaluation (with --ckpt): perf/evaluation.py in the same run, the paper's protocol on --val-maps
 validation maps x 5 starts with the evaluation as it ran before (``today``) and the extended preset,
 their wall and CPU time and the success of each, paired over maps.
@@ -47,6 +50,11 @@ OPTIONS = {  # name -> planner overrides, each beside today's planner
     "bf16": {"precision": "bfloat16"},
     "window+always+trim": {"energy": "window", "accept": "always", "trim_padding": True},
     "window+always+trim+compile": {"energy": "window", "accept": "always", "trim_padding": True, "compile": True},
+}
+MODELS = {  # name -> ModelConfig overrides of the model options that add work to every pass
+    "paper's model": {},
+    "value_iteration 20, vin": {"value_iteration": 20},
+    "value_iteration 20, shortest_path": {"value_iteration": 20, "value_iteration_kind": "shortest_path"},
 }
 CPU_OPTIONS = [k for k in OPTIONS if k != "bf16"]  # a CPU without bf16 units runs bf16 slower
 LEAP = dict(horizon=5, iterations=10, n_samples=1, argmax=True, execute="horizon", plan_length="horizon",
@@ -145,6 +153,37 @@ def options_table(make_planner, env, names, args, title):
         print(f"{name:26s} {rates(b)}  {rates(one)}  {x_wall:5.2f}x  {x_cpu:5.2f}x  "
               f"{b['actions'] == first['actions']!s:5s}  {one['actions'] == b['actions']!s:5s}  {b['share']:4.0%}{extra}")
     return rows
+
+
+def models_table(args, device):
+    """The cost of one planning pass (model.forward over a real planning window: s_0 known, the rest
+    masked) for randomly initialised default-size models that differ in one model option (MODELS),
+    at batch 8 and 64 sequences, the models taken in turn --repeats times, the fastest kept; ratios
+    to the paper's model. Per pass, not per plan: with other weights the planner would plan other
+    lengths, and a pass over fewer valid steps costs less."""
+    from adaptformer.data.tokenizer import MissionTokenizer
+    from adaptformer.model.transformer import EnergyTransformer, ModelConfig
+    from adaptformer.planner import GibbsPlanner, PlannerConfig
+
+    tok = MissionTokenizer()
+    models = {}
+    for name, opts in MODELS.items():
+        torch.manual_seed(0)
+        models[name] = EnergyTransformer(ModelConfig(vocab_size=tok.vocab_size, **opts)).eval().to(device)
+    planner = GibbsPlanner(models["paper's model"], PlannerConfig(iterations=args.iterations, n_samples=args.samples,
+                                                                   goal_source="oracle"),
+                           tokenizer=tok)
+    batches = (8, 64)
+    ms = {(n, b): [] for n in models for b in batches}
+    for _ in range(args.repeats):
+        for name, model in models.items():
+            for b in batches:
+                ms[name, b].append(per_sequence_forward_ms(model, planner, args.env, b, reps=20))
+    print(f"\nmodel options: one planning pass, RANDOMLY INITIALISED default-size models, {args.env} "
+          f"(fastest of {args.repeats})\n{'model':36s} " + "  ".join(f"ms/sequence at {b:3d}  x first" for b in batches))
+    first = {b: min(ms[next(iter(models)), b]) for b in batches}
+    for name in models:
+        print(f"{name:36s} " + "  ".join(f"{min(ms[name, b]):17.3f}  {min(ms[name, b]) / first[b]:6.2f}x" for b in batches))
 
 
 def leap_row(args, device):
@@ -292,7 +331,7 @@ def main():
     ap.add_argument("--max-rows", default=None, help="planner max_rows (an int or none; default: the config's)")
     ap.add_argument("--options", default=None, help=f"comma-separated, of {', '.join(OPTIONS)} "
                     "(default: all; bf16 only on a GPU)")
-    ap.add_argument("--sections", default="options,leap,bound", help="of options, leap, bound, evaluation")
+    ap.add_argument("--sections", default="options,leap,bound", help="of options, models, leap, bound, evaluation")
     ap.add_argument("--val-maps", type=int, default=50, help="evaluation: validation maps (x 5 starts)")
     ap.add_argument("--repeats", type=int, default=1, help="runs per measurement; the fastest is reported")
     ap.add_argument("--leap-envs", type=int, default=50)
@@ -320,6 +359,8 @@ def main():
           f"samples={cfg.n_samples}, max_rows={cfg.max_rows}")
     if "options" in sections:
         options_table(make_planner, args.env, args.options, args, "today's planner and each option:")
+    if "models" in sections:
+        models_table(args, device)
     if "leap" in sections:
         leap_row(args, device)
     if "bound" in sections:
