@@ -439,6 +439,44 @@ def test_value_supervision_regresses_the_value_maps_onto_the_demonstrations_step
         make_module(value_supervision=1.0)
     with pytest.raises(ValueError, match="value_supervision"):
         make_module(value_iteration=4, value_supervision=-1.0)
+    with pytest.raises(ValueError, match="value_move_supervision"):
+        make_module(value_move_supervision=1.0)
+
+
+def test_value_move_supervision_reads_the_value_map_as_a_policy_over_the_neighbouring_cells(data_root):
+    """model.value_move_supervision: at each demonstration step that moves to a neighbouring cell,
+    the cross-entropy of that cell among the four neighbours, logits v x rtg_scale; checked against a
+    loop over a known value map. Steps that turn in place add nothing."""
+    import torch.nn.functional as F
+
+    batch = fixed_batch(make_datamodule(data_root))
+    batch["subgoal"][0] = -1
+    torch.manual_seed(0)
+    m = make_module(value_iteration=4, value_move_supervision=1.0, subgoal_dropout=0.0)
+    assert "value_move_loss" not in make_module(value_iteration=4, value_supervision=1.0,
+                                                subgoal_dropout=0.0)._masked_losses(batch, False)
+    B, W, H = batch["grid"].shape[:3]
+    vmap = torch.randn(1, 2, W, H, generator=torch.Generator().manual_seed(0))
+    m.model.value_maps = lambda b: vmap.expand(b["grid"].shape[0], -1, -1, -1)
+    with torch.no_grad():
+        got = m._masked_losses(batch, training=False)["value_move_loss"]
+    total, n, turns = 0.0, 0, 0
+    for b in range(B):
+        for t in range(batch["valid"].shape[1] - 1):
+            if not (batch["valid"][b, t] and batch["valid"][b, t + 1]):
+                continue
+            (x, y), nxt = batch["pos"][b, t].tolist(), batch["pos"][b, t + 1].tolist()
+            nbs = [(x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)]
+            if list(nxt) == [x, y]:
+                turns += 1
+                continue
+            for k, on in ((0, batch["goal_togo"][b, t] >= 0 and batch["goals"][b, 0, 0] >= 0),
+                          (1, batch["subgoal"][b, 0] >= 0)):
+                if on:
+                    logits = torch.tensor([float(vmap[0, k, i, j]) * 10 if 0 <= i < W and 0 <= j < H else -math.inf
+                                           for i, j in nbs])
+                    total, n = total + float(F.cross_entropy(logits[None], torch.tensor([nbs.index(tuple(nxt))]))), n + 1
+    assert n > 0 and turns > 0 and float(got) == pytest.approx(total / n, rel=1e-5)
 
 
 def test_subgoal_dropout_is_the_default_and_draws_nothing_without_goal_tokens(data_root):

@@ -59,6 +59,7 @@ class AdaptformerModule(pl.LightningModule):
         value_iteration: int = 0,
         value_iteration_kind: str = "vin",
         value_supervision: float = 0.0,
+        value_move_supervision: float = 0.0,
         plugins: dict[str, Any] | None = None,
         goal_source: str = "augmentation",
         masked_copies: int | None = None,
@@ -97,6 +98,10 @@ class AdaptformerModule(pl.LightningModule):
                 own steps to go (-k / rtg_scale at the agent's cell, k steps before the demonstration
                 reaches its next goal or its window's last step, the sub-goal); 0 (the default): the
                 maps learn from the action NLL alone. Needs value_iteration > 0 (a deviation).
+            value_move_supervision: weight w > 0 of a cross-entropy that reads the value maps as a policy
+                over the four neighbouring cells (logits v x rtg_scale) and predicts the cell each
+                demonstration step moves to (toward the first goal before it is reached, and toward the
+                sub-goal); 0 (the default): off. Needs value_iteration > 0 (a deviation).
             plugins: plug-in name -> init args, or false to switch it off. See `adaptformer plugins`.
             goal_source: where plans get goals: "augmentation" (Adaptformer), "oracle" (LEAP), "none".
             masked_copies: masked copies per window (None = all H, as Algorithm 1; fewer is faster).
@@ -113,11 +118,12 @@ class AdaptformerModule(pl.LightningModule):
             raise ValueError(f"goal_source must be 'augmentation', 'oracle' or 'none', not {goal_source!r}")
         if not 0.0 <= subgoal_dropout <= 1.0:
             raise ValueError(f"subgoal_dropout is a probability in [0, 1], not {subgoal_dropout!r}")
-        if value_supervision < 0:
-            raise ValueError(f"value_supervision is a loss weight >= 0 (0: off), got {value_supervision!r}")
-        if value_supervision > 0 and not (value_iteration > 0 and use_goal_conditioning):
-            raise ValueError("model.value_supervision needs value maps: set model.value_iteration=K (K > 0) "
-                             "with goal conditioning on, or value_supervision=0")
+        for name, w in (("value_supervision", value_supervision), ("value_move_supervision", value_move_supervision)):
+            if w < 0:
+                raise ValueError(f"{name} is a loss weight >= 0 (0: off), got {w!r}")
+            if w > 0 and not (value_iteration > 0 and use_goal_conditioning):
+                raise ValueError(f"model.{name} needs value maps: set model.value_iteration=K (K > 0) "
+                                 f"with goal conditioning on, or {name}=0")
         plugin_spec = dict(DEFAULT_PLUGINS if plugins is None else plugins)
         self.save_hyperparameters()
         self.automatic_optimization = False
@@ -204,8 +210,8 @@ class AdaptformerModule(pl.LightningModule):
         entropy = (self.model.action_entropy(out, measure, training=training) * sel).sum() / n
         state_nll = self._state_nll(out, copies, sel) / n
         losses = {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
-        if self.hparams.get("value_supervision", 0.0) > 0:
-            losses["value_loss"] = self._value_loss(batch, training)
+        if self.hparams.get("value_supervision", 0.0) > 0 or self.hparams.get("value_move_supervision", 0.0) > 0:
+            losses.update(self._value_losses(batch, training))
         disc = self.plugin("discriminator")
         if self.hparams.plan_loss_weight > 0 or (disc is not None and disc.fakes == "plan"):
             losses.update(self._plan_losses(batch, training))  # (its pass also makes the "plan" fakes)
@@ -231,10 +237,12 @@ class AdaptformerModule(pl.LightningModule):
             + F.cross_entropy(out.togo_logits[sel], togo[sel], reduction="sum")
         )
 
-    def _value_loss(self, batch: dict[str, torch.Tensor], training: bool) -> torch.Tensor:
-        """Huber loss of the value maps at the agent's cell against minus the steps to go, / rtg_scale:
-        toward the first goal, the steps until the demonstration reaches it (``goal_togo``, where known);
-        toward the sub-goal (the window's last valid position), the steps until that last step."""
+    def _value_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
+        """``value_loss``: the Huber loss of the value maps at the agent's cell against minus the steps
+        to go, / rtg_scale: toward the first goal, the steps until the demonstration reaches it
+        (``goal_togo``, where known); toward the sub-goal (the window's last valid position), the steps
+        until that last step. ``value_move_loss``: at the same steps, where the next step moves to
+        another cell, the cross-entropy of that cell among the four neighbours with logits v x rtg_scale."""
         v = self.model.value_maps(batch)  # (B, 2, W, H)
         B, _, W, H = v.shape
         pos, valid = batch["pos"], batch["valid"]  # (B, T, 2), (B, T)
@@ -252,7 +260,22 @@ class AdaptformerModule(pl.LightningModule):
         scale = self.model.config.rtg_scale
         err = (F.smooth_l1_loss(at[:, 0], -togo_first.float() / scale, reduction="none") * sel_first).sum() + (
             F.smooth_l1_loss(at[:, 1], -togo_sub / scale, reduction="none") * sel_sub).sum()
-        return err / self._count(torch.cat([sel_first, sel_sub], 1), training)
+        out = {"value_loss": err / self._count(torch.cat([sel_first, sel_sub], 1), training)}
+        if self.hparams.get("value_move_supervision", 0.0) > 0:
+            steps = torch.tensor([[1, 0], [-1, 0], [0, 1], [0, -1]], device=pos.device)  # +x, -x, +y, -y
+            nb = pos[:, :-1, None, :] + steps  # (B, T-1, 4, 2) the neighbours of each step's cell
+            inside = (nb[..., 0] >= 0) & (nb[..., 0] < W) & (nb[..., 1] >= 0) & (nb[..., 1] < H)  # (B, T-1, 4)
+            idx = nb[..., 0].clamp(0, W - 1) * H + nb[..., 1].clamp(0, H - 1)  # (B, T-1, 4)
+            logits = v.reshape(B, 2, 1, W * H).expand(-1, -1, T - 1, -1).gather(
+                3, idx[:, None].expand(-1, 2, -1, -1)) * scale  # (B, 2, T-1, 4)
+            logits = logits.masked_fill(~inside[:, None], float("-inf"))
+            hit = (nb == pos[:, 1:, None, :]).all(-1)  # (B, T-1, 4) the cell the next step is in
+            moved = valid[:, :-1] & valid[:, 1:] & hit.any(-1)  # (B, T-1) a move to a neighbour
+            target = hit.float().argmax(-1)  # (B, T-1)
+            sel_m = torch.stack([moved & sel_first[:, :-1], moved & sel_sub[:, :-1]], 1)  # (B, 2, T-1)
+            ce = F.cross_entropy(logits[sel_m], target[:, None].expand(-1, 2, -1)[sel_m], reduction="sum")
+            out["value_move_loss"] = ce / self._count(sel_m, training)
+        return out
 
     def _plan_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
         """NLL of the window as the planner first sees it: s_0 known, everything after it masked.
@@ -315,6 +338,8 @@ class AdaptformerModule(pl.LightningModule):
                 loss = loss + w * (losses["plan_nll"] + self.hparams.state_loss_weight * losses["plan_state_nll"])
             if "value_loss" in losses:
                 loss = loss + self.hparams.value_supervision * losses["value_loss"]
+            if "value_move_loss" in losses:
+                loss = loss + self.hparams.value_move_supervision * losses["value_move_loss"]
             if entropy_plugin is not None:
                 loss = loss + entropy_plugin.policy_term(losses["entropy"])
             fake = real = None
@@ -372,7 +397,7 @@ class AdaptformerModule(pl.LightningModule):
                 "train/batches": self.batches_seen.float(),
             }
         )
-        for key in ("plan_nll", "plan_state_nll", "plan_acc0", "value_loss"):
+        for key in ("plan_nll", "plan_state_nll", "plan_acc0", "value_loss", "value_move_loss"):
             if key in losses:
                 logs[f"train/{key}"] = losses[key].detach()
         self.log_dict(logs, prog_bar=False, on_step=True, on_epoch=True, batch_size=batch["actions"].shape[0])
@@ -385,7 +410,7 @@ class AdaptformerModule(pl.LightningModule):
         self.log("val/nll", losses["nll"], on_epoch=True, prog_bar=True, batch_size=b, sync_dist=True)
         self.log("val/state_nll", losses["state_nll"], on_epoch=True, batch_size=b, sync_dist=True)
         self.log("val/entropy", losses["entropy"], on_epoch=True, batch_size=b, sync_dist=True)
-        for key in ("plan_nll", "plan_acc0", "value_loss"):
+        for key in ("plan_nll", "plan_acc0", "value_loss", "value_move_loss"):
             if key in losses:
                 self.log(f"val/{key}", losses[key], on_epoch=True, batch_size=b, sync_dist=True)
         ga = self.plugin("goal_augmentation")

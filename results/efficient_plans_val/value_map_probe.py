@@ -14,6 +14,7 @@ Two sources of the map:
     # model.value_supervision alone, for --fit-steps batches of the GoToObjMazeS4 demonstrations
     python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind vin
     python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind shortest_path
+    python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind shortest_path --moves 1
 """
 
 from __future__ import annotations
@@ -31,14 +32,16 @@ def ranks(a: np.ndarray) -> np.ndarray:
     return a.argsort(kind="stable").argsort(kind="stable").astype(float)
 
 
-def probe(model, env_id: str, maps: int) -> list[float]:
-    """Spearman(v, -BFS distance to the first goal) over the free cells of each validation map."""
+def probe(model, env_id: str, maps: int) -> tuple[list[float], list[float]]:
+    """Per validation map: Spearman(v, -BFS distance to the first goal) over the free cells, and the
+    descent accuracy: the share of free cells (the target's neighbours left out) whose free neighbour
+    of highest v is one step nearer the target by BFS (what a policy reading v locally needs)."""
     from adaptformer.envs import make_env, reset_with_start
     from adaptformer.envs.cells import cell_distances
     from adaptformer.envs.state import remaining_goals
     from adaptformer.evaluation.protocol import VAL_SEED_BASE
 
-    cors = []
+    cors, descents = [], []
     for seed in range(VAL_SEED_BASE, VAL_SEED_BASE + maps):
         env = make_env(env_id)
         with contextlib.redirect_stdout(io.StringIO()):
@@ -53,11 +56,19 @@ def probe(model, env_id: str, maps: int) -> list[float]:
             v = model.value_iteration(model.grid_encoder.embed(grid), torch.tensor([target]))[0].numpy()
         cells = [c for c in dist if c != target]
         cors.append(np.corrcoef(ranks(np.array([v[c] for c in cells])), ranks(np.array([-dist[c] for c in cells])))[0, 1])
+        hits = []
+        for (x, y) in cells:
+            if dist[(x, y)] < 2:
+                continue
+            nbs = [n for n in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)) if n in dist]
+            best = max(nbs, key=lambda n: v[n])
+            hits.append(dist[best] == dist[(x, y)] - 1)
+        descents.append(float(np.mean(hits)))
         env.close()
-    return cors
+    return cors, descents
 
 
-def fit(kind: str, steps: int, lr: float, seed: int, K: int):
+def fit(kind: str, steps: int, lr: float, seed: int, K: int, moves: float):
     """A fresh module with configs/maze.yaml's model, its value map fitted by the value_supervision loss alone."""
     from adaptformer.data.datamodule import AdaptformerDataModule
     from adaptformer.training.module import AdaptformerModule
@@ -67,7 +78,8 @@ def fit(kind: str, steps: int, lr: float, seed: int, K: int):
     dm.setup("fit")
     torch.manual_seed(seed)
     module = AdaptformerModule(grid_size=dm.grid_size, vocab_size=dm.vocab_size, horizon=8, value_iteration=K,
-                               value_iteration_kind=kind, value_supervision=1.0, plugins={},
+                               value_iteration_kind=kind, value_supervision=1.0, value_move_supervision=moves,
+                               plugins={},
                                goal_source="oracle")
     model = module.model
     enc = model.grid_encoder
@@ -78,7 +90,8 @@ def fit(kind: str, steps: int, lr: float, seed: int, K: int):
     t0 = time.time()
     for step in range(steps):
         batch = dm.train_set.batch(torch.randint(0, len(dm.train_set), (64,), generator=g))
-        loss = module._value_loss(batch, training=False)
+        parts = module._value_losses(batch, training=False)
+        loss = parts["value_loss"] + moves * parts.get("value_move_loss", 0.0)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -96,6 +109,7 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=20, help="K, with --fit-steps")
     ap.add_argument("--lr", type=float, default=3e-3, help="Adam's, with --fit-steps")
     ap.add_argument("--seed", type=int, default=0, help="with --fit-steps")
+    ap.add_argument("--moves", type=float, default=0.0, help="with --fit-steps: model.value_move_supervision")
     ap.add_argument("--env", default="GoToObjMazeS4G2")
     ap.add_argument("--maps", type=int, default=20)
     args = ap.parse_args()
@@ -108,11 +122,13 @@ def main() -> None:
             raise SystemExit(f"{args.ckpt}: trained without model.value_iteration; nothing to probe")
         what = args.ckpt
     else:
-        model = fit(args.kind, args.fit_steps, args.lr, args.seed, args.iterations).eval()
-        what = f"{args.kind} (K={args.iterations}) fitted for {args.fit_steps} batches, lr {args.lr}, seed {args.seed}"
-    cors = probe(model, args.env, args.maps)
+        model = fit(args.kind, args.fit_steps, args.lr, args.seed, args.iterations, args.moves).eval()
+        what = (f"{args.kind} (K={args.iterations}) fitted for {args.fit_steps} batches, lr {args.lr}, seed {args.seed}, "
+                f"value_move_supervision {args.moves}")
+    cors, descents = probe(model, args.env, args.maps)
     print(f"{what}\n{args.env}, {len(cors)} validation maps: Spearman(v, -BFS distance to the first goal) over the "
-          f"free cells: mean {np.mean(cors):.3f}, min {np.min(cors):.3f}, max {np.max(cors):.3f}")
+          f"free cells: mean {np.mean(cors):.3f}, min {np.min(cors):.3f}, max {np.max(cors):.3f}; descent accuracy "
+          f"(the highest-v free neighbour is one step nearer): mean {np.mean(descents):.3f}, min {np.min(descents):.3f}")
 
 
 if __name__ == "__main__":
