@@ -378,10 +378,12 @@ def test_shortest_path_kind_trains_through_the_nll_and_the_state_token():
     assert any(g.abs().sum() > 0 for g in grads)
 
 
-def test_value_features_read_the_agents_cell_and_its_four_neighbours_in_its_frame():
+@pytest.mark.parametrize("features", ["values", "relative"])
+def test_value_features_read_the_agents_cell_and_its_four_neighbours_in_its_frame(features):
     """The state token's value features are v at (here, ahead, right, behind, left) of the pose, for
-    the first goal and then the sub-goal: read with a known value map and an identity projection."""
-    model, batch = tiny(value_iteration=3), make_batch()
+    the first goal and then the sub-goal: read with a known value map and an identity projection.
+    "relative": v here, then each neighbour's v minus v here, times rtg_scale."""
+    model, batch = tiny(value_iteration=3, value_features=features), make_batch()
     W = H = 8
     vmap = (torch.arange(W)[:, None] * 10 + torch.arange(H)[None, :]).float()  # v(x, y) = 10 x + y
     model.value_iteration.forward = lambda emb, target: vmap.expand(target.shape[0], W, H) * (
@@ -396,7 +398,11 @@ def test_value_features_read_the_agents_cell_and_its_four_neighbours_in_its_fram
     with torch.no_grad():
         feats = model._value_features(batch)[:, 0]  # (B, d)
     want = torch.tensor([34.0, 44.0, 35.0, 24.0, 33.0])  # here, ahead, right, behind, left
+    if features == "relative":
+        want = torch.tensor([34.0, 100.0, 10.0, -100.0, -10.0])  # (v - 34) x rtg_scale 10
     assert torch.equal(feats[0, :5], want) and torch.equal(feats[0, 5:10], 2 * want)
+    with pytest.raises(ValueError, match="value_features"):
+        ModelConfig(value_features="differences")
     assert feats.shape[-1] == d and not feats[:, 10:].any()
 
 

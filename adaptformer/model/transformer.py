@@ -20,6 +20,7 @@ LOGVAR_MIN, LOGVAR_MAX = -5.0, 2.0
 N_DIRECTIONS = 4
 ENTROPY_MEASURES = ("gaussian", "policy")  # what the entropy constraint bounds (see action_entropy)
 VALUE_ITERATION_KINDS = ("vin", "shortest_path")  # how model.value_iteration computes its maps
+VALUE_FEATURES = ("values", "relative")  # what of the maps joins the state token
 
 
 @dataclass
@@ -54,6 +55,10 @@ class ModelConfig:
     # "shortest_path": K Bellman-Ford steps over the four moves with a learned cost >= 0 per cell, the
     # target at 0, so the map is minus a learned path cost from the start of training
     value_iteration_kind: str = "vin"
+    # "values": v at the agent's cell and its four neighbours (here, ahead, right, behind, left);
+    # "relative": v here, and each neighbour's v minus v here times rtg_scale (about +-1 per step of
+    # the return-to-go), so which way is downhill is not a small difference on a large offset
+    value_features: str = "values"
 
     def __post_init__(self):
         if self.policy_head not in ("gaussian", "categorical"):
@@ -62,6 +67,8 @@ class ModelConfig:
             raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
         if self.value_iteration < 0:
             raise ValueError(f"value_iteration is a number of iterations >= 0 (0: off), got {self.value_iteration}")
+        if self.value_features not in VALUE_FEATURES:
+            raise ValueError(f"unknown value_features {self.value_features!r}; valid: {', '.join(VALUE_FEATURES)}")
         if self.value_iteration_kind not in VALUE_ITERATION_KINDS:
             raise ValueError(f"unknown value_iteration_kind {self.value_iteration_kind!r}; "
                              f"valid: {', '.join(VALUE_ITERATION_KINDS)}")
@@ -334,6 +341,8 @@ class EnergyTransformer(nn.Module):
         idx = torch.stack([c[..., 0].clamp(0, W - 1) * H + c[..., 1].clamp(0, H - 1) for c in at], -1)  # (B, T, 5)
         T = idx.shape[1]
         vals = v[:, :, None, :].expand(-1, -1, T, -1).gather(3, idx[:, None].expand(-1, 2, -1, -1))  # (B, 2, T, 5)
+        if self.config.value_features == "relative":
+            vals = torch.cat([vals[..., :1], (vals[..., 1:] - vals[..., :1]) * self.config.rtg_scale], -1)
         return self.value_proj(vals.permute(0, 2, 1, 3).reshape(B, T, 10))  # (B, T, d)
 
     def value_maps(self, batch) -> torch.Tensor:

@@ -58,6 +58,7 @@ class AdaptformerModule(pl.LightningModule):
         max_goals: int = 4,
         value_iteration: int = 0,
         value_iteration_kind: str = "vin",
+        value_features: str = "values",
         value_supervision: float = 0.0,
         value_move_supervision: float = 0.0,
         plugins: dict[str, Any] | None = None,
@@ -94,6 +95,8 @@ class AdaptformerModule(pl.LightningModule):
                 the sub-goal to every state token (a deviation: the paper's model has none); 0 is off.
             value_iteration_kind: "vin" (a value iteration network) or "shortest_path" (Bellman-Ford
                 steps over the four moves with a learned cost per cell).
+            value_features: "values" (v here and at the four neighbours) or "relative" (v here, and the
+                neighbours' v minus it, times rtg_scale) in the state token.
             value_supervision: weight w > 0 of a regression of those value maps onto the demonstrations'
                 own steps to go (-k / rtg_scale at the agent's cell, k steps before the demonstration
                 reaches its next goal or its window's last step, the sub-goal); 0 (the default): the
@@ -143,6 +146,7 @@ class AdaptformerModule(pl.LightningModule):
             max_goals=max_goals,
             value_iteration=value_iteration,
             value_iteration_kind=value_iteration_kind,
+            value_features=value_features,
         )
         self.model = EnergyTransformer(self.config)
         defaults = {"d_model": d_model, "grid_size": grid_size, "horizon": horizon, "max_goals": max_goals}
