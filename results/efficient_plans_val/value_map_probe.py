@@ -15,6 +15,8 @@ Two sources of the map:
     python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind vin
     python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind shortest_path
     python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind shortest_path --moves 1
+    # where the map is right, does the policy follow it? (a saved run of the same checkpoint)
+    python results/efficient_plans_val/value_map_probe.py --ckpt CKPT --crosstab RESULTS [--episodes 40]
 """
 
 from __future__ import annotations
@@ -68,6 +70,56 @@ def probe(model, env_id: str, maps: int) -> tuple[list[float], list[float]]:
     return cors, descents
 
 
+def crosstab(model, results: str, episodes: int) -> dict:
+    """Over the successful episodes of a saved run (``adaptformer test --out``), each step taken with 9
+    or more steps of the remaining BFS optimum to go: is the map's descent right at that cell (toward
+    the BFS-nearest remaining goal), and did the step shorten, keep or lengthen the optimum?"""
+    from adaptformer.envs.cells import cell_distances
+    from adaptformer.envs.experts import bfs_plan
+    from adaptformer.envs.state import remaining_goals
+    from adaptformer.evaluation.replay import load_episodes, start
+
+    _, eps = load_episodes(results)
+    tab: dict = {}
+    for ep in [e for e in eps if e.get("success")][:episodes]:
+        env, u = start(ep)
+
+        def optimum():
+            with contextlib.redirect_stdout(io.StringIO()):
+                plan = bfs_plan(env)
+            return None if plan is None else len(plan)
+
+        before = optimum()
+        for action in ep["actions"]:
+            right = None
+            if before is not None and before >= 9:
+                W, H = u.grid.width, u.grid.height
+                free = np.array([[(c := u.grid.get(x, y)) is None or c.type == "door" for y in range(H)]
+                                 for x in range(W)])
+                pos = tuple(int(v) for v in u.agent_pos)
+                near = min(((g, d) for g in (tuple(map(int, g)) for g in remaining_goals(env))
+                            if pos in (d := cell_distances(free, g))), key=lambda gd: gd[1][pos], default=None)
+                if near is not None and near[1][pos] >= 2:
+                    target, dist = near
+                    grid = torch.as_tensor(u.grid.encode(), dtype=torch.long)[None]
+                    with torch.no_grad():
+                        v = model.value_iteration(model.grid_encoder.embed(grid), torch.tensor([target]))[0].numpy()
+                    x, y = pos
+                    nbs = [n for n in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)) if n in dist]
+                    right = dist[max(nbs, key=lambda n: v[n])] == dist[pos] - 1
+            _, reward, term, _, _ = env.step(action)
+            after = 0 if (term and reward > 0) else (None if term else optimum())
+            if right is not None and after is not None:
+                key = ("map right" if right else "map wrong",
+                       "lengthen" if after > before else "keep" if after == before else "shorten")
+                tab[key] = tab.get(key, 0) + 1
+            before = after
+            if term:
+                break
+        env.close()
+    return tab
+
+
 def fit(kind: str, steps: int, lr: float, seed: int, K: int, moves: float):
     """A fresh module with configs/maze.yaml's model, its value map fitted by the value_supervision loss alone."""
     from adaptformer.data.datamodule import AdaptformerDataModule
@@ -110,6 +162,9 @@ def main() -> None:
     ap.add_argument("--lr", type=float, default=3e-3, help="Adam's, with --fit-steps")
     ap.add_argument("--seed", type=int, default=0, help="with --fit-steps")
     ap.add_argument("--moves", type=float, default=0.0, help="with --fit-steps: model.value_move_supervision")
+    ap.add_argument("--crosstab", metavar="RESULTS", help="with --ckpt: a saved run of it (adaptformer test --out): "
+                    "the steps taken 9+ from the goal, by whether the map's descent is right there")
+    ap.add_argument("--episodes", type=int, default=40, help="with --crosstab: successful episodes read")
     ap.add_argument("--env", default="GoToObjMazeS4G2")
     ap.add_argument("--maps", type=int, default=20)
     args = ap.parse_args()
@@ -125,6 +180,15 @@ def main() -> None:
         model = fit(args.kind, args.fit_steps, args.lr, args.seed, args.iterations, args.moves).eval()
         what = (f"{args.kind} (K={args.iterations}) fitted for {args.fit_steps} batches, lr {args.lr}, seed {args.seed}, "
                 f"value_move_supervision {args.moves}")
+    if args.crosstab:
+        if not args.ckpt:
+            raise SystemExit("--crosstab reads a checkpoint's map: give --ckpt")
+        tab = crosstab(model, args.crosstab, args.episodes)
+        for m in ("map right", "map wrong"):
+            n = sum(v for k, v in tab.items() if k[0] == m)
+            shares = ", ".join(f"{k[1]} {100 * v / max(n, 1):.1f} %" for k, v in sorted(tab.items()) if k[0] == m)
+            print(f"{args.crosstab}: steps 9+ from the goal where the {m}: {n} ({shares})")
+        return
     cors, descents = probe(model, args.env, args.maps)
     print(f"{what}\n{args.env}, {len(cors)} validation maps: Spearman(v, -BFS distance to the first goal) over the "
           f"free cells: mean {np.mean(cors):.3f}, min {np.min(cors):.3f}, max {np.max(cors):.3f}; descent accuracy "
