@@ -48,10 +48,10 @@ def goal_change_steps(goals: np.ndarray) -> np.ndarray:
     """``(T+1,)`` per step t of an episode with remaining goals ``(T+1, G, 2)``: the first state
     from t on in which the remaining-goal set has changed (a goal was reached), else the last state."""
     n = len(goals)
-    change = np.full(n, n - 1, np.int64)
-    for t in range(n - 2, -1, -1):
-        change[t] = t + 1 if not np.array_equal(goals[t], goals[t + 1]) else change[t + 1]
-    return change
+    differs = (goals[1:] != goals[:-1]).any(axis=tuple(range(1, goals.ndim)))  # (T,) the set changes from t to t + 1
+    nxt = np.where(differs, np.arange(1, n), n)  # (T,) t + 1 where it changes, else "none"
+    later = np.minimum.accumulate(nxt[::-1])[::-1]  # (T,) the first change at or after t
+    return np.append(np.where(later == n, n - 1, later), n - 1).astype(np.int64)
 
 
 def goal_steps_to_go(goals: np.ndarray, success: bool) -> np.ndarray:
@@ -60,7 +60,7 @@ def goal_steps_to_go(goals: np.ndarray, success: bool) -> np.ndarray:
     n = len(goals)
     change = goal_change_steps(goals)[:-1]  # (T,)
     # a goal is reached when the set changes from t on, or the mission ends done
-    reached = np.array([not np.array_equal(goals[t], goals[change[t]]) for t in range(n - 1)], bool) | bool(success)
+    reached = (goals[:-1] != goals[change]).any(axis=tuple(range(1, goals.ndim))) | bool(success)
     togo = (change - np.arange(n - 1)).astype(np.float32)
     return np.where(reached, togo, -1.0).astype(np.float32)
 
