@@ -13,6 +13,8 @@ pairs:
   - {a: base_s0_extended, b: vi20_s0_extended, label: "value iteration (K=20) against none, extended"}
   - {a: base_s0_paper, b: vi20_s0_paper, label: "value iteration (K=20) against none, paper"}
   - {a: base_s0_extended_oracle, b: vi20_s0_extended_oracle, label: "value iteration (K=20) against none, extended, oracle goals"}
+  - {a: base_s0_extended, b: vsp20_s0_ep9_extended, label: "supervised shortest-path map against none, extended"}
+  - {a: base_s0_paper_oracle_argmax, b: vsp20_s0_ep9_paper_oracle_argmax, label: "supervised shortest-path map against none, paper, oracle goals, argmax"}
 entries:
   - {path: paper, label: "paper preset (K=4, S=2)"}
   - {path: paper_s8, label: "paper preset, S=8"}
@@ -42,3 +44,7 @@ entries:
   - {path: vi20_s0_extended, label: "seed 0 + value_iteration 20, extended preset"}
   - {path: base_s0_extended_oracle, label: "training seed 0, extended preset, oracle goals"}
   - {path: vi20_s0_extended_oracle, label: "seed 0 + value_iteration 20, extended preset, oracle goals"}
+  - {path: base_s0_paper_oracle_argmax, label: "training seed 0, paper preset, oracle goals, argmax"}
+  - {path: vsp20_s0_ep9_extended, label: "seed 0 + supervised shortest-path map, extended preset"}
+  - {path: vsp20_s0_ep9_extended_oracle_argmax, label: "seed 0 + supervised shortest-path map, extended, oracle goals, argmax"}
+  - {path: vsp20_s0_ep9_paper_oracle_argmax, label: "seed 0 + supervised shortest-path map, paper, oracle goals, argmax"}
