@@ -243,6 +243,11 @@ def main(argv: Sequence[str] | None = None) -> None:
             _lightning_cli([command, *rest])
         else:
             raise CLIError(f"unknown command {command!r}; choose one of fit, validate, {', '.join(sorted(COMMANDS))}")
+        sys.stdout.flush()  # a reader that went away (`| head`) surfaces here, not at interpreter exit
+    except BrokenPipeError:
+        # the reader of stdout closed it: stop quietly, as `cat | head` does (Python's documented recipe)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        raise SystemExit(1)
     except argparse.ArgumentError as err:
         message = " ".join(str(err).split())
         print(f"adaptformer: error: {message}; run `adaptformer {command} --help` for the accepted options",

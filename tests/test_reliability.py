@@ -707,6 +707,18 @@ def test_test_default_out_is_unique_to_the_checkpoint(tmp_path):
     assert default_out(a, root) == root / "maze__adaptformer__version_0__last-2"  # never over earlier results
 
 
+def test_a_reader_that_closed_stdout_ends_the_command_quietly():
+    """`adaptformer envs | head -1`: once the reader is gone, writing raises BrokenPipeError; the
+    command stops with status 1 and no traceback (it printed one before)."""
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the first line: every write to the pipe fails
+    try:
+        proc = subprocess.run([*CLI, "envs"], stdout=write, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
+
+
 def test_error_text_is_cut_at_a_word_not_inside_one():
     from adaptformer import shorten
 
