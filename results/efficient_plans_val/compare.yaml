@@ -15,6 +15,9 @@ pairs:
   - {a: base_s0_extended_oracle, b: vi20_s0_extended_oracle, label: "value iteration (K=20) against none, extended, oracle goals"}
   - {a: base_s0_extended, b: vsp20_s0_ep9_extended, label: "supervised shortest-path map against none, extended"}
   - {a: base_s0_paper_oracle_argmax, b: vsp20_s0_ep9_paper_oracle_argmax, label: "supervised shortest-path map against none, paper, oracle goals, argmax"}
+  - {a: base_s0_extended, b: vsr20_s0_ep9_extended, label: "supervised map, relative features, against none, extended"}
+  - {a: base_s0_paper, b: vsr20_s0_ep9_paper, label: "supervised map, relative features, against none, paper"}
+  - {a: vsp20_s0_ep9_extended_oracle_argmax, b: vsr20_s0_ep9_extended_oracle_argmax, label: "relative against raw value features, extended, oracle goals, argmax"}
 entries:
   - {path: paper, label: "paper preset (K=4, S=2)"}
   - {path: paper_s8, label: "paper preset, S=8"}
@@ -48,3 +51,6 @@ entries:
   - {path: vsp20_s0_ep9_extended, label: "seed 0 + supervised shortest-path map, extended preset"}
   - {path: vsp20_s0_ep9_extended_oracle_argmax, label: "seed 0 + supervised shortest-path map, extended, oracle goals, argmax"}
   - {path: vsp20_s0_ep9_paper_oracle_argmax, label: "seed 0 + supervised shortest-path map, paper, oracle goals, argmax"}
+  - {path: vsr20_s0_ep9_paper, label: "seed 0 + supervised map, relative features, paper preset"}
+  - {path: vsr20_s0_ep9_extended, label: "seed 0 + supervised map, relative features, extended preset"}
+  - {path: vsr20_s0_ep9_extended_oracle_argmax, label: "seed 0 + supervised map, relative features, extended, oracle goals, argmax"}
