@@ -84,7 +84,7 @@ def _lightning_cli(argv: list[str]) -> None:
             if self.config_init[self.subcommand].get("ckpt_path"):
                 from adaptformer.training.resume import set_aside_metrics
 
-                logger = self.trainer.logger  # a fixed version folder (the benchmark's): its earlier rows kept
+                logger = self.trainer.logger  # continue_run's folder or a fixed version: its earlier rows kept
                 set_aside_metrics(getattr(logger, "log_dir", None) if logger is not None else None)
             self.trainer.callbacks.append(SaveOnInterrupt())  # SIGTERM / Ctrl-C: last.ckpt after the batch
 

@@ -37,14 +37,14 @@ def continue_run(trainer, ckpt: Path) -> Path | None:
         return None
     tail = version_dir.name[len("version_"):]
     logger._version = int(tail) if tail.isdigit() else version_dir.name
-    set_aside_metrics(version_dir)
     return version_dir
 
 
 def set_aside_metrics(log_dir) -> None:
-    """Rename ``log_dir/metrics.csv`` to the next ``metrics.partN.csv``: a resumed fit whose logger
-    writes into the folder of the fit it continues (``continue_run``, or a logger with a fixed version
-    such as the benchmark's) would otherwise have its earlier rows deleted by Lightning's CSV writer."""
+    """Rename ``log_dir/metrics.csv`` to the next ``metrics.partN.csv``; called on every resume, after
+    ``continue_run``: a resumed fit whose logger writes into the folder of the fit it continues (that
+    of ``continue_run``, or a fixed version such as the benchmark's) would otherwise have its earlier
+    rows deleted by Lightning's CSV writer."""
     if not log_dir:
         return
     folder = Path(log_dir)
