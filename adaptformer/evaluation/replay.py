@@ -219,10 +219,11 @@ def loops_report(episodes: list[dict]) -> list[str]:
     return lines
 
 
-def optimum_steps(episode: dict):
+def optimum_steps(episode: dict, before_step=None):
     """Step one run's actions again and yield, per step, (pose before, pose after, remaining BFS optimum
     before, after): the optimum from the state to what is left of the mission, 0 once it is complete,
-    None where it is unknown (no plan found, or the run ended without success)."""
+    None where it is unknown (no plan found, or the run ended without success). ``before_step(env)``,
+    if given, is called with the env before each step is taken (to read the state a step starts from)."""
     from adaptformer.envs.experts import bfs_plan
 
     env, u = start(episode)
@@ -239,6 +240,8 @@ def optimum_steps(episode: dict):
         before = optimum()
         for action in episode["actions"]:
             was = pose()
+            if before_step is not None:
+                before_step(env)
             _, reward, term, _, _ = env.step(action)
             after = 0 if (term and reward > 0) else (None if term else optimum())
             yield was, pose(), before, after

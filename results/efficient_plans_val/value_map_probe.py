@@ -34,6 +34,26 @@ def ranks(a: np.ndarray) -> np.ndarray:
     return a.argsort(kind="stable").argsort(kind="stable").astype(float)
 
 
+def free_map(u) -> np.ndarray:
+    """(W, H) bool: the cells the distances run over (empty cells and doors) of an unwrapped env."""
+    return np.array([[(c := u.grid.get(x, y)) is None or c.type == "door" for y in range(u.grid.height)]
+                     for x in range(u.grid.width)])
+
+
+def value_map(model, u, target: tuple) -> np.ndarray:
+    """The model's value map (W, H) toward target on the env's current grid."""
+    grid = torch.as_tensor(u.grid.encode(), dtype=torch.long)[None]
+    with torch.no_grad():
+        return model.value_iteration(model.grid_encoder.embed(grid), torch.tensor([target]))[0].numpy()
+
+
+def descent_right(v: np.ndarray, dist: dict, cell: tuple) -> bool:
+    """Whether the free neighbour of cell with the highest v is one BFS step nearer the target."""
+    x, y = cell
+    nbs = [n for n in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)) if n in dist]
+    return dist[max(nbs, key=lambda n: v[n])] == dist[cell] - 1
+
+
 def probe(model, env_id: str, maps: int) -> tuple[list[float], list[float]]:
     """Per validation map: Spearman(v, -BFS distance to the first goal) over the free cells, and the
     descent accuracy: the share of free cells (the target's neighbours left out) whose free neighbour
@@ -50,22 +70,11 @@ def probe(model, env_id: str, maps: int) -> tuple[list[float], list[float]]:
             reset_with_start(env, seed, 0)
         u = env.unwrapped
         target = tuple(int(v) for v in remaining_goals(env)[0])
-        W, H = u.grid.width, u.grid.height
-        free = np.array([[(c := u.grid.get(x, y)) is None or c.type == "door" for y in range(H)] for x in range(W)])
-        dist = cell_distances(free, target)
-        grid = torch.as_tensor(u.grid.encode(), dtype=torch.long)[None]
-        with torch.no_grad():
-            v = model.value_iteration(model.grid_encoder.embed(grid), torch.tensor([target]))[0].numpy()
+        dist = cell_distances(free_map(u), target)
+        v = value_map(model, u, target)
         cells = [c for c in dist if c != target]
         cors.append(np.corrcoef(ranks(np.array([v[c] for c in cells])), ranks(np.array([-dist[c] for c in cells])))[0, 1])
-        hits = []
-        for (x, y) in cells:
-            if dist[(x, y)] < 2:
-                continue
-            nbs = [n for n in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)) if n in dist]
-            best = max(nbs, key=lambda n: v[n])
-            hits.append(dist[best] == dist[(x, y)] - 1)
-        descents.append(float(np.mean(hits)))
+        descents.append(float(np.mean([descent_right(v, dist, c) for c in cells if dist[c] >= 2])))
         env.close()
     return cors, descents
 
@@ -75,48 +84,30 @@ def crosstab(model, results: str, episodes: int) -> dict:
     or more steps of the remaining BFS optimum to go: is the map's descent right at that cell (toward
     the BFS-nearest remaining goal), and did the step shorten, keep or lengthen the optimum?"""
     from adaptformer.envs.cells import cell_distances
-    from adaptformer.envs.experts import bfs_plan
     from adaptformer.envs.state import remaining_goals
-    from adaptformer.evaluation.replay import load_episodes, start
+    from adaptformer.evaluation.replay import load_episodes, optimum_steps
+
+    def right_here(env):
+        """The descent at the agent's cell toward its BFS-nearest remaining goal; None where undefined."""
+        u = env.unwrapped
+        free, pos = free_map(u), tuple(int(v) for v in u.agent_pos)
+        near = min(((g, d) for g in (tuple(map(int, g)) for g in remaining_goals(env))
+                    if pos in (d := cell_distances(free, g))), key=lambda gd: gd[1][pos], default=None)
+        if near is None or near[1][pos] < 2:
+            return None
+        return descent_right(value_map(model, u, near[0]), near[1], pos)
 
     _, eps = load_episodes(results)
     tab: dict = {}
     for ep in [e for e in eps if e.get("success")][:episodes]:
-        env, u = start(ep)
-
-        def optimum():
-            with contextlib.redirect_stdout(io.StringIO()):
-                plan = bfs_plan(env)
-            return None if plan is None else len(plan)
-
-        before = optimum()
-        for action in ep["actions"]:
-            right = None
-            if before is not None and before >= 9:
-                W, H = u.grid.width, u.grid.height
-                free = np.array([[(c := u.grid.get(x, y)) is None or c.type == "door" for y in range(H)]
-                                 for x in range(W)])
-                pos = tuple(int(v) for v in u.agent_pos)
-                near = min(((g, d) for g in (tuple(map(int, g)) for g in remaining_goals(env))
-                            if pos in (d := cell_distances(free, g))), key=lambda gd: gd[1][pos], default=None)
-                if near is not None and near[1][pos] >= 2:
-                    target, dist = near
-                    grid = torch.as_tensor(u.grid.encode(), dtype=torch.long)[None]
-                    with torch.no_grad():
-                        v = model.value_iteration(model.grid_encoder.embed(grid), torch.tensor([target]))[0].numpy()
-                    x, y = pos
-                    nbs = [n for n in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)) if n in dist]
-                    right = dist[max(nbs, key=lambda n: v[n])] == dist[pos] - 1
-            _, reward, term, _, _ = env.step(action)
-            after = 0 if (term and reward > 0) else (None if term else optimum())
-            if right is not None and after is not None:
-                key = ("map right" if right else "map wrong",
-                       "lengthen" if after > before else "keep" if after == before else "shorten")
-                tab[key] = tab.get(key, 0) + 1
-            before = after
-            if term:
-                break
-        env.close()
+        right: list = []
+        steps = optimum_steps(ep, before_step=lambda env: right.append(right_here(env)))
+        for i, (_, _, before, after) in enumerate(steps):
+            if before is None or before < 9 or after is None or right[i] is None:
+                continue
+            key = ("map right" if right[i] else "map wrong",
+                   "lengthen" if after > before else "keep" if after == before else "shorten")
+            tab[key] = tab.get(key, 0) + 1
     return tab
 
 
