@@ -16,7 +16,9 @@ calls, and the batched planner against its earlier forms (every proposal scored 
 copies; also the map and mission encoded in every pass and random numbers in int64 torch ops).
 
 models: the cost of one planning pass for randomly initialised models that differ in one model
-option (the value_iteration forms), per sequence at batch 8 and 64, against the paper's model.
+option (the value_iteration forms), per sequence at batch 8 and 64, against the paper's model; and of
+one whole replan (--iterations, --samples chains, oracle goals, the whole horizon, 8 envs) per env, with the value maps
+computed once per replan (today) and in every pass (before), against the paper's model.
 
 evaluation (with --ckpt): perf/evaluation.py in the same run, the paper's protocol on --val-maps
 validation maps x 5 starts with the evaluation as it ran before (``today``) and the extended preset,
@@ -175,15 +177,54 @@ def models_table(args, device):
                            tokenizer=tok)
     batches = (8, 64)
     ms = {(n, b): [] for n in models for b in batches}
+    replan = {(n, c): [] for n in models for c in (True, False)}
     for _ in range(args.repeats):
         for name, model in models.items():
             for b in batches:
                 ms[name, b].append(per_sequence_forward_ms(model, planner, args.env, b, reps=20))
+            for cache in (True, False) if model.value_iteration is not None else (True,):
+                replan[name, cache].append(replan_ms(model, args, cache))
     print(f"\nmodel options: one planning pass, RANDOMLY INITIALISED default-size models, {args.env} "
-          f"(fastest of {args.repeats})\n{'model':36s} " + "  ".join(f"ms/sequence at {b:3d}  x first" for b in batches))
+          f"(fastest of {args.repeats})\n{'model':36s} " + "  ".join(f"ms/sequence at {b:3d}  x first" for b in batches)
+          + f"  one replan (K={args.iterations}, {args.samples} chains) {'CPU ' if args.device == 'cpu' else ''}ms/env, "
+          "x first: value maps once  in every pass")
     first = {b: min(ms[next(iter(models)), b]) for b in batches}
+    first_replan = min(replan[next(iter(models)), True])
     for name in models:
-        print(f"{name:36s} " + "  ".join(f"{min(ms[name, b]):17.3f}  {min(ms[name, b]) / first[b]:6.2f}x" for b in batches))
+        once = min(replan[name, True])
+        every = f"{min(replan[name, False]):8.1f}  {min(replan[name, False]) / first_replan:5.2f}x" \
+            if replan[name, False] else f"{'-':>8s}  {'':6s}"
+        print(f"{name:36s} " + "  ".join(f"{min(ms[name, b]):17.3f}  {min(ms[name, b]) / first[b]:6.2f}x" for b in batches)
+              + f"  {'':20s}{once:8.1f}  {once / first_replan:5.2f}x  {every}")
+
+
+def replan_ms(model, args, cache_value_maps: bool, n_envs: int = 8, reps: int = 3) -> float:
+    """ms per env of one whole replan of n_envs envs (oracle goals, the whole horizon planned), the
+    fastest of reps; on a CPU in this process's CPU time (a shared CPU's waits left out)."""
+    from adaptformer.data.tokenizer import MissionTokenizer
+    from adaptformer.envs import extract_state, make_env, remaining_goals, reset_with_start
+    from adaptformer.planner import EpisodeMemory, GibbsPlanner, PlannerConfig
+
+    # the whole horizon planned: with random weights the model would size plans differently per model
+    planner = GibbsPlanner(model, PlannerConfig(iterations=args.iterations, n_samples=args.samples,
+                                                goal_source="oracle", plan_length="horizon"),
+                           tokenizer=MissionTokenizer())
+    planner.cache_value_maps = cache_value_maps
+    states, goals = [], []
+    for i in range(n_envs):
+        env = make_env(args.env)
+        reset_with_start(env, 1_000_000 + i, 0)
+        states.append(extract_state(env))
+        goals.append(remaining_goals(env))
+    best = float("inf")
+    for _ in range(reps):
+        memories = [EpisodeMemory(i) for i in range(n_envs)]
+        sync()
+        t = time.process_time() if args.device == "cpu" else time.perf_counter()
+        planner.plan(states, memories, oracle_goals=goals)
+        sync()
+        best = min(best, (time.process_time() if args.device == "cpu" else time.perf_counter()) - t)
+    return best / n_envs * 1000
 
 
 def leap_row(args, device):

@@ -135,6 +135,35 @@ def test_map_and_mission_encoded_once_per_replan_with_the_same_plan(model, ga, m
     assert close(cached.energy, fresh.energy) and close(cached.energy_trace, fresh.energy_trace)
 
 
+@pytest.mark.parametrize("kind", ["vin", "shortest_path"])
+def test_value_maps_computed_once_per_replan_with_the_same_plan(ga, monkeypatch, kind):
+    """With value maps on, a replan computes them once per env once its goal tokens are set, not in
+    each pass, and plans what computing them in every pass plans: the maps depend on the map and the
+    goals alone, which a replan's passes never change."""
+    torch.manual_seed(0)
+    cfg = ModelConfig(vocab_size=MissionTokenizer().vocab_size, d_model=32, n_layers=1, n_heads=2, horizon=4,
+                      cnn_channels=8, value_iteration=3, value_iteration_kind=kind, value_features="relative")
+    vmodel = EnergyTransformer(cfg).eval()
+    calls = []
+    real = vmodel.value_maps
+    monkeypatch.setattr(vmodel, "value_maps", lambda b: (calls.append(b["grid"].shape[0]), real(b))[1])
+    cached = make_planner(vmodel, ga, max_rows=8).plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    assert calls == [5]  # 5 envs, once; the proposals' context reads no value maps (it sees no goals)
+
+    def uncached(self, s, m, o=None):
+        with torch.no_grad():
+            return self._plan(s, m, o)
+
+    monkeypatch.setattr(GibbsPlanner, "plan", uncached)
+    calls.clear()
+    fresh = make_planner(vmodel, ga, max_rows=8).plan(STATES, [EpisodeMemory(i) for i in range(5)])
+    # every pass: 4 proposal passes over 2 chunks, then the energy passes (chunks of only the chains
+    # whose proposal changed something: how many depends on what was sampled)
+    assert len(calls) > 4 * 2 and calls[0] == 8
+    assert torch.equal(cached.actions, fresh.actions)
+    assert close(cached.energy, fresh.energy) and close(cached.energy_trace, fresh.energy_trace)
+
+
 OPTIONS = [dict(energy="per_step", accept="lower"), dict(energy="per_step", accept="always"),
            dict(energy="window", accept="lower"), dict(energy="window", accept="always")]
 

@@ -313,8 +313,9 @@ class EnergyTransformer(nn.Module):
         first = goals[:, 0] if goals.shape[1] else torch.full_like(subgoal, -1)
         return first, subgoal
 
-    def _local_features(self, cells: torch.Tensor, batch) -> torch.Tensor:
-        """Map features of the agent's cell and of the cell it faces, per step -> (B, T, d).
+    def _local_features(self, cells: torch.Tensor, batch, values=None) -> torch.Tensor:
+        """Map features of the agent's cell and of the cell it faces, per step -> (B, T, d); ``values``:
+        the batch's ``value_maps``, when already computed.
 
         The pooled map token cannot say what lies directly ahead (a wall, a door, a blocking object);
         reading the CNN's cell features at the pose makes "forward" depend on it.
@@ -327,16 +328,17 @@ class EnergyTransformer(nn.Module):
         pick = lambda idx: cells.gather(1, idx[..., None].expand(-1, -1, cells.shape[-1]))  # noqa: E731
         local = self.here_proj(pick(here)) + self.ahead_proj(pick(ahead))  # (B, T, d)
         if self.value_iteration is not None:
-            local = local + self._value_features(batch)
+            local = local + self._value_features(batch, values)
         return local
 
-    def _value_features(self, batch) -> torch.Tensor:
+    def _value_features(self, batch, values=None) -> torch.Tensor:
         """Learned values toward the first goal and the sub-goal at the agent's cell and the cells
-        ahead, right, behind and left of it, per step -> (B, T, d)."""
+        ahead, right, behind and left of it, per step -> (B, T, d). ``values``: the batch's
+        ``value_maps`` (B, 2, W, H), when already computed."""
         W, H = batch["grid"].shape[1:3]
         pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
         B = pos.shape[0]
-        v = self.value_maps(batch).reshape(B, 2, W * H)  # (B, 2, W*H)
+        v = (self.value_maps(batch) if values is None else values).reshape(B, 2, W * H)  # (B, 2, W*H)
         at = [pos] + [pos + self.dir_vec[(direction + k) % N_DIRECTIONS] for k in range(N_DIRECTIONS)]
         idx = torch.stack([c[..., 0].clamp(0, W - 1) * H + c[..., 1].clamp(0, H - 1) for c in at], -1)  # (B, T, 5)
         T = idx.shape[1]
@@ -359,7 +361,9 @@ class EnergyTransformer(nn.Module):
     def encode_static(self, batch) -> tuple:
         """What depends on the map and the mission alone: (cells (B, W*H, d), map token (B, d), mission
         (B, d), has mission (B,)). A planner computes it once per replan and passes it as ``static``:
-        its passes change poses and actions, never the map or the mission."""
+        its passes change poses and actions, never the map or the mission. With value maps on, a
+        planner may append the batch's ``value_maps`` (B, 2, W, H) as a fifth element once its goal
+        tokens are set (they depend on the map and the goals, which a replan's passes keep too)."""
         cells, map_tok = self.grid_encoder(batch["grid"])  # (B, W*H, d), (B, d)
         mission, has_mission = self.text_encoder(batch["mission"])  # (B, d), (B,)
         return cells, map_tok, mission, has_mission
@@ -367,8 +371,9 @@ class EnergyTransformer(nn.Module):
     def _condition_tokens(self, batch, static=None):
         """Map, mission, goal and sub-goal tokens (B, Nc, d), their key-padding mask (B, Nc), local features."""
         cfg = self.config
-        cells, map_tok, mission, has_mission = static if static is not None else self.encode_static(batch)
-        local = self._local_features(cells, batch)  # (B, T, d)
+        static = static if static is not None else self.encode_static(batch)
+        cells, map_tok, mission, has_mission = static[:4]
+        local = self._local_features(cells, batch, static[4] if len(static) > 4 else None)  # (B, T, d)
         toks = [map_tok + self.type_embed.weight[0], mission + self.type_embed.weight[1]]
         if cfg.use_goal_conditioning:
             goals, subgoal = self._goals(batch)
@@ -601,7 +606,7 @@ class EnergyTransformer(nn.Module):
     def encode_context(self, batch: dict, static=None) -> dict:
         """Embeddings the goal-augmentation plug-in reads; pose is step 0 and sees no goal. ``static``:
         this batch's ``encode_static``, when already computed (the planner's, once per replan)."""
-        cells, map_tok, mission, _ = static if static is not None else self.encode_static(batch)
+        cells, map_tok, mission, _ = (static if static is not None else self.encode_static(batch))[:4]
         B = mission.shape[0]
         clauses = batch.get("mission_clauses")
         if clauses is None:

@@ -53,6 +53,10 @@ class GibbsPlanner:
     # Score only the chains whose proposal changed something (the others keep their energy). The
     # plans are the same either way; False scores every chain, as tests and benchmarks compare.
     skip_unchanged = True
+    # With value maps on, compute them once per replan, when the goal tokens are set, and hand them to
+    # every pass with the encoded map and mission (the same plans; False recomputes them in every pass,
+    # as benchmarks compare).
+    cache_value_maps = True
 
     def __init__(self, model, config: PlannerConfig | dict | None = None, goal_augmentation=None,
                  goal_source: str | None = None, lambda1=0.0, tokenizer=None, use_subgoal: bool = True):
@@ -141,6 +145,8 @@ class GibbsPlanner:
                   else None)
         goals, subgoal = self._goal_tokens(base, states, memories, oracle_goals, static)
         base["goals"], base["subgoal"] = torch.as_tensor(goals, device=dev), torch.as_tensor(subgoal, device=dev)
+        if static is not None and self.cache_value_maps and getattr(self.model, "value_iteration", None) is not None:
+            static = static + (self.model.value_maps(base),)  # the goals are set: their value maps, once too
         batch = {k: v.repeat_interleave(S, 0) for k, v in base.items()}  # chain rows b = n * S + s
         B = N * S
         keys = torch.tensor([[cfg.seed, m.key, m.replans] for m in memories], dtype=torch.long, device=dev)
