@@ -356,3 +356,57 @@ def test_novelty_picks_the_chain_with_the_fewest_visited_planned_poses(model, ga
         picked = [s for s in range(4) if torch.equal(b["pos"][n * 4 + s], plan.pos[n])
                   and torch.equal(b["direction"][n * 4 + s], plan.direction[n])]
         assert picked and min(counts[s] for s in picked) == counts.min()
+
+
+def test_value_progress_rewards_the_planned_steps_nearer_the_target_by_the_value_map():
+    from plugins.planner import ValueProgress
+    from plugins.planner.base import Chains
+
+    v = np.zeros((2, 6, 6))
+    v[0] = -np.add.outer(np.arange(6), np.arange(6))  # goal map: minus the grid distance to (0, 0)
+    v[1] = -v[0]  # sub-goal map: the other way
+    pos = np.array([[[3, 3], [2, 3], [1, 3], [1, 2]],  # 4 planned steps, ends 3 nearer (6 -> 3)
+                    [[3, 3], [3, 4], [3, 5], [0, 0]]])  # length 3: ends at (3, 5), 2 farther; (0, 0) is padding
+    chains = Chains(pos=pos, direction=np.zeros((2, 4), dtype=np.int64), length=np.array([4, 3]), values=v)
+    assert ValueProgress(weight=2.0).chain_penalty(chains, None, None).tolist() == [-6.0, 4.0]
+    assert ValueProgress(weight=1.0, target="subgoal").chain_penalty(chains, None, None).tolist() == [3.0, -2.0]
+    with pytest.raises(ValueError, match="value_progress weight must be a number >= 0"):
+        PlannerConfig(plugins={"value_progress": {"weight": -1}})
+    with pytest.raises(ValueError, match="value_progress target must be one of goal, subgoal"):
+        PlannerConfig(plugins={"value_progress": {"target": "door"}})
+
+
+def test_value_progress_needs_a_model_with_value_maps_and_reads_this_replans_maps(model, ga):
+    """One line for a model without value maps; with them the plug-in sees each env's own maps of
+    this replan in steps, and a large weight executes a chain of the most planned progress."""
+    from adaptformer.data.tokenizer import MissionTokenizer
+    from adaptformer.model.transformer import EnergyTransformer, ModelConfig
+
+    with pytest.raises(ValueError, match="value_progress reads the model's value maps, and this model has none"):
+        core_planner(model, ga, plugins={"value_progress": {}})
+    torch.manual_seed(0)
+    vmodel = EnergyTransformer(ModelConfig(vocab_size=MissionTokenizer().vocab_size, d_model=32, n_layers=1,
+                                           n_heads=2, horizon=4, cnn_channels=8, value_iteration=6,
+                                           value_iteration_kind="shortest_path")).eval()
+    kw = dict(n_samples=4, iterations=2, goal_source="oracle")
+    goals = [np.array([[5, 5]])] * 5
+    seen = {}
+    big = core_planner(vmodel, ga, plugins={"value_progress": {"weight": 1e6}}, **kw)
+    real = big.plugins[0].chain_penalty
+
+    def spy(chains, state, memory):
+        seen.setdefault("chains", []).append(chains)
+        return real(chains, state, memory)
+
+    big.plugins[0].chain_penalty = spy
+    plan = big.plan(STATES, [EpisodeMemory(i) for i in range(5)], oracle_goals=goals)
+    for n, st in enumerate(STATES):
+        c = seen["chains"][n]
+        batch = {"grid": torch.as_tensor(st["grid"])[None].long(), "pos": torch.zeros(1, 4, 2, dtype=torch.long),
+                 "goals": torch.tensor([[[5, 5]]]), "subgoal": plan.subgoal[n:n + 1]}
+        with torch.no_grad():
+            want = vmodel.value_maps(batch)[0].numpy() * vmodel.config.rtg_scale
+        assert np.allclose(c.values, want, atol=1e-5)  # this env's maps (another batch shape: rounding)
+        progress = -real(c, st, None) / 1e6
+        picked = [s for s in range(4) if np.array_equal(c.pos[s], plan.pos[n].numpy())]
+        assert picked and max(progress[s] for s in picked) == progress.max()

@@ -81,6 +81,10 @@ class GibbsPlanner:
             p.setup(config)
         rules = [p.reach_rule for p in self.plugins if p.reach_rule]
         self.reach = rules[0] if rules else "mission"
+        needs = [p.name for p in self.plugins if p.needs_value_maps]
+        if needs and getattr(model, "value_iteration", None) is None:
+            raise ValueError(f"planner plug-in {needs[0]} reads the model's value maps, and this model has none: "
+                             "use a checkpoint trained with model.value_iteration=K (K > 0), or leave the plug-in out")
         self._cache_static, self._static = False, None  # plan(): the map and mission encoded once per replan
         self._passes, self._energy_rows = None, 0  # per replan: the model's PassOptions, energy rows run
         self.stats = {"plan_s": 0.0, "forward_s": 0.0, "energy_s": 0.0, "context_s": 0.0,
@@ -211,10 +215,16 @@ class GibbsPlanner:
     def _chain_penalty(self, batch, states, memories, N, S) -> torch.Tensor:
         """(B,) float64: the plug-ins' chain penalties (``PlannerPlugin.chain_penalty``), 0 where none."""
         pos, dirs, lens = (t.cpu().numpy() for t in (batch["pos"], batch["direction"], batch["valid"].sum(1)))
+        values = None
+        if any(p.needs_value_maps for p in self.plugins):  # every chain of an env has the env's maps
+            maps = (self._static[4] if self._static is not None and len(self._static) > 4
+                    else self.model.value_maps(batch))  # (B, 2, W, H)
+            values = (maps[::S] * self.model.config.rtg_scale).cpu().numpy()  # (N, 2, W, H) in steps
         out = np.zeros(N * S)
         for n, (st, m) in enumerate(zip(states, memories)):
             rows = slice(n * S, (n + 1) * S)
-            chains = Chains(pos=pos[rows], direction=dirs[rows], length=lens[rows])
+            chains = Chains(pos=pos[rows], direction=dirs[rows], length=lens[rows],
+                            values=None if values is None else values[n])
             for p in self.plugins:
                 extra = p.chain_penalty(chains, st, m)
                 if extra is not None:

@@ -8,7 +8,9 @@ from plugins.planner.base import PLANNER_PLUGINS, PlannerPlugin, register_planne
 from plugins.planner.goals import NearestGoal, Reach, commit_nearest
 from plugins.planner.noops import AvoidNoops, NoopExplore, NoopMemory
 from plugins.planner.novelty import Novelty
+from plugins.planner.progress import ValueProgress
 from plugins.planner.warm_start import WarmStart
 
 __all__ = ["PLANNER_PLUGINS", "PlannerPlugin", "register_planner_plugin", "NearestGoal", "Reach",
-           "commit_nearest", "AvoidNoops", "NoopExplore", "NoopMemory", "Novelty", "WarmStart"]
+           "commit_nearest", "AvoidNoops", "NoopExplore", "NoopMemory", "Novelty",
+           "ValueProgress", "WarmStart"]

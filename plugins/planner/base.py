@@ -37,6 +37,9 @@ class Chains(NamedTuple):
     pos: np.ndarray  # (S, T, 2) planned cells, step 0 = the current one
     direction: np.ndarray  # (S, T)
     length: np.ndarray  # (S,) planned steps (the valid prefix)
+    # (2, W, H): the model's value maps of this replan toward the first goal and the sub-goal, in
+    # steps (v x rtg_scale), for a plug-in with ``needs_value_maps``; None otherwise
+    values: np.ndarray | None = None
 
 
 class PlannerPlugin:
@@ -45,6 +48,7 @@ class PlannerPlugin:
     name: str = ""
     description: str = ""
     reach_rule: str | None = None
+    needs_value_maps: bool = False  # True: chain_penalty reads Chains.values (a model with value maps)
 
     def setup(self, config) -> None:
         """Called once with the planner's PlannerConfig (seed, horizon, execute mode)."""
