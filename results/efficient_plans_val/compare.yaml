@@ -18,6 +18,9 @@ pairs:
   - {a: base_s0_extended, b: vsr20_s0_ep9_extended, label: "supervised map, relative features, against none, extended"}
   - {a: base_s0_paper, b: vsr20_s0_ep9_paper, label: "supervised map, relative features, against none, paper"}
   - {a: vsp20_s0_ep9_extended_oracle_argmax, b: vsr20_s0_ep9_extended_oracle_argmax, label: "relative against raw value features, extended, oracle goals, argmax"}
+  - {a: vsr20_s0_ep9_extended, b: vsr20_s0_ep9_extended_vp1, label: "relative features, value_progress 1 against none, extended"}
+  - {a: vsr20_s0_ep9_extended_s8, b: vsr20_s0_ep9_extended_vp1_s8, label: "relative features, value_progress 1 against none, extended, S=8"}
+  - {a: vsr20_s0_ep9_extended_s8, b: vsr20_s0_ep9_extended_vp3_s8, label: "relative features, value_progress 3 against none, extended, S=8"}
 entries:
   - {path: paper, label: "paper preset (K=4, S=2)"}
   - {path: paper_s8, label: "paper preset, S=8"}
@@ -54,3 +57,8 @@ entries:
   - {path: vsr20_s0_ep9_paper, label: "seed 0 + supervised map, relative features, paper preset"}
   - {path: vsr20_s0_ep9_extended, label: "seed 0 + supervised map, relative features, extended preset"}
   - {path: vsr20_s0_ep9_extended_oracle_argmax, label: "seed 0 + supervised map, relative features, extended, oracle goals, argmax"}
+  - {path: vsr20_s0_ep9_extended_s8, label: "seed 0 + supervised map, relative features, extended, S=8"}
+  - {path: vsr20_s0_ep9_extended_vp1, label: "seed 0 + supervised map, relative features, extended + value_progress 1"}
+  - {path: vsr20_s0_ep9_extended_vp1_s8, label: "seed 0 + supervised map, relative features, extended + value_progress 1, S=8"}
+  - {path: vsr20_s0_ep9_extended_vp3_s8, label: "seed 0 + supervised map, relative features, extended + value_progress 3, S=8"}
+  - {path: vsr20_s0_ep9_extended_vp1sub_s8, label: "seed 0 + supervised map, relative features, extended + value_progress 1 (sub-goal map), S=8"}
