@@ -443,6 +443,36 @@ def test_value_supervision_regresses_the_value_maps_onto_the_demonstrations_step
         make_module(value_move_supervision=1.0)
 
 
+def test_value_maps_computed_once_per_batch_for_every_loss_with_the_same_losses_and_gradients(data_root):
+    """With value maps on, a batch's map, mission and value maps are computed once and shared by the
+    masked copies, the value losses and the plan pass; the losses and the gradients are what
+    computing them in each gives (to rounding: the gradients sum through one node instead of three)."""
+    batch = fixed_batch(make_datamodule(data_root))
+    names = ("nll", "state_nll", "value_loss", "value_move_loss", "plan_nll", "plan_state_nll")
+
+    def run(share):
+        torch.manual_seed(0)
+        m = make_module(value_iteration=4, value_iteration_kind="shortest_path", value_features="relative",
+                        value_supervision=1.0, value_move_supervision=1.0, subgoal_dropout=0.0)
+        m.share_value_maps = share
+        calls = []
+        real = m.model.value_maps
+        m.model.value_maps = lambda b: (calls.append(1), real(b))[1]
+        torch.manual_seed(1)  # the same masked copies
+        losses = m._masked_losses(batch, training=False)
+        sum(losses[k] for k in names).backward()
+        grads = {k: p.grad.clone() for k, p in m.model.named_parameters() if p.grad is not None}
+        return {k: float(losses[k].detach()) for k in names}, grads, len(calls)
+
+    shared, g_shared, n_shared = run(True)
+    each, g_each, n_each = run(False)
+    assert n_shared == 1 and n_each == 3  # masked copies, value losses, plan pass
+    assert shared == pytest.approx(each, rel=1e-5)
+    assert g_shared.keys() == g_each.keys() and "value_iteration.cost.0.weight" in g_shared
+    for k in g_each:
+        assert torch.allclose(g_shared[k], g_each[k], rtol=1e-4, atol=1e-6), k
+
+
 def test_value_move_supervision_reads_the_value_map_as_a_policy_over_the_neighbouring_cells(data_root):
     """model.value_move_supervision: at each demonstration step that moves to a neighbouring cell,
     the cross-entropy of that cell among the four neighbours, logits v x rtg_scale; checked against a

@@ -39,6 +39,11 @@ class NonFiniteLossError(RuntimeError):
 class AdaptformerModule(pl.LightningModule):
     """Energy transformer + plug-ins, trained by manual optimization."""
 
+    # With value maps on, a batch's map, mission and value maps are computed once and shared by the
+    # masked copies, the value losses and the plan pass (the same losses; False computes them in each,
+    # as the tests compare).
+    share_value_maps = True
+
     def __init__(
         self,
         grid_size: int = 10,
@@ -202,7 +207,12 @@ class AdaptformerModule(pl.LightningModule):
             sub = batch["subgoal"]
             hide = torch.rand(sub.shape[0], device=sub.device) < self.hparams.subgoal_dropout  # (B,)
             batch = {**batch, "subgoal": torch.where(hide[:, None], torch.full_like(sub, -1), sub)}
-        copies, mask, out = self.model.masked_forward(batch, copies=self.hparams.masked_copies)
+        # with value maps on, computed once for the masked copies, the value losses and the plan pass
+        # (share_value_maps): one graph node, each loss's gradient flows through it
+        static = None
+        if self.share_value_maps and getattr(self.model, "value_iteration", None) is not None:
+            static = self.model.encode_static(batch) + (self.model.value_maps(batch),)
+        copies, mask, out = self.model.masked_forward(batch, copies=self.hparams.masked_copies, static=static)
         sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
         n = self._count(sel, training)
         # the action loss skips a perturbed expert's random actions (batch["expert"] False there)
@@ -215,10 +225,10 @@ class AdaptformerModule(pl.LightningModule):
         state_nll = self._state_nll(out, copies, sel) / n
         losses = {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
         if self.hparams.get("value_supervision", 0.0) > 0 or self.hparams.get("value_move_supervision", 0.0) > 0:
-            losses.update(self._value_losses(batch, training))
+            losses.update(self._value_losses(batch, training, None if static is None else static[4]))
         disc = self.plugin("discriminator")
         if self.hparams.plan_loss_weight > 0 or (disc is not None and disc.fakes == "plan"):
-            losses.update(self._plan_losses(batch, training))  # (its pass also makes the "plan" fakes)
+            losses.update(self._plan_losses(batch, training, static))  # (its pass also makes the "plan" fakes)
         return losses
 
     def _count(self, sel: torch.Tensor, training: bool) -> torch.Tensor:
@@ -241,13 +251,14 @@ class AdaptformerModule(pl.LightningModule):
             + F.cross_entropy(out.togo_logits[sel], togo[sel], reduction="sum")
         )
 
-    def _value_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
+    def _value_losses(self, batch: dict[str, torch.Tensor], training: bool, values=None) -> dict[str, torch.Tensor]:
         """``value_loss``: the Huber loss of the value maps at the agent's cell against minus the steps
         to go, / rtg_scale: toward the first goal, the steps until the demonstration reaches it
         (``goal_togo``, where known); toward the sub-goal (the window's last valid position), the steps
         until that last step. ``value_move_loss``: at the same steps, where the next step moves to
-        another cell, the cross-entropy of that cell among the four neighbours with logits v x rtg_scale."""
-        v = self.model.value_maps(batch)  # (B, 2, W, H)
+        another cell, the cross-entropy of that cell among the four neighbours with logits v x rtg_scale.
+        ``values``: the batch's ``value_maps``, when already computed."""
+        v = self.model.value_maps(batch) if values is None else values  # (B, 2, W, H)
         B, _, W, H = v.shape
         pos, valid = batch["pos"], batch["valid"]  # (B, T, 2), (B, T)
         T = valid.shape[1]
@@ -281,8 +292,9 @@ class AdaptformerModule(pl.LightningModule):
             out["value_move_loss"] = ce / self._count(sel_m, training)
         return out
 
-    def _plan_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
-        """NLL of the window as the planner first sees it: s_0 known, everything after it masked.
+    def _plan_losses(self, batch: dict[str, torch.Tensor], training: bool, static=None) -> dict[str, torch.Tensor]:
+        """NLL of the window as the planner first sees it: s_0 known, everything after it masked
+        (``static``: the batch's ``encode_static`` and value maps, when already computed).
 
         Planning starts from tau^0 = (s_0, [M], ..., [M]); the one-step-masked copies of Algorithm 1
         never show the model that input, so without this term its first proposals are poor.
@@ -293,7 +305,7 @@ class AdaptformerModule(pl.LightningModule):
         # every step is a masked token, padding included: the planner does not know where the mission
         # ends, so the number of unpadded steps must not tell the model the return-to-go
         everything = torch.ones_like(valid)
-        out = self.model({**batch, "valid": everything}, everything, state_visible=first)
+        out = self.model({**batch, "valid": everything}, everything, state_visible=first, static=static)
         targets = valid & batch["expert"] if "expert" in batch else valid  # (B, T) the actions taught
         n_a = self._count(targets, training)
         plan_nll = (self.model.action_nll(out, batch["actions"], training=training) * targets).sum() / n_a
