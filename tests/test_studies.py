@@ -93,6 +93,24 @@ def test_compare_by_env_with_paper_and_table1(tmp_path, capsys):
                        "| GoToLocalS8N7G2 | stochastic 0.2 | 50.0 | - | 98/95 | 2 |"]
 
 
+def test_compare_table1_rows_of_one_planner_preset(tmp_path, capsys):
+    """A table1.json with rows of both presets: --planner (or a study entry's planner) keeps that
+    preset's rows, so one planner's numbers are not hidden under the other's."""
+    rows = [{"env": "GoToLocalS8N7G2", "method": "adaptformer", "stochastic": False, "success_mean": v,
+             "episodes": 250, "planner": pl, "command": f"adaptformer benchmark --planners {pl}"}
+            for pl, v in (("paper", 0.75), ("extended", 1.0))]
+    (tmp_path / "t1").mkdir()
+    (tmp_path / "t1" / "table1.json").write_text(json.dumps({"rows": rows}))
+    paper = _run(["compare", str(tmp_path / "t1"), "--planner", "paper"], capsys)
+    extended = _run(["compare", str(tmp_path / "t1"), "--planner", "extended"], capsys)
+    assert "| 75.0 |" in paper and "| 100.0 |" not in paper
+    assert "| 100.0 |" in extended and "| 75.0 |" not in extended
+    (tmp_path / "compare.yaml").write_text(
+        "by: env\nentries:\n  - {label: paper, path: t1, planner: paper}\n  - {label: extended, path: t1, planner: extended}\n")
+    out = _run(["compare", str(tmp_path)], capsys).splitlines()
+    assert out[2] == "| GoToLocalS8N7G2 | deterministic | 75.0 | 100.0 |"
+
+
 def test_study_pairs_first_maps_and_out(tmp_path, capsys):
     _results(tmp_path / "base", [True, False, False, True, False])
     _results(tmp_path / "new", [True, True, True, False, False])

@@ -83,9 +83,11 @@ def parse_row(text: str) -> tuple:
     return row_key(env, "stochastic" in flags, "val" if "val" in flags else "test")
 
 
-def records(path: Path, method: str | None = None) -> dict[tuple, dict]:
+def records(path: Path, method: str | None = None, planner: str | None = None) -> dict[tuple, dict]:
     """row_key -> record of one result file: the summary's fields plus env, p (the stochastic level),
-    split, method, command, train/eval seconds and, from a results.json, the episodes."""
+    split, method, command, train/eval seconds and, from a results.json, the episodes. ``method``,
+    ``planner``: a table1.json's rows of this method / planner preset only (a table1.json with rows
+    of both presets and no ``planner`` keeps, per row, the one listed last)."""
     data, out = read_json(path), {}
     if "summaries" in data:
         meta = data.get("meta", {})
@@ -98,6 +100,8 @@ def records(path: Path, method: str | None = None) -> dict[tuple, dict]:
         return out
     for r in data["rows"]:
         if method is not None and r.get("method") != method:
+            continue
+        if planner is not None and r.get("planner") != planner:
             continue
         stochastic = bool(r.get("stochastic"))
         p = r.get("stochastic_p") if stochastic else 0.0
@@ -182,10 +186,12 @@ def compare_main(argv=None) -> None:
     p.add_argument("--by", choices=("setting", "env"), default=None,
                    help="one row per entry (default) or one row per env and a column per entry")
     p.add_argument("--method", default=None, help="table1.json rows of this method only (adaptformer, leap, ...)")
+    p.add_argument("--planner", default=None, help="table1.json rows of this planner preset only (paper, extended)")
     p.add_argument("--digits", type=int, default=None, help="decimals of success %% (default 1)")
     p.add_argument("--out", default=None, metavar="FILE", help="also write the markdown to FILE")
     args = p.parse_args(argv)
-    study, base = load_study([Path(x) for x in args.paths], by=args.by, method=args.method, digits=args.digits)
+    study, base = load_study([Path(x) for x in args.paths], by=args.by, method=args.method, digits=args.digits,
+                             planner=args.planner)
     text = render(study, base)
     print(text, end="")
     if args.out:

@@ -20,6 +20,7 @@ keys are then at the top level):
             path: sub/folder                        # or paths: [...] (later ones override earlier rows)
             name: id for pairs                      # default: the first path
             method: leap                            # table1.json rows of this method only
+            planner: paper                          # table1.json rows of this planner preset only
             envs: [ENV, ...]                        # only these envs
             maps: 20                                # only the first N map seeds (summary recomputed)
             show: [stall]                           # by env: this column's extras
@@ -39,7 +40,7 @@ from adaptformer.evaluation.compare import (
 STUDY_FILE = "compare.yaml"
 TABLE_KEYS = {"intro", "by", "label", "digits", "count", "columns", "show", "rows", "paper", "episodes",
               "entries", "pairs"}
-ENTRY_KEYS = {"label", "path", "paths", "name", "method", "envs", "maps", "show", "commands"}
+ENTRY_KEYS = {"label", "path", "paths", "name", "method", "planner", "envs", "maps", "show", "commands"}
 SHOW = ("std", "spl", "stall", "episodes")
 COLUMNS = {"success": "success %", "episodes": "episodes", "spl": "SPL",
            "length": "successful length / BFS optimum", "stall": "stall rate", "command": "command"}
@@ -90,13 +91,13 @@ def read_study(path: Path) -> dict:
             "tables": [_check_table(t, f"{path}, table {i}") for i, t in enumerate(tables, 1)]}
 
 
-def load_study(paths: list[Path], by=None, method=None, digits=None) -> tuple[dict, Path]:
+def load_study(paths: list[Path], by=None, method=None, digits=None, planner=None) -> tuple[dict, Path]:
     """(study, folder its paths are relative to): a study folder's compare.yaml, or one table whose
     entries are the paths given (a folder with no result file of its own: one entry per sub-folder)."""
     spec = paths[0] / STUDY_FILE if paths[0].is_dir() else paths[0]
     if len(paths) == 1 and spec.suffix in (".yaml", ".yml") and (spec.is_file() or not paths[0].is_dir()):
-        if by or method or digits is not None:
-            raise CompareError("--by, --method and --digits apply to result paths; a study's compare.yaml "
+        if by or method or planner or digits is not None:
+            raise CompareError("--by, --method, --planner and --digits apply to result paths; a study's compare.yaml "
                                "sets its own tables: edit it instead")
         return read_study(spec), spec.parent
     entries = []
@@ -104,7 +105,7 @@ def load_study(paths: list[Path], by=None, method=None, digits=None) -> tuple[di
         own = not path.is_dir() or any((path / name).is_file() for name in ("results.json", "table1.json"))
         subs = [path] if own else sorted({f.parent for f in result_files(path)})
         entries += [{"label": str(s.relative_to(path) if not own else s.parent if s.is_file() else s),
-                     "path": str(s), "method": method} for s in subs]
+                     "path": str(s), "method": method, "planner": planner} for s in subs]
     table = {"by": by or "setting", "entries": entries, "digits": 1 if digits is None else digits}
     return {"title": None, "tables": [table]}, Path(".")
 
@@ -114,7 +115,7 @@ def entry_records(entry: dict, base: Path, where: str) -> dict[tuple, dict]:
     out = {}
     for path in entry.get("paths") or [entry["path"]]:
         for f in result_files(base / path):
-            out.update(records(f, entry.get("method")))
+            out.update(records(f, entry.get("method"), entry.get("planner")))
     if entry.get("envs"):
         out = {k: r for k, r in out.items() if k[0] in entry["envs"]}
     if entry.get("maps"):
