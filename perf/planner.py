@@ -216,14 +216,15 @@ def replan_ms(model, args, cache_value_maps: bool, n_envs: int = 8, reps: int = 
         reset_with_start(env, 1_000_000 + i, 0)
         states.append(extract_state(env))
         goals.append(remaining_goals(env))
+    clock = time.process_time if args.device == "cpu" else time.perf_counter
     best = float("inf")
     for _ in range(reps):
         memories = [EpisodeMemory(i) for i in range(n_envs)]
         sync()
-        t = time.process_time() if args.device == "cpu" else time.perf_counter()
+        t = clock()
         planner.plan(states, memories, oracle_goals=goals)
         sync()
-        best = min(best, (time.process_time() if args.device == "cpu" else time.perf_counter()) - t)
+        best = min(best, clock() - t)
     return best / n_envs * 1000
 
 

@@ -361,19 +361,30 @@ class EnergyTransformer(nn.Module):
     def encode_static(self, batch) -> tuple:
         """What depends on the map and the mission alone: (cells (B, W*H, d), map token (B, d), mission
         (B, d), has mission (B,)). A planner computes it once per replan and passes it as ``static``:
-        its passes change poses and actions, never the map or the mission. With value maps on, a
-        planner may append the batch's ``value_maps`` (B, 2, W, H) as a fifth element once its goal
-        tokens are set (they depend on the map and the goals, which a replan's passes keep too)."""
+        its passes change poses and actions, never the map or the mission. With value maps on,
+        ``with_value_maps`` adds the batch's maps once its goal tokens are set (they depend on the map
+        and the goals, which a replan's passes keep too)."""
         cells, map_tok = self.grid_encoder(batch["grid"])  # (B, W*H, d), (B, d)
         mission, has_mission = self.text_encoder(batch["mission"])  # (B, d), (B,)
         return cells, map_tok, mission, has_mission
+
+    def with_value_maps(self, static: tuple, batch) -> tuple:
+        """``static`` (this batch's ``encode_static``) with the batch's ``value_maps`` as a fifth
+        element, to compute them once for every pass over the same map and goals; ``static`` as it is
+        for a model without value maps."""
+        return static if self.value_iteration is None else tuple(static[:4]) + (self.value_maps(batch),)
+
+    @staticmethod
+    def static_value_maps(static):
+        """The value maps ``with_value_maps`` added to ``static`` (B, 2, W, H), or None."""
+        return static[4] if static is not None and len(static) > 4 else None
 
     def _condition_tokens(self, batch, static=None):
         """Map, mission, goal and sub-goal tokens (B, Nc, d), their key-padding mask (B, Nc), local features."""
         cfg = self.config
         static = static if static is not None else self.encode_static(batch)
         cells, map_tok, mission, has_mission = static[:4]
-        local = self._local_features(cells, batch, static[4] if len(static) > 4 else None)  # (B, T, d)
+        local = self._local_features(cells, batch, self.static_value_maps(static))  # (B, T, d)
         toks = [map_tok + self.type_embed.weight[0], mission + self.type_embed.weight[1]]
         if cfg.use_goal_conditioning:
             goals, subgoal = self._goals(batch)

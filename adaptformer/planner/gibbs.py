@@ -149,8 +149,8 @@ class GibbsPlanner:
                   else None)
         goals, subgoal = self._goal_tokens(base, states, memories, oracle_goals, static)
         base["goals"], base["subgoal"] = torch.as_tensor(goals, device=dev), torch.as_tensor(subgoal, device=dev)
-        if static is not None and self.cache_value_maps and getattr(self.model, "value_iteration", None) is not None:
-            static = static + (self.model.value_maps(base),)  # the goals are set: their value maps, once too
+        if static is not None and self.cache_value_maps:
+            static = self.model.with_value_maps(static, base)  # the goals are set: their value maps, once too
         batch = {k: v.repeat_interleave(S, 0) for k, v in base.items()}  # chain rows b = n * S + s
         B = N * S
         keys = torch.tensor([[cfg.seed, m.key, m.replans] for m in memories], dtype=torch.long, device=dev)
@@ -217,9 +217,12 @@ class GibbsPlanner:
         pos, dirs, lens = (t.cpu().numpy() for t in (batch["pos"], batch["direction"], batch["valid"].sum(1)))
         values = None
         if any(p.needs_value_maps for p in self.plugins):  # every chain of an env has the env's maps
-            maps = (self._static[4] if self._static is not None and len(self._static) > 4
-                    else self.model.value_maps(batch))  # (B, 2, W, H)
-            values = (maps[::S] * self.model.config.rtg_scale).cpu().numpy()  # (N, 2, W, H) in steps
+            maps = self.model.static_value_maps(self._static)  # (B, 2, W, H)
+            if maps is None:  # not cached: the maps of one chain row per env
+                maps = self.model.value_maps({k: v[::S] for k, v in batch.items()})
+            else:
+                maps = maps[::S]
+            values = (maps * self.model.config.rtg_scale).cpu().numpy()  # (N, 2, W, H) in steps
         out = np.zeros(N * S)
         for n, (st, m) in enumerate(zip(states, memories)):
             rows = slice(n * S, (n + 1) * S)

@@ -210,8 +210,8 @@ class AdaptformerModule(pl.LightningModule):
         # with value maps on, computed once for the masked copies, the value losses and the plan pass
         # (share_value_maps): one graph node, each loss's gradient flows through it
         static = None
-        if self.share_value_maps and getattr(self.model, "value_iteration", None) is not None:
-            static = self.model.encode_static(batch) + (self.model.value_maps(batch),)
+        if self.share_value_maps and self.model.value_iteration is not None:
+            static = self.model.with_value_maps(self.model.encode_static(batch), batch)
         copies, mask, out = self.model.masked_forward(batch, copies=self.hparams.masked_copies, static=static)
         sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
         n = self._count(sel, training)
@@ -225,7 +225,7 @@ class AdaptformerModule(pl.LightningModule):
         state_nll = self._state_nll(out, copies, sel) / n
         losses = {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
         if self.hparams.get("value_supervision", 0.0) > 0 or self.hparams.get("value_move_supervision", 0.0) > 0:
-            losses.update(self._value_losses(batch, training, None if static is None else static[4]))
+            losses.update(self._value_losses(batch, training, self.model.static_value_maps(static)))
         disc = self.plugin("discriminator")
         if self.hparams.plan_loss_weight > 0 or (disc is not None and disc.fakes == "plan"):
             losses.update(self._plan_losses(batch, training, static))  # (its pass also makes the "plan" fakes)
