@@ -291,6 +291,47 @@ def test_probe_plans_checks_transitions_against_the_env_s_own_steps(tiny_ckpt, c
     assert out.startswith("GoToLocalS8N7G2: 1 episodes, ") and "of the transitions follow the dynamics" in out, out
 
 
+def test_value_descent_on_a_corridor_with_a_door():
+    """The map's best neighbour against BFS steps to the goal, every door passable; a closed door on the
+    way is "behind a closed door"; a map that rises toward the goal has rank correlation 1."""
+    from adaptformer.evaluation.probe import DOOR, distances, value_descent
+
+    grid = np.zeros((7, 3, 3), dtype=np.int64)
+    grid[..., 0] = 2
+    grid[1:6, 1, 0] = 1  # corridor (1, 1) .. (5, 1)
+    good = np.zeros((7, 3))
+    good[1:6, 1] = -np.abs(np.arange(1, 6) - 5)  # minus the steps to (5, 1)
+    down, now, corr = value_descent(grid, good, (2, 1), (5, 1))
+    assert down and now and corr == pytest.approx(1.0)  # numpy's corrcoef: 1 to rounding
+    assert value_descent(grid, -good, (2, 1), (5, 1))[0] is False  # falls toward the goal: the wrong way
+    assert value_descent(grid, good, (5, 1), (5, 1)) is None  # on the goal: nothing to descend
+    grid[3, 1] = (DOOR, 0, 2)  # a locked door between agent and goal
+    assert distances(grid, (5, 1))[2, 1] == -1 and distances(grid, (5, 1), doors="all")[2, 1] == 3
+    down, now, _ = value_descent(grid, good, (2, 1), (5, 1))
+    assert down and not now
+
+
+def test_probe_values_reads_the_model_s_own_maps(data_root, tmp_path, capsys):
+    from conftest import make_datamodule, make_module, make_trainer
+
+    dm = make_datamodule(data_root)
+    m = make_module(vocab_size=dm.vocab_size, value_iteration=4, value_iteration_kind="shortest_path")
+    trainer = make_trainer(limit_train_batches=1, default_root_dir=str(tmp_path))
+    trainer.fit(m, datamodule=dm)
+    trainer.save_checkpoint(tmp_path / "maps.ckpt", weights_only=False)
+    out = _run(["probe", "--ckpt", str(tmp_path / "maps.ckpt"), "--env", "GoToLocalS8N7G2", "--measure", "values",
+                "--maps", "1", "--planner", "goal_source=oracle"], capsys)
+    # the oracle's slot 0 is a remaining goal, and either side of GoToLocal's "and" can be taken next
+    assert out.startswith("GoToLocalS8N7G2: 1 episodes, ") and "can take next in 100.0%" in out, out
+    assert "rank correlation of the map with minus the distance " in out
+
+
+def test_probe_values_needs_a_model_with_maps(tiny_ckpt, capsys):
+    line = _error(["probe", "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--measure", "values",
+                   "--maps", "1"], capsys)
+    assert "this model has no value maps" in line and "model.value_iteration" in line
+
+
 def _pose_after(env, action):
     env.step(action)
     u = env.unwrapped

@@ -19,6 +19,11 @@ tokens, measures them against the env. Prints one line.
             replan's grid (left / right turn, forward moves onto an empty, floor, goal or open-door cell
             and is blocked otherwise, the other actions keep the pose), and of plans with every
             transition so (the state discriminator's aim: generated state sequences like real ones)
+  values    (a model with value maps) the map toward the slot-0 goal token at every replan: the share of
+            replans whose slot-0 goal completes a clause the mission can take next (doable_goals), whose map rises toward
+            the goal at the agent (its best neighbour is one BFS step nearer, every door passable), split by
+            whether the goal is reachable now or behind a closed door, and the map's rank correlation with
+            minus that distance
   training  no planning: the run's logged curves (metrics.csv of the run folder holding --ckpt), per
             epoch: the discriminator's accuracy and mean D(real), D(fake), lambda1 and the policy
             entropy the entropy plug-in bounds, the state NLL and validation success (--env not needed)
@@ -77,11 +82,12 @@ def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan,
     return planner, len(specs), successes
 
 
-def distances(grid: np.ndarray, source: tuple[int, int]) -> np.ndarray:
-    """BFS steps from source to every cell over passable cells (open doors pass); -1 unreachable.
-    grid: (W, H, 3) object, colour, state ids."""
+def distances(grid: np.ndarray, source: tuple[int, int], doors: str = "open") -> np.ndarray:
+    """BFS steps from source to every cell over passable cells (open doors pass; doors="all": every
+    door, closed and locked too); -1 unreachable. grid: (W, H, 3) object, colour, state ids."""
     W, H = grid.shape[:2]
-    free = np.isin(grid[..., 0], list(PASSABLE)) | ((grid[..., 0] == DOOR) & (grid[..., 2] == 0))
+    door = (grid[..., 0] == DOOR) & ((grid[..., 2] == 0) if doors == "open" else True)
+    free = np.isin(grid[..., 0], list(PASSABLE)) | door
     dist = np.full((W, H), -1, dtype=np.int64)
     dist[source] = 0
     queue = deque([source])
@@ -150,6 +156,102 @@ def probe_subgoals(args) -> str:
             f"of those the sub-goal is on a shortest path to the slot-0 goal in {share['path']:.1%}, off it but "
             f"nearer the goal than the agent in {share['nearer']:.1%}, the agent's own cell in {share['own']:.1%}, "
             f"farther or unreachable in {share['farther']:.1%}")
+
+
+def value_descent(grid: np.ndarray, values: np.ndarray, agent, target) -> tuple[bool, bool, float] | None:
+    """One replan's value map toward ``target``: (whether the agent's neighbour with the highest value
+    is one BFS step nearer the target, every door passable; whether the target is reachable now, closed
+    doors blocking; Spearman correlation of the map with minus that BFS distance over the cells that
+    reach the target), or None where the target is walled off or the agent is on it."""
+    agent, target = tuple(int(v) for v in agent), tuple(int(v) for v in target)
+    d = distances(grid, target, doors="all")
+    if d[agent] <= 0:
+        return None
+    W, H = grid.shape[:2]
+    near = [(x, y) for x, y in ((agent[0] + 1, agent[1]), (agent[0] - 1, agent[1]), (agent[0], agent[1] + 1),
+                                (agent[0], agent[1] - 1)) if 0 <= x < W and 0 <= y < H and d[x, y] >= 0]
+    best = max(near, key=lambda c: values[c]) if near else agent
+    reach = d >= 0
+    rank = lambda a: np.argsort(np.argsort(a)).astype(np.float64)  # noqa: E731  ties broken by position
+    rv, rd = rank(values[reach]), rank(-d[reach].astype(np.float64))
+    corr = float(np.corrcoef(rv, rd)[0, 1]) if reach.sum() > 2 and rv.std() > 0 else float("nan")
+    return bool(d[best] == d[agent] - 1), bool(distances(grid, target)[agent] >= 0), corr
+
+
+def doable_goals(env) -> set:
+    """The goal cells whose reaching completes an open clause now: both sides of an "and", the first
+    open one of a "then" / "after you" (BabyAI counts the second only once the first is done);
+    :func:`adaptformer.envs.remaining_goals` for a mission without clauses (MultiRoom's goal square)."""
+    from minigrid.envs.babyai.core.verifier import AfterInstr, AndInstr, BeforeInstr
+
+    from adaptformer import envs
+    from adaptformer.envs.state import _groups
+
+    def walk(instr):
+        if isinstance(instr, AndInstr):
+            return (set() if instr.a_done == "success" else walk(instr.instr_a)) | (
+                set() if instr.b_done == "success" else walk(instr.instr_b))
+        if isinstance(instr, (BeforeInstr, AfterInstr)):
+            first, then = (instr.instr_a, instr.instr_b) if isinstance(instr, BeforeInstr) else (instr.instr_b,
+                                                                                                   instr.instr_a)
+            first_done = instr.a_done if isinstance(instr, BeforeInstr) else instr.b_done
+            return walk(then) if first_done == "success" else walk(first)
+        return {c for g in _groups(instr, env, False) for c in g}
+
+    u = env.unwrapped
+    instr = getattr(u, "instrs", None)
+    if instr is None or getattr(u, "mission_done", False):
+        return {tuple(int(v) for v in c) for c in envs.remaining_goals(env)}
+    return {tuple(int(v) for v in c) for c in walk(instr)}
+
+
+def probe_values(args) -> str:
+    import torch
+
+    from adaptformer.planner.window import base_batch
+
+    seen = {"replans": 0, "next": 0, "down": 0, "corr": [], "now": [0, 0], "closed": [0, 0]}
+    hold = {}
+
+    def setup(planner):
+        if getattr(planner.model, "value_iteration", None) is None:
+            raise ValueError(f"{args.ckpt}: this model has no value maps (trained without model.value_iteration); "
+                             "--measure values reads them")
+        hold["planner"] = planner
+
+    def on_replan(env, state, mem):
+        planner = hold["planner"]
+        goals = [g for g in mem.goals if g[0] >= 0]
+        if not goals:
+            return
+        batch = base_batch([state], planner.config.horizon, planner.missions, planner.config.target_return,
+                           planner._device())
+        batch["goals"] = torch.as_tensor(np.asarray(mem.goals)[None], device=batch["grid"].device)
+        batch["subgoal"] = torch.as_tensor(np.asarray(mem.subgoal)[None], device=batch["grid"].device)
+        with torch.inference_mode():
+            values = planner.model.value_maps(batch)[0, 0].cpu().numpy()  # (W, H) toward the slot-0 goal
+        got = value_descent(state["grid"], values, state["pos"], goals[0])
+        if got is None:
+            return
+        down, now, corr = got
+        seen["replans"] += 1
+        seen["next"] += int(tuple(int(v) for v in goals[0]) in doable_goals(env))
+        seen["down"] += int(down)
+        seen["corr"].append(corr)
+        part = seen["now" if now else "closed"]
+        part[0], part[1] = part[0] + int(down), part[1] + 1
+
+    planner, episodes, successes = replan_episodes(args.ckpt, args.env, args.maps, args.planner, on_replan,
+                                                   setup=setup)
+    n = seen["replans"]
+    if not n:
+        return f"{args.env}: {episodes} episodes, no replans with a goal token the agent is not on"
+    share = lambda part: f"{part[0] / part[1]:.1%} of {part[1]}" if part[1] else "none"  # noqa: E731
+    return (f"{args.env}: {episodes} episodes, {successes} successes, {n} replans; slot-0 goal is a target the "
+            f"mission can take next in {seen['next'] / n:.1%}; the map's best neighbour is one step nearer the "
+            f"slot-0 goal in {seen['down'] / n:.1%} (goal reachable now: {share(seen['now'])}; behind a closed "
+            f"door: {share(seen['closed'])}); rank correlation of the map with minus the distance "
+            f"{np.nanmean(seen['corr']):.2f}")
 
 
 def step0_action_probs(out, draws: int = 256, seed: int = 0):
@@ -296,7 +398,8 @@ def probe_training(args) -> str:
     return "\n".join(lines)
 
 
-MEASURES = {"training": probe_training, "goals": probe_goals, "subgoals": probe_subgoals, "actions": probe_actions, "plans": probe_plans}
+MEASURES = {"training": probe_training, "goals": probe_goals, "subgoals": probe_subgoals, "actions": probe_actions,
+            "plans": probe_plans, "values": probe_values}
 
 
 def probe_main(argv=None) -> None:
