@@ -144,6 +144,40 @@ def test_remaining_goals_all_matches():
     pytest.fail("no ambiguous mission in 40 seeds")
 
 
+def test_next_goals_follow_the_mission_s_clause_order():
+    """"X after you Y": only Y's targets until Y is done, then X's; "and": both sides; a mission without
+    sequence clauses: every remaining goal."""
+    import contextlib
+    import io
+
+    from adaptformer.envs import next_goals
+
+    env = make_env("GoToSeqS5R2")
+    found = {}
+    for seed in range(40):
+        with contextlib.redirect_stdout(io.StringIO()):
+            env.reset(seed=seed)
+        m = env.unwrapped.mission
+        if " after you " in m and " and " not in m:
+            found["after"] = seed
+            rest, now = remaining_goals(env), next_goals(env)
+            first = env.unwrapped.instrs.instr_b.desc.obj_poss  # the clause done first
+            assert {tuple(c) for c in now.tolist()} == {tuple(int(v) for v in p) for p in first}
+            assert len(now) < len(rest) and all(c in rest.tolist() for c in now.tolist())
+            env.unwrapped.instrs.b_done = "success"  # the first clause done: the other one is next
+            later = env.unwrapped.instrs.instr_a.desc.obj_poss
+            assert {tuple(c) for c in next_goals(env).tolist()} == {tuple(int(v) for v in p) for p in later}
+        elif " and " in m and ", then " not in m and " after you " not in m:
+            found["and"] = seed
+            assert next_goals(env).tolist() == remaining_goals(env).tolist()
+        if len(found) == 2:
+            break
+    assert len(found) == 2, found
+    env = make_env("MultiRoomN2S4")
+    env.reset(seed=1)
+    assert next_goals(env).tolist() == remaining_goals(env).tolist()
+
+
 def test_remaining_goals_multiroom():
     env = make_env("MultiRoomN2S4")
     env.reset(seed=1)

@@ -389,6 +389,8 @@ def test_oracle_source_uses_nearest_goal(model):
 def test_config_validation():
     with pytest.raises(ValueError, match="goal_source must be one of"):
         PlannerConfig(goal_source="bot")
+    with pytest.raises(ValueError, match=r"oracle_goals must be one of \('remaining', 'next'\)"):
+        PlannerConfig(oracle_goals="first")
     with pytest.raises(ValueError, match="unknown planner key 'horizn'"):
         PlannerConfig.from_dict({"horizn": 3})
     with pytest.raises(ValueError, match="argmax must be true or false, got 'maybe'"):
@@ -444,6 +446,13 @@ def test_oracle_rollout_reads_the_oracle(model, monkeypatch):
     run_episodes(make_planner(model, goal_source="oracle"), ENV, [(1_000_000, 0)], progress=False,
                  optimal=False, env_kwargs={"max_steps": 4})
     assert len(calls) >= 1
+    nexts = []
+    real_next = envs.next_goals
+    monkeypatch.setattr(envs, "next_goals", lambda env: nexts.append(1) or real_next(env))
+    calls.clear()
+    run_episodes(make_planner(model, goal_source="oracle", oracle_goals="next"), ENV, [(1_000_000, 0)],
+                 progress=False, optimal=False, env_kwargs={"max_steps": 4})
+    assert len(nexts) >= 1 and not calls  # the mission's next clauses only, not every remaining goal
 
 
 def test_rollouts_deterministic_and_batch_invariant(model, ga):

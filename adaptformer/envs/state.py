@@ -109,6 +109,34 @@ def remaining_goal_groups(env) -> list[np.ndarray]:
     return [np.array(g, dtype=np.int64).reshape(-1, 2) for g in groups]
 
 
+def _next_cells(instr, env) -> list:
+    """The remaining goal cells of the open clauses the mission can take now (see next_goals)."""
+    from minigrid.envs.babyai.core.verifier import AfterInstr, AndInstr, BeforeInstr
+
+    if isinstance(instr, AndInstr):
+        return (([] if instr.a_done == "success" else _next_cells(instr.instr_a, env))
+                + ([] if instr.b_done == "success" else _next_cells(instr.instr_b, env)))
+    if isinstance(instr, BeforeInstr):
+        return _next_cells(instr.instr_b, env) if instr.a_done == "success" else _next_cells(instr.instr_a, env)
+    if isinstance(instr, AfterInstr):
+        return _next_cells(instr.instr_a, env) if instr.b_done == "success" else _next_cells(instr.instr_b, env)
+    return [c for g in _groups(instr, env, False) for c in g]
+
+
+def next_goals(env) -> np.ndarray:
+    """``(G, 2) int64``: the rows of :func:`remaining_goals` whose reaching completes a clause the mission
+    can take now: both sides of an "and", only the first open side of a "then" / "after you" (BabyAI
+    counts the second side once the first is done). The same as ``remaining_goals`` for missions
+    without sequence clauses."""
+    rest = remaining_goals(env)
+    instr = getattr(env.unwrapped, "instrs", None)
+    if instr is None or not len(rest):
+        return rest
+    now = {(int(c[0]), int(c[1])) for c in _next_cells(instr, env)}
+    keep = [i for i, c in enumerate(rest) if (int(c[0]), int(c[1])) in now]
+    return rest[keep].reshape(-1, 2)
+
+
 def remaining_goals(env) -> np.ndarray:
     """``(G, 2) int64`` cells of the mission's targets not yet reached.
 

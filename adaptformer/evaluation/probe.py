@@ -20,7 +20,7 @@ tokens, measures them against the env. Prints one line.
             and is blocked otherwise, the other actions keep the pose), and of plans with every
             transition so (the state discriminator's aim: generated state sequences like real ones)
   values    (a model with value maps) the map toward the slot-0 goal token at every replan: the share of
-            replans whose slot-0 goal completes a clause the mission can take next (doable_goals), whose map rises toward
+            replans whose slot-0 goal completes a clause the mission can take next (envs.next_goals), whose map rises toward
             the goal at the agent (its best neighbour is one BFS step nearer, every door passable), split by
             whether the goal is reachable now or behind a closed door, and the map's rank correlation with
             minus that distance
@@ -53,6 +53,7 @@ def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan,
     from adaptformer.evaluation.protocol import protocol_specs
     from adaptformer.evaluation import episode_key
     from adaptformer.planner.config import parse_overrides
+    from adaptformer.planner.rollout import oracle_goals
     from adaptformer.training.checkpoint import load_module, resolve_checkpoint
 
     torch.set_num_threads(1)
@@ -69,7 +70,7 @@ def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan,
         state, mem = envs.extract_state(env), planner.new_episode(episode_key(spec.seed, spec.start_index))
         while True:
             before = mem.replans
-            oracle = [envs.remaining_goals(env)] if use_oracle else None  # as the rollouts give it
+            oracle = [oracle_goals(planner, env)] if use_oracle else None  # as the rollouts give it
             action = int(planner.act([state], [mem], oracle)[0])
             if mem.replans > before and (mem.goals is not None or not need_goals):
                 on_replan(env, state, mem)
@@ -178,36 +179,10 @@ def value_descent(grid: np.ndarray, values: np.ndarray, agent, target) -> tuple[
     return bool(d[best] == d[agent] - 1), bool(distances(grid, target)[agent] >= 0), corr
 
 
-def doable_goals(env) -> set:
-    """The goal cells whose reaching completes an open clause now: both sides of an "and", the first
-    open one of a "then" / "after you" (BabyAI counts the second only once the first is done);
-    :func:`adaptformer.envs.remaining_goals` for a mission without clauses (MultiRoom's goal square)."""
-    from minigrid.envs.babyai.core.verifier import AfterInstr, AndInstr, BeforeInstr
-
-    from adaptformer import envs
-    from adaptformer.envs.state import _groups
-
-    def walk(instr):
-        if isinstance(instr, AndInstr):
-            return (set() if instr.a_done == "success" else walk(instr.instr_a)) | (
-                set() if instr.b_done == "success" else walk(instr.instr_b))
-        if isinstance(instr, (BeforeInstr, AfterInstr)):
-            first, then = (instr.instr_a, instr.instr_b) if isinstance(instr, BeforeInstr) else (instr.instr_b,
-                                                                                                   instr.instr_a)
-            first_done = instr.a_done if isinstance(instr, BeforeInstr) else instr.b_done
-            return walk(then) if first_done == "success" else walk(first)
-        return {c for g in _groups(instr, env, False) for c in g}
-
-    u = env.unwrapped
-    instr = getattr(u, "instrs", None)
-    if instr is None or getattr(u, "mission_done", False):
-        return {tuple(int(v) for v in c) for c in envs.remaining_goals(env)}
-    return {tuple(int(v) for v in c) for c in walk(instr)}
-
-
 def probe_values(args) -> str:
     import torch
 
+    from adaptformer import envs
     from adaptformer.planner.window import base_batch
 
     seen = {"replans": 0, "next": 0, "down": 0, "corr": [], "now": [0, 0], "closed": [0, 0]}
@@ -235,7 +210,7 @@ def probe_values(args) -> str:
             return
         down, now, corr = got
         seen["replans"] += 1
-        seen["next"] += int(tuple(int(v) for v in goals[0]) in doable_goals(env))
+        seen["next"] += int(tuple(int(v) for v in goals[0]) in {tuple(int(v) for v in c) for c in envs.next_goals(env)})
         seen["down"] += int(down)
         seen["corr"].append(corr)
         part = seen["now" if now else "closed"]

@@ -35,6 +35,9 @@ class PlannerConfig:
     # paper's stochastic policy); 0 = no logit noise, the categorical softmax of the mean logits
     action_noise: float = 1.0
     goal_source: str = "augmentation"  # "augmentation" (no oracle), "oracle" (LEAP), "none" (LEAP w/o GC)
+    # goal_source "oracle": "remaining", the nearest of every remaining goal (LEAP's); "next", the nearest
+    # of those the mission can take now (a "then" / "after you" clause's second side waits for its first)
+    oracle_goals: str = "remaining"
     n_goals: int = 4  # K of goal_augmentation.propose: more than training shows, so multi-goal missions fit
     # "per_step": E as the method section's pseudo-likelihood, one masked copy per planned step (T passes
     # per chain); "window": Algorithm 2's line 3, the NLL at I of the very pass that proposed (no pass more)
@@ -67,6 +70,7 @@ class PlannerConfig:
         for name, value, valid in (("goal_source", self.goal_source, GOAL_SOURCES), ("energy", self.energy, ENERGIES),
                                    ("accept", self.accept, ACCEPTS), ("execute", self.execute, ("first", "horizon")),
                                    ("plan_length", self.plan_length, ("model", "horizon")),
+                                   ("oracle_goals", self.oracle_goals, ("remaining", "next")),
                                    ("attention", self.attention, ATTENTIONS),
                                    ("precision", self.precision, PRECISIONS)):
             if value not in valid:

@@ -96,13 +96,21 @@ class _Slot:
         self.frames = [_frame(self.env)] if record else None
 
 
+def oracle_goals(planner, env) -> np.ndarray:
+    """The oracle's goals for one env, (G, 2): every remaining goal (``remaining_goals``; the planner
+    conditions on the nearest) or, with the planner's ``oracle_goals: next``, only those the mission can
+    take now (``next_goals``: a "then" mission's second clause once its first is done)."""
+    kind = getattr(getattr(planner, "config", None), "oracle_goals", "remaining")
+    return envs_mod.next_goals(env) if kind == "next" else envs_mod.remaining_goals(env)
+
+
 def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0, batch_envs: int = 50,
                  record: int | list[bool] = 0, progress: bool = True, optimal: bool = True,
                  env_kwargs: dict | None = None) -> list[EpisodeResult]:
     """Run one episode per (seed, start_index[, group]) with the planner, batch_envs in lock-step.
 
     record: the first `record` episodes keep their frames (for GIFs); or one flag per episode. optimal: compute the BFS
-    optimum per episode (cached). env_kwargs go to ``make_env`` (e.g. ``max_steps``). The oracle (``remaining_goals``) is read only when the planner's
+    optimum per episode (cached). env_kwargs go to ``make_env`` (e.g. ``max_steps``). The oracle (:func:`oracle_goals`) is read only when the planner's
     goal_source is "oracle". Results come back in the order of seeds_and_starts.
     """
     specs = [_spec(s) for s in seeds_and_starts]
@@ -133,7 +141,7 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
                 active[sid] = (idx, slots[sid])
             order = sorted(active)
             live = [active[s][1] for s in order]
-            oracle = [envs_mod.remaining_goals(sl.env) for sl in live] if use_oracle else None
+            oracle = [oracle_goals(planner, sl.env) for sl in live] if use_oracle else None
             acts = planner.act([sl.state for sl in live], [sl.memory for sl in live], oracle)  # (n,)
             for sid, sl, a in zip(order, live, acts):
                 _, r, term, trunc, info = sl.env.step(int(a))
