@@ -22,8 +22,8 @@ tokens, measures them against the env. Prints one line.
   values    (a model with value maps) the map toward the slot-0 goal token at every replan: the share of
             replans whose slot-0 goal completes a clause the mission can take next (envs.next_goals), whose map rises toward
             the goal at the agent (its best neighbour is one BFS step nearer, every door passable), split by
-            whether the goal is reachable now or behind a closed door, and the map's rank correlation with
-            minus that distance
+            whether the goal is reachable now or behind a closed door, the map's rank correlation with
+            minus that distance, and the same rise for the sub-goal's map toward the sub-goal
   training  no planning: the run's logged curves (metrics.csv of the run folder holding --ckpt), per
             epoch: the discriminator's accuracy and mean D(real), D(fake), lambda1 and the policy
             entropy the entropy plug-in bounds, the state NLL and validation success (--env not needed)
@@ -185,7 +185,7 @@ def probe_values(args) -> str:
     from adaptformer import envs
     from adaptformer.planner.window import base_batch
 
-    seen = {"replans": 0, "next": 0, "down": 0, "corr": [], "now": [0, 0], "closed": [0, 0]}
+    seen = {"replans": 0, "next": 0, "down": 0, "corr": [], "now": [0, 0], "closed": [0, 0], "sub": [0, 0]}
     hold = {}
 
     def setup(planner):
@@ -204,8 +204,12 @@ def probe_values(args) -> str:
         batch["goals"] = torch.as_tensor(np.asarray(mem.goals)[None], device=batch["grid"].device)
         batch["subgoal"] = torch.as_tensor(np.asarray(mem.subgoal)[None], device=batch["grid"].device)
         with torch.inference_mode():
-            values = planner.model.value_maps(batch)[0, 0].cpu().numpy()  # (W, H) toward the slot-0 goal
-        got = value_descent(state["grid"], values, state["pos"], goals[0])
+            maps = planner.model.value_maps(batch)[0].cpu().numpy()  # (2, W, H) toward the slot-0 goal, sub-goal
+        if mem.subgoal is not None and mem.subgoal[0] >= 0:
+            to_sub = value_descent(state["grid"], maps[1], state["pos"], mem.subgoal)
+            if to_sub is not None:
+                seen["sub"][0], seen["sub"][1] = seen["sub"][0] + int(to_sub[0]), seen["sub"][1] + 1
+        got = value_descent(state["grid"], maps[0], state["pos"], goals[0])
         if got is None:
             return
         down, now, corr = got
@@ -226,7 +230,8 @@ def probe_values(args) -> str:
             f"mission can take next in {seen['next'] / n:.1%}; the map's best neighbour is one step nearer the "
             f"slot-0 goal in {seen['down'] / n:.1%} (goal reachable now: {share(seen['now'])}; behind a closed "
             f"door: {share(seen['closed'])}); rank correlation of the map with minus the distance "
-            f"{np.nanmean(seen['corr']):.2f}")
+            f"{np.nanmean(seen['corr']):.2f}; the sub-goal map's best neighbour is one step nearer the sub-goal in "
+            f"{share(seen['sub'])} replans with a sub-goal off the agent's cell")
 
 
 def step0_action_probs(out, draws: int = 256, seed: int = 0):
