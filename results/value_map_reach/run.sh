@@ -6,7 +6,7 @@
 set -euo pipefail
 out=results/value_map_reach
 : > $out/probe.txt
-for row in GoToObjMazeS4G2:maze KeyCorridorS3R3:keycorridor GoToSeqS5R2:seq; do
+for row in GoToObjMazeS4G2:maze KeyCorridorS3R3:keycorridor GoToSeqS5R2:seq MultiRoomN2S4:multiroom; do
   adaptformer probe --ckpt runs/vsr/train/${row##*:}__adaptformer__6197e57b --env ${row%%:*} --measure values \
     | tail -n 1 >> $out/probe.txt
 done
