@@ -1,7 +1,8 @@
 """Wall time and success of a whole evaluation, today's planner against faster settings, in one run.
 
-    python perf/evaluation.py --ckpt PATH [--env GoToObjMazeS4G2] [--preset extended] [--split val]
-                              [--maps 50] [--starts 5] [--options today,window+always,...] [--out F.json]
+    python perf/evaluation.py --ckpt PATH [--ckpt PATH2 ...] [--env GoToObjMazeS4G2] [--preset extended]
+                              [--split val] [--maps 50] [--starts 5] [--options today,window+always,...]
+                              [--out F.json]
 
 Each option plans the same episodes (the paper's protocol: --maps maps x --starts starts, or 3 seeds x
 --maps initialisations for instruction rows) of the --split maps (val: the validation seeds, where
@@ -12,6 +13,9 @@ error). ``today`` is the evaluation as it ran before the faster settings: the pe
 keep-if-lower (the extended preset before it became Algorithm 2), every condition token in every pass, and MiniGrid
 rendering the agent view after every step; ``preset`` is the preset as it is now. Rates are per wall second and per
 second of this process's CPU time (on a shared CPU the second is what a core of its own would reach).
+With several --ckpt (e.g. a model without and with an option that changes its passes or its episodes'
+lengths), every option runs with each checkpoint in turn and the first checkpoint's first option is the
+reference; the CPU seconds per episode and per env step show what the model costs per episode.
 """
 
 from __future__ import annotations
@@ -77,7 +81,8 @@ def run_option(module, preset: dict, name: str, env: str, specs, batch_envs: int
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ckpt", required=True)
+    ap.add_argument("--ckpt", required=True, action="append",
+                    help="checkpoint (repeatable: every option with each, the first is the reference)")
     ap.add_argument("--env", default="GoToObjMazeS4G2")
     ap.add_argument("--preset", default="extended", help="planner preset of configs/planners/")
     ap.add_argument("--split", choices=("val", "test"), default="val")
@@ -102,28 +107,32 @@ def main(argv=None):
     if not preset_path.is_file():
         raise SystemExit(f"no planner preset {args.preset!r} ({preset_path} is missing)")
     preset = yaml.safe_load(preset_path.read_text()) or {}
-    module = AdaptformerModule.load_from_checkpoint(args.ckpt, map_location="cpu").eval()
+    modules = [AdaptformerModule.load_from_checkpoint(c, map_location="cpu").eval() for c in args.ckpt]
     specs = protocol_specs(args.env, args.maps, args.starts,
                            seed_base=VAL_SEED_BASE if args.split == "val" else EVAL_SEED_BASE)
     print(f"torch {torch.__version__}, {args.threads} thread(s), {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.1f}; {args.env}, {len(specs)} episodes of the {args.split} maps, preset "
-          f"{args.preset} ({preset}), checkpoint {args.ckpt}")
+          f"{args.preset} ({preset}), checkpoint(s) {', '.join(args.ckpt)}")
     rows = []
-    for name in names:
+    for (k, module), name in [(km, n) for km in enumerate(modules) for n in names]:
         r = run_option(module, preset, name, args.env, specs, args.batch_envs)
+        r["checkpoint"] = args.ckpt[k]
+        label = f"ckpt {k} {name}" if len(modules) > 1 else name
         rows.append(r)
         ref = rows[0]
         d, se = paired(ref["groups"], r["groups"])
         same = sum(a == b for a, b in zip(ref["actions"], r["actions"]))
-        print(f"{name:>22}: {r['wall_s']:7.1f} s wall ({ref['wall_s'] / r['wall_s']:5.2f}x), {r['cpu_s']:7.1f} s CPU "
+        print(f"{label:>22}: {r['wall_s']:7.1f} s wall ({ref['wall_s'] / r['wall_s']:5.2f}x), {r['cpu_s']:7.1f} s CPU "
               f"({ref['cpu_s'] / r['cpu_s']:5.2f}x), {r['steps'] / r['wall_s']:6.1f} env steps/s | success "
               f"{100 * r['success']:5.1f} % ({100 * d:+5.1f} +- {100 * se:4.1f} paired over {len(r['groups'])} "
               f"groups), SPL {r['spl']:.3f}, length/optimum {r['length_over_optimal']:.2f}, stalls "
-              f"{r['stall_rate']:.3f}; {same}/{len(specs)} episodes as the first", flush=True)
+              f"{r['stall_rate']:.3f}; {same}/{len(specs)} episodes as the first; {r['cpu_s'] / len(specs):.3f} s CPU per "
+              f"episode ({(r['cpu_s'] / len(specs)) / (ref['cpu_s'] / len(specs)):.2f}x), "
+              f"{1000 * r['cpu_s'] / r['steps']:.1f} ms CPU per env step", flush=True)
     if args.out:
         for r in rows:
             r.pop("actions")
-        meta = dict(env=args.env, split=args.split, episodes=len(specs), preset=args.preset, checkpoint=args.ckpt,
+        meta = dict(env=args.env, split=args.split, episodes=len(specs), preset=args.preset, checkpoints=args.ckpt,
                     threads=args.threads, command="python perf/evaluation.py " + " ".join(argv or sys.argv[1:]))
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(dict(meta, rows=rows), indent=1) + "\n")

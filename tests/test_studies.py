@@ -389,6 +389,13 @@ def test_perf_evaluation_times_today_against_the_preset(tiny_ckpt, tmp_path, cap
     assert rows[0]["success"] == rows[1]["success"] and rows[0]["steps"] == rows[1]["steps"]  # the view changes no action
     assert all(r["wall_s"] > 0 and len(r["groups"]) == 2 for r in rows)
     assert "2/2 episodes as the first" in capsys.readouterr().out.splitlines()[2]  # the view row
+    # two checkpoints: every option with each in turn, against the first's first option
+    ev.main(["--ckpt", str(tiny_ckpt), "--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--maps", "2",
+             "--starts", "1", "--options", "preset", "--out", str(tmp_path / "two.json")])
+    two = json.loads((tmp_path / "two.json").read_text())["rows"]
+    assert [r["checkpoint"] for r in two] == [str(tiny_ckpt)] * 2 and two[0]["steps"] == two[1]["steps"]
+    out = capsys.readouterr().out
+    assert "ckpt 1 preset" in out and "2/2 episodes as the first" in out and "s CPU per episode" in out
 
 
 def test_replay_distance_splits_the_steps_by_the_remaining_optimum(tmp_path, capsys):
