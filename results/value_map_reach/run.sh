@@ -6,9 +6,11 @@
 set -euo pipefail
 out=results/value_map_reach
 : > $out/probe.txt
-for row in GoToObjMazeS4G2:maze KeyCorridorS3R3:keycorridor GoToSeqS5R2:seq MultiRoomN2S4:multiroom; do
-  adaptformer probe --ckpt runs/vsr/train/${row##*:}__adaptformer__6197e57b --env ${row%%:*} --measure values \
-    | tail -n 1 >> $out/probe.txt
+# the checkpoints Table 1's value-map rows evaluated (results/table1_value_map/table1.json)
+for row in GoToObjMazeS4G2:maze:9 KeyCorridorS3R3:keycorridor:9 GoToSeqS5R2:seq:9 MultiRoomN2S4:multiroom:19; do
+  IFS=: read -r env run epoch <<< "$row"
+  adaptformer probe --ckpt runs/vsr/train/${run}__adaptformer__6197e57b/checkpoints/best-epoch=$epoch.ckpt \
+    --env $env --measure values | tail -n 1 >> $out/probe.txt
 done
 ckpt=runs/vsr/train/seq__adaptformer__6197e57b/checkpoints/best-epoch=9.ckpt
 for preset in extended paper; do
