@@ -21,6 +21,7 @@ reference; the CPU seconds per episode and per env step show what the model cost
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -114,7 +115,7 @@ def main(argv=None):
           f"{os.getloadavg()[0]:.1f}; {args.env}, {len(specs)} episodes of the {args.split} maps, preset "
           f"{args.preset} ({preset}), checkpoint(s) {', '.join(args.ckpt)}")
     rows = []
-    for (k, module), name in [(km, n) for km in enumerate(modules) for n in names]:
+    for (k, module), name in itertools.product(enumerate(modules), names):
         r = run_option(module, preset, name, args.env, specs, args.batch_envs)
         r["checkpoint"] = args.ckpt[k]
         label = f"ckpt {k} {name}" if len(modules) > 1 else name
@@ -127,7 +128,7 @@ def main(argv=None):
               f"{100 * r['success']:5.1f} % ({100 * d:+5.1f} +- {100 * se:4.1f} paired over {len(r['groups'])} "
               f"groups), SPL {r['spl']:.3f}, length/optimum {r['length_over_optimal']:.2f}, stalls "
               f"{r['stall_rate']:.3f}; {same}/{len(specs)} episodes as the first; {r['cpu_s'] / len(specs):.3f} s CPU per "
-              f"episode ({(r['cpu_s'] / len(specs)) / (ref['cpu_s'] / len(specs)):.2f}x), "
+              f"episode ({r['cpu_s'] / ref['cpu_s']:.2f}x), "
               f"{1000 * r['cpu_s'] / r['steps']:.1f} ms CPU per env step", flush=True)
     if args.out:
         for r in rows:

@@ -56,8 +56,9 @@ def _obj_cells(env, objs):
     return out
 
 
-def _groups(instr, env, done: bool):
-    """Remaining goal cells per open clause, in the order the clauses must be done."""
+def _groups(instr, env, done: bool, now: bool = False):
+    """Remaining goal cells per open clause, in the order the clauses must be done; ``now``: only the
+    clauses the mission can take now (the first open side of a "then" / "after you", see next_goals)."""
     from minigrid.envs.babyai.core.verifier import (
         AfterInstr,
         AndInstr,
@@ -83,14 +84,16 @@ def _groups(instr, env, done: bool):
             else _obj_cells(env, instr.desc_move.obj_set)
         return [move + _cells(instr.desc_fixed.obj_poss)]
     if isinstance(instr, AndInstr):
-        return _groups(instr.instr_a, env, instr.a_done == "success") + _groups(
-            instr.instr_b, env, instr.b_done == "success")
-    if isinstance(instr, BeforeInstr):
-        return _groups(instr.instr_a, env, instr.a_done == "success") + _groups(
-            instr.instr_b, env, instr.b_done == "success")
-    if isinstance(instr, AfterInstr):
-        return _groups(instr.instr_b, env, instr.b_done == "success") + _groups(
-            instr.instr_a, env, instr.a_done == "success")
+        return _groups(instr.instr_a, env, instr.a_done == "success", now) + _groups(
+            instr.instr_b, env, instr.b_done == "success", now)
+    if isinstance(instr, (BeforeInstr, AfterInstr)):
+        first, first_done, then, then_done = instr.instr_a, instr.a_done, instr.instr_b, instr.b_done
+        if isinstance(instr, AfterInstr):  # "a after you b": b first
+            first, first_done, then, then_done = then, then_done, first, first_done
+        head = _groups(first, env, first_done == "success", now)
+        if now and first_done != "success":
+            return head
+        return head + _groups(then, env, then_done == "success", now)
     raise TypeError(f"unsupported instruction {type(instr).__name__}")
 
 
@@ -109,20 +112,6 @@ def remaining_goal_groups(env) -> list[np.ndarray]:
     return [np.array(g, dtype=np.int64).reshape(-1, 2) for g in groups]
 
 
-def _next_cells(instr, env) -> list:
-    """The remaining goal cells of the open clauses the mission can take now (see next_goals)."""
-    from minigrid.envs.babyai.core.verifier import AfterInstr, AndInstr, BeforeInstr
-
-    if isinstance(instr, AndInstr):
-        return (([] if instr.a_done == "success" else _next_cells(instr.instr_a, env))
-                + ([] if instr.b_done == "success" else _next_cells(instr.instr_b, env)))
-    if isinstance(instr, BeforeInstr):
-        return _next_cells(instr.instr_b, env) if instr.a_done == "success" else _next_cells(instr.instr_a, env)
-    if isinstance(instr, AfterInstr):
-        return _next_cells(instr.instr_a, env) if instr.b_done == "success" else _next_cells(instr.instr_b, env)
-    return [c for g in _groups(instr, env, False) for c in g]
-
-
 def next_goals(env) -> np.ndarray:
     """``(G, 2) int64``: the rows of :func:`remaining_goals` whose reaching completes a clause the mission
     can take now: both sides of an "and", only the first open side of a "then" / "after you" (BabyAI
@@ -132,7 +121,7 @@ def next_goals(env) -> np.ndarray:
     instr = getattr(env.unwrapped, "instrs", None)
     if instr is None or not len(rest):
         return rest
-    now = {(int(c[0]), int(c[1])) for c in _next_cells(instr, env)}
+    now = {(int(c[0]), int(c[1])) for g in _groups(instr, env, False, now=True) for c in g}
     keep = [i for i, c in enumerate(rest) if (int(c[0]), int(c[1])) in now]
     return rest[keep].reshape(-1, 2)
 
