@@ -543,3 +543,13 @@ def test_plan_fakes_train_the_discriminator_on_the_planners_pass(data_root, plan
     assert all(math.isfinite(s["train/g_loss_step"]) and math.isfinite(s["train/d_loss_step"]) for s in steps)
     after, before = m.state_dict(), m.initial_state
     assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("plugins.discriminator"))
+
+
+def test_goal_order_next_trains_its_heat_map_through_the_module(data_root):
+    """goal_augmentation {order: next} through the Lightning module: the next-goal loss is logged and
+    its head is trained with the policy's optimizer."""
+    m, _, steps = _fit(data_root, {**TINY_PLUGINS, "goal_augmentation": {"order": "next"}})
+    assert all(math.isfinite(s["train/ga_next_nll"]) for s in steps)
+    after, before = m.state_dict(), m.initial_state
+    assert not torch.equal(after["plugins.goal_augmentation.next_query.weight"],
+                           before["plugins.goal_augmentation.next_query.weight"])
