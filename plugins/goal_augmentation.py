@@ -56,13 +56,17 @@ class GoalAugmentation(Plugin):
         scene = (self.pose(context["pose"]) + self.map(context["map"]))[:, None, None]  # (B, 1, 1, h)
         q = self.query(context["clauses"])[:, :, None]  # (B, C, 1, h)
         goal = self.goal_mlp(c[:, None] * q + c[:, None] + q + scene)[..., 0]  # (B, C, N)
-        s = self.sub_query(context["mission"])[:, None]  # (B, 1, h)
-        sub = self.sub_mlp(c * s + c + s + scene[:, 0])[..., 0]  # (B, N)
+        sub = self._mission_map(self.sub_query, self.sub_mlp, c, context["mission"], scene)  # (B, N)
         nxt = None
-        if self.order == "next":
-            n = self.next_query(context["mission"])[:, None]  # (B, 1, h): the whole mission, its order words
-            nxt = self.next_mlp(c * n + c + n + scene[:, 0])[..., 0]  # (B, N)
+        if self.order == "next":  # the whole mission, its order words ("then", "after you") included
+            nxt = self._mission_map(self.next_query, self.next_mlp, c, context["mission"], scene)  # (B, N)
         return goal, sub, nxt
+
+    @staticmethod
+    def _mission_map(query, mlp, c, mission, scene):
+        """Logits (B, N) over the cells c (B, N, h) of one map read from the whole mission (B, d)."""
+        q = query(mission)[:, None]  # (B, 1, h)
+        return mlp(c * q + c + q + scene[:, 0])[..., 0]
 
     @staticmethod
     def _cell_index(xy: torch.Tensor, H: int) -> torch.Tensor:
@@ -99,7 +103,11 @@ class GoalAugmentation(Plugin):
         else:
             sub_nll = goal_nll.new_zeros(())
         loss = goal_nll + self.subgoal_weight * sub_nll
-        logs = {}
+        with torch.no_grad():
+            proposals, _ = self._propose(goal_logits.detach(), sub_logits.detach(), context, self.max_goals,
+                                         None if next_logits is None else next_logits.detach())
+            rec = self.recall(proposals, goals)
+        logs = {"ga/goal_nll": float(goal_nll.detach()), "ga/subgoal_nll": float(sub_nll.detach()), "ga/recall": rec}
         if next_logits is not None:
             first = gvalid[:, 0]  # (B,) rows with a goal
             ce = F.cross_entropy(next_logits, self._cell_index(goals[:, 0].clamp(min=0), H), reduction="none")
@@ -107,12 +115,6 @@ class GoalAugmentation(Plugin):
             loss = loss + self.next_weight * next_nll
             logs["ga/next_nll"] = float(next_nll.detach())
             logs["ga/next_first"] = self.first_is_next(next_logits.detach(), goals, H)
-        with torch.no_grad():
-            proposals, _ = self._propose(goal_logits.detach(), sub_logits.detach(), context, self.max_goals,
-                                         None if next_logits is None else next_logits.detach())
-            rec = self.recall(proposals, goals)
-        logs = {"ga/goal_nll": float(goal_nll.detach()), "ga/subgoal_nll": float(sub_nll.detach()), "ga/recall": rec,
-                **logs}
         return loss, logs
 
     @torch.no_grad()
