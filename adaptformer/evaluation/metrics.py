@@ -27,6 +27,17 @@ def spl(success, optimal, length) -> float:
     return float(np.mean(vals)) if vals else float("nan")
 
 
+def mean_se(xs) -> tuple[float | None, float | None]:
+    """Mean and standard error (sample std / sqrt(n)) of xs, e.g. one value per training seed; the
+    standard error is None for one value, both are None for none."""
+    n = len(xs)
+    if n == 0:
+        return None, None
+    m = sum(xs) / n
+    se = math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1) / n) if n > 1 else None
+    return m, se
+
+
 def group_mean_std(values, groups) -> tuple[float, float, list[float]]:
     """Mean and population std (ddof=0) over groups of the per-group means; and those means."""
     by = defaultdict(list)

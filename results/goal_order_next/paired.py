@@ -15,9 +15,10 @@ the seeds both have. Seeds that only one side has are listed and left out of the
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
+
+from adaptformer.evaluation.metrics import mean_se
 
 ENV = "GoToSeqS5R2"
 HERE = Path(__file__).resolve().parent
@@ -49,12 +50,9 @@ def rows(paths) -> dict:
     return out
 
 
-def mean_se(xs: list[float]) -> str:
-    m = sum(xs) / len(xs)
-    if len(xs) < 2:
-        return f"{m:.2f} (one seed)"
-    se = math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1) / len(xs))
-    return f"{m:.2f} ± {se:.2f}"
+def fmt_mean_se(xs: list[float]) -> str:
+    m, se = mean_se(xs)
+    return f"{m:.2f} (one seed)" if se is None else f"{m:.2f} ± {se:.2f}"
 
 
 def main(argv: list[str]) -> None:
@@ -82,8 +80,8 @@ def main(argv: list[str]) -> None:
         print(f"  over {n} paired seed(s):")
         for name, label, _ in MEASURES:
             a, b = per[name]
-            print(f"    {label}: clause {mean_se(a)}, next {mean_se(b)}, "
-                  f"next - clause {mean_se([y - x for x, y in zip(a, b)])}")
+            print(f"    {label}: clause {fmt_mean_se(a)}, next {fmt_mean_se(b)}, "
+                  f"next - clause {fmt_mean_se([y - x for x, y in zip(a, b)])}")
 
 
 if __name__ == "__main__":

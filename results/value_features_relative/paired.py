@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
+
+from adaptformer.evaluation.metrics import mean_se
 
 ENV = "GoToObjMazeS4G2"
 
@@ -47,12 +48,9 @@ def both_length(a: list[dict], b: list[dict]) -> tuple[float, float, float]:
             sum(ka[k]["optimal_length"] for k in keys) / n)
 
 
-def mean_se(xs: list[float]) -> str:
-    m = sum(xs) / len(xs)
-    if len(xs) < 2:
-        return f"{m:.2f}"
-    se = math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1) / len(xs))
-    return f"{m:.2f} ± {se:.2f}"
+def fmt_mean_se(xs: list[float]) -> str:
+    m, se = mean_se(xs)
+    return f"{m:.2f}" if se is None else f"{m:.2f} ± {se:.2f}"
 
 
 def main() -> None:
@@ -86,7 +84,7 @@ def main() -> None:
         print(f"over {n} seed(s), mean ± standard error: base | variant | paired difference (variant - base)")
         for k in keys + ("both",):
             a, b = per[k]
-            print(f"  {k:>8s}: {mean_se(a):>14s} | {mean_se(b):>14s} | {mean_se([y - x for x, y in zip(a, b)]):>14s}")
+            print(f"  {k:>8s}: {fmt_mean_se(a):>14s} | {fmt_mean_se(b):>14s} | {fmt_mean_se([y - x for x, y in zip(a, b)]):>14s}")
 
 
 if __name__ == "__main__":

@@ -129,19 +129,11 @@ def seed_summary(entries: list[dict]) -> list[dict]:
     """Table 2 over training seeds: per (env, planner, method) the mean success over seeds with its
     standard error (std over seeds / sqrt(n), None for one seed), and each ablation's drop against
     the full model as a paired difference over the seeds both have (mean and standard error)."""
-    import math
+    from adaptformer.evaluation.metrics import mean_se
 
     groups: dict[tuple, dict[int, dict]] = {}
     for e in entries:
         groups.setdefault((e["env"], e.get("planner", OWN_PLANNER), e["method"]), {})[e.get("train_seed", 0)] = e
-
-    def mean_se(xs):
-        n = len(xs)
-        if n == 0:
-            return None, None
-        m = sum(xs) / n
-        se = math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1) / n) if n > 1 else None
-        return m, se
 
     out = []
     for (env, planner, method), by_seed in groups.items():
