@@ -370,6 +370,30 @@ def test_tables_hold_rows_of_earlier_invocations(fake):
     assert "train 12 s" in md
 
 
+def test_a_differently_trained_run_names_the_written_rows_it_replaces(fake, capsys):
+    """A run whose rows would replace rows of the --out table trained with other overrides says so before
+    any work (one note naming each such row and how to keep both); a rerun with the same training, other
+    rows and another --out say nothing."""
+    calls, tmp = fake
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "adaptformer")
+    assert "note:" not in capsys.readouterr().out
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--episodes", "3")  # eval settings only
+    assert "note:" not in capsys.readouterr().out
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--override", "model.d_model=32")
+    out = capsys.readouterr().out
+    note = [line for line in out.splitlines() if line.startswith("note:")]
+    assert len(note) == 1 and out.index(note[0]) < out.index("[benchmark 1/1]")  # before the work
+    assert "1 row(s) of " in note[0] and "table1.json" in note[0] and "own --out" in note[0]
+    assert "GoToObjMazeS4G1 leap (config planner, seed 0; trained with overrides none (this run: model.d_model=32))" in note[0]
+    assert "adaptformer" not in note[0]  # not in this run
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    leap = [r for r in rows if r["method"] == "leap"]
+    assert len(leap) == 1 and leap[0]["settings"]["overrides"] == ["model.d_model=32"]  # what the note said
+    bm.benchmark_main(["--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planners", "config", "--override",
+                       "model.d_model=16", "--work", str(tmp / "work"), "--out", str(tmp / "other"), "--no-progress"])
+    assert "note:" not in capsys.readouterr().out  # its own --out: nothing replaced
+
+
 def test_each_planner_preset_is_its_own_row_from_one_training(fake):
     """--planners paper extended: every (row, method) is evaluated once per preset from one training,
     each row records its planner and preset text, caches under its own key and reruns with its own

@@ -119,6 +119,42 @@ def written_row(out, job: Job, want: dict, configs: str, seed: int) -> dict | No
     return None
 
 
+TRAINING_SETTINGS = ("overrides", "epochs", "val_maps")  # the settings that change the trained weights
+
+
+def _training_settings(settings: dict | None) -> dict:
+    settings = settings or {}
+    return {k: (list(settings.get(k) or []) if k == "overrides" else settings.get(k)) for k in TRAINING_SETTINGS}
+
+
+def _shown(key: str, value) -> str:
+    if key == "overrides":
+        return " ".join(value) or "none"
+    return "the config's" if value is None else str(value)
+
+
+def replaced_rows(table: str, jobs: list[Job], settings: dict, out, seed_of) -> list[str]:
+    """The rows of the table written under out that this run's rows replace with a differently
+    trained model (other --override, --epochs or --val-maps; the merged table keeps one row per row,
+    method, planner and training seed), each described in a few words; [] when none. seed_of(job):
+    the training seed of a job's training."""
+    if out is None:
+        return []
+    want = _training_settings(settings)
+    ids = {(j.env, j.method, bool(j.stochastic), j.train.demos, j.planner, seed_of(j.train)) for j in jobs}
+    found = []
+    for e in read_output_rows(table, Path(out)):
+        if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e) or entry_id(e) not in ids:
+            continue
+        have = _training_settings(e.get("settings"))
+        if have != want:
+            diff = ", ".join(f"{k.replace('_', ' ')} {_shown(k, have[k])} (this run: {_shown(k, want[k])})"
+                             for k in TRAINING_SETTINGS if have[k] != want[k])
+            found.append(f"{e['env']} {e['method']} ({e.get('planner', OWN_PLANNER)} planner, seed "
+                         f"{e.get('train_seed', 0)}; trained with {diff})")
+    return found
+
+
 def entry_id(e: dict) -> tuple:
     # rows written before training seeds were an option are the row config's plain training (seed 0)
     return (e["env"], e["method"], bool(e["stochastic"]), e.get("demos"), e.get("planner", OWN_PLANNER),

@@ -8,11 +8,11 @@ import shlex
 import threading
 from pathlib import Path
 
-from adaptformer.evaluation.benchmark.cache import read_output_rows, with_cached_rows
+from adaptformer.evaluation.benchmark.cache import OUTPUT_JSON, read_output_rows, replaced_rows, with_cached_rows
 from adaptformer.evaluation.benchmark.jobs import (ABLATIONS, DEMOS_METHODS, DEFAULT_DEMOS, DESCRIPTION, METHODS,
                                                    TABLE1_ROWS, TABLE2_ROWS, TABLES, VARIANTS, BenchmarkError, Settings,
                                                    parse_overrides, plan_jobs, table_defaults)
-from adaptformer.evaluation.benchmark.runner import run_jobs
+from adaptformer.evaluation.benchmark.runner import run_jobs, train_seed
 from adaptformer.evaluation.benchmark.scheduler import dry_run, run_parallel, training_groups
 from adaptformer.evaluation.benchmark.tables import write_outputs
 
@@ -94,6 +94,11 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
         return landscape_main(args, settings, command)
     jobs = plan_jobs(args.table, args.rows, args.methods, args.demos, args.planners, args.train_seeds)
     read_output_rows(args.table, Path(args.out))  # an unreadable table there fails now, not after the runs
+    replaced = replaced_rows(args.table, jobs, settings.eval_settings(), Path(args.out), train_seed)
+    if replaced:  # said before any work, so a variant meant to sit beside its baseline can be stopped
+        print(f"note: {len(replaced)} row(s) of {Path(args.out) / OUTPUT_JSON[args.table]} were trained "
+              f"otherwise and this run's rows replace them there (the table keeps one row per row, method, "
+              f"planner and seed; to keep both, give this run its own --out): " + "; ".join(replaced), flush=True)
     minutes = table_defaults(args.table)["minutes"]
     if args.dry_run:
         dry_run(args, jobs, settings, minutes)
