@@ -5,7 +5,8 @@ default clause order, on the same 150 test episodes per seed and planner.
     python results/goal_order_next/paired.py [TABLE1_JSON ...] > results/goal_order_next/paired.txt
 
 Reads the GoToSeqS5R2 Adaptformer rows of the given table1.json files (default: this folder's,
-clause_seed1.json and results/table1_value_map/'s, which holds the clause-order row of seed 0) that were trained with the
+clause_seed1.json, clause/table1.json (seed 2) and results/table1_value_map/'s, which holds the
+clause-order row of seed 0) that were trained with the
 value-map overrides; a row is "next" when its overrides set the order, "clause" otherwise. Per seed
 and planner: success %, SPL, successful length against the BFS optimum, stall rate; then the mean over
 seeds ± its standard error and the paired difference (next minus clause) ± its standard error over
@@ -25,7 +26,10 @@ HERE = Path(__file__).resolve().parent
 # clause_seed1.json: this folder's table as written after the clause-order training of seed 1
 # (git show 9bea392:results/goal_order_next/table1.json); the table keeps one row per (row, method,
 # planner, seed), so the next-order run of seed 1 replaced it there
-DEFAULT = [HERE / "table1.json", HERE / "clause_seed1.json", HERE.parent / "table1_value_map" / "table1.json"]
+# clause/table1.json: the clause-order training of seed 2, run with its own --out so that neither
+# variant's rows replace the other's
+DEFAULT = [HERE / "table1.json", HERE / "clause_seed1.json", HERE / "clause" / "table1.json",
+           HERE.parent / "table1_value_map" / "table1.json"]
 VALUE_MAP = {"model.value_iteration=20", "model.value_iteration_kind=shortest_path",
              "model.value_supervision=1.0", "model.value_features=relative"}
 ORDER = "model.plugins.goal_augmentation.order=next"
