@@ -56,6 +56,24 @@ def _run_cli(args, env_extra=None, timeout=300):
     return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout, env=env)
 
 
+class _Started:
+    """A CLI run started in the background (an independent reference run beside the one under test:
+    on two cores the pair takes the time of one); ``result()`` waits for it like _run_cli."""
+
+    def __init__(self, args, env_extra=None):
+        self.args = [*CLI, *args]
+        self.proc = subprocess.Popen(self.args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env={**os.environ, **(env_extra or {})})
+
+    def result(self, timeout=300) -> subprocess.CompletedProcess:
+        try:
+            out, err = self.proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            raise
+        return subprocess.CompletedProcess(self.args, self.proc.returncode, out, err)
+
+
 def _resume_config(run: Path, data_root: Path, kill_at: int | None):
     callbacks = [checkpoint_callback(run / "ckpt", every_n_train_steps=4)]  # every 2 batches (2 optimizer steps each)
     if kill_at is not None:
@@ -89,8 +107,7 @@ def test_sigkill_mid_epoch_then_resume_gives_identical_weights(data_root, tmp_pa
     pp = {"PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     ref, crash = tmp_path / "ref", tmp_path / "crash"
     ref.mkdir(), crash.mkdir()
-    proc = _run_cli(["fit", "--config", str(_resume_config(ref, data_root, None))], pp)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    ref_run = _Started(["fit", "--config", str(_resume_config(ref, data_root, None))], pp)
 
     cfg = _resume_config(crash, data_root, kill_at=8)
     proc = _run_cli(["fit", "--config", str(cfg)], pp)
@@ -102,6 +119,8 @@ def test_sigkill_mid_epoch_then_resume_gives_identical_weights(data_root, tmp_pa
     proc = _run_cli(["fit", "--config", str(resume_cfg), "--ckpt_path", "last"], pp)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "not resumable" not in proc.stderr
+    proc = ref_run.result()
+    assert proc.returncode == 0, proc.stderr[-2000:]
 
     a, b = _final_state(ref), _final_state(crash)
     assert a["global_step"] == b["global_step"] == 20
@@ -129,14 +148,15 @@ def test_sigterm_mid_epoch_saves_last_and_resumes_exactly(data_root, tmp_path, s
 
     ref, stop = tmp_path / "ref", tmp_path / "stop"
     ref.mkdir(), stop.mkdir()
-    proc = _run_cli(["fit", "--config", str(config(ref, None))], pp)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    ref_run = _Started(["fit", "--config", str(config(ref, None))], pp)
     proc = _run_cli(["fit", "--config", str(config(stop, 7))], pp)
     assert proc.returncode == rc, proc.stderr[-2000:]
     assert proc.stderr.strip().splitlines()[-1] == f"adaptformer: stopped by {word}; resume with --ckpt_path last"
     saved = _final_state(stop)
     assert saved["epoch"] == 1 and saved["global_step"] == 16  # batches 0..7 done, 2 optimizer steps each
     proc = _run_cli(["fit", "--config", str(config(stop, None)), "--ckpt_path", "last"], pp)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = ref_run.result()
     assert proc.returncode == 0, proc.stderr[-2000:]
     a, b = _final_state(ref), _final_state(stop)
     assert a["global_step"] == b["global_step"] == 20
@@ -164,8 +184,7 @@ def test_a_fit_stopped_before_its_first_checkpoint_resumes_into_the_same_last_ck
 
     ref, stop = tmp_path / "ref", tmp_path / "stop"
     ref.mkdir(), stop.mkdir()
-    proc = _run_cli(["fit", "--config", str(config(ref, None))], pp)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    ref_run = _Started(["fit", "--config", str(config(ref, None))], pp)
     proc = _run_cli(["fit", "--config", str(config(stop, 2))], pp)  # epoch 0, batch 2: nothing saved yet
     assert proc.returncode == 143, proc.stderr[-2000:]
     assert _final_state(stop)["global_step"] == 6
@@ -176,6 +195,8 @@ def test_a_fit_stopped_before_its_first_checkpoint_resumes_into_the_same_last_ck
     proc = _run_cli(["fit", "--config", str(config(stop, None)), "--ckpt_path", "last"], pp)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert sorted(p.name for p in (stop / "ckpt").glob("last*.ckpt")) == ["last.ckpt"]
+    proc = ref_run.result()
+    assert proc.returncode == 0, proc.stderr[-2000:]
     a, b = _final_state(ref), _final_state(stop)
     assert a["global_step"] == b["global_step"] == 30
     for k in a["state_dict"]:
@@ -385,27 +406,30 @@ def _metrics(run: Path) -> list[dict]:
 @pytest.mark.slow
 def test_same_seed_same_losses_and_test_results(data_root, tmp_path):
     """Two tiny fits with seed 0 log identical metrics; `adaptformer test` on the checkpoint is reproducible."""
-    runs = []
-    for name in ("a", "b"):
+    runs, started = [], []
+    for name in ("a", "b"):  # side by side: the same computation whatever else runs
         run = tmp_path / name
         run.mkdir()
         cfg = tiny_config(run, data_root, callbacks=[checkpoint_callback(run / "ckpt")])
-        proc = _run_cli(["fit", "--config", str(write_config(run / "cfg.yaml", cfg))])
-        assert proc.returncode == 0, proc.stderr[-2000:]
+        started.append(_Started(["fit", "--config", str(write_config(run / "cfg.yaml", cfg))]))
         runs.append(run)
+    for run in started:
+        proc = run.result()
+        assert proc.returncode == 0, proc.stderr[-2000:]
     ma, mb = (_metrics(r) for r in runs)
     assert ma == mb and any(r.get("train/nll_step") for r in ma)
     wa, wb = (_final_state(r)["state_dict"] for r in runs)
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
 
-    outs = []
+    outs, tests = [], []
     for i in range(2):
-        out = tmp_path / f"test{i}"
-        proc = _run_cli(["test", "--ckpt", str(runs[0] / "ckpt" / "last.ckpt"), "--env", "GoToLocalS8N7G2",
-                         "--episodes", "2", "--starts", "1", "--iterations", "1", "--samples", "1",
-                         "--no-progress", "--out", str(out)], timeout=200)
+        tests.append(_Started(["test", "--ckpt", str(runs[0] / "ckpt" / "last.ckpt"), "--env", "GoToLocalS8N7G2",
+                               "--episodes", "2", "--starts", "1", "--iterations", "1", "--samples", "1",
+                               "--no-progress", "--out", str(tmp_path / f"test{i}")]))
+    for i, run in enumerate(tests):
+        proc = run.result(timeout=200)
         assert proc.returncode == 0, proc.stderr[-2000:]
-        data = json.loads((out / "results.json").read_text())
+        data = json.loads((tmp_path / f"test{i}" / "results.json").read_text())
         data["meta"].pop("command", None)
         outs.append((data["summaries"], data["episodes"]))
     assert outs[0] == outs[1]
