@@ -111,7 +111,7 @@ def written_row(out, job: Job, want: dict, configs: str, seed: int) -> dict | No
     seed: a fresh work folder resumes from the rows a study committed as they arrived."""
     if out is None:
         return None
-    key = (job.env, job.method, bool(job.stochastic), job.train.demos, job.planner, seed)
+    key = job_id(job, seed)
     for e in read_output_rows(job.table, Path(out)):
         if (isinstance(e, dict) and {"env", "method", "stochastic"} <= set(e) and entry_id(e) == key
                 and e.get("configs") == configs and is_row(e, want, configs)):
@@ -141,7 +141,7 @@ def replaced_rows(table: str, jobs: list[Job], settings: dict, out, seed_of) -> 
     if out is None:
         return []
     want = _training_settings(settings)
-    ids = {(j.env, j.method, bool(j.stochastic), j.train.demos, j.planner, seed_of(j.train)) for j in jobs}
+    ids = {job_id(j, seed_of(j.train)) for j in jobs}
     found = []
     for e in read_output_rows(table, Path(out)):
         if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e) or entry_id(e) not in ids:
@@ -153,6 +153,11 @@ def replaced_rows(table: str, jobs: list[Job], settings: dict, out, seed_of) -> 
             found.append(f"{e['env']} {e['method']} ({e.get('planner', OWN_PLANNER)} planner, seed "
                          f"{e.get('train_seed', 0)}; trained with {diff})")
     return found
+
+
+def job_id(job: Job, seed: int) -> tuple:
+    """The entry_id of the row a job writes, its training having run with this seed."""
+    return (job.env, job.method, bool(job.stochastic), job.train.demos, job.planner, seed)
 
 
 def entry_id(e: dict) -> tuple:

@@ -8,7 +8,7 @@ import shlex
 import threading
 from pathlib import Path
 
-from adaptformer.evaluation.benchmark.cache import OUTPUT_JSON, read_output_rows, replaced_rows, with_cached_rows
+from adaptformer.evaluation.benchmark.cache import OUTPUT_JSON, replaced_rows, with_cached_rows
 from adaptformer.evaluation.benchmark.jobs import (ABLATIONS, DEMOS_METHODS, DEFAULT_DEMOS, DESCRIPTION, METHODS,
                                                    TABLE1_ROWS, TABLE2_ROWS, TABLES, VARIANTS, BenchmarkError, Settings,
                                                    parse_overrides, plan_jobs, table_defaults)
@@ -93,7 +93,7 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
 
         return landscape_main(args, settings, command)
     jobs = plan_jobs(args.table, args.rows, args.methods, args.demos, args.planners, args.train_seeds)
-    read_output_rows(args.table, Path(args.out))  # an unreadable table there fails now, not after the runs
+    # reads the table there: an unreadable one fails now, not after the runs
     replaced = replaced_rows(args.table, jobs, settings.eval_settings(), Path(args.out), train_seed)
     if replaced:  # said before any work, so a variant meant to sit beside its baseline can be stopped
         print(f"note: {len(replaced)} row(s) of {Path(args.out) / OUTPUT_JSON[args.table]} were trained "
