@@ -576,6 +576,20 @@ def test_jobs_groups_rerun_exactly_their_jobs(argv):
         assert s.eval_settings() == base.eval_settings() and s.train_tag() == base.train_tag()
 
 
+def test_training_tags_stay_the_folders_that_trainings_were_saved_under():
+    """A training's folder is named by the tag of the settings that change its weights; a tag that
+    changed would make every cached training (and the committed tables' commands) train again."""
+    value_map = ("model.value_iteration=20", "model.value_iteration_kind=shortest_path",
+                 "model.value_supervision=1.0", "model.value_features=relative")
+    assert bm.Settings().train_tag() == ""
+    assert bm.Settings(episodes=5, seeds=2, planner=("warm_start=true",)).train_tag() == ""  # evaluation only
+    assert bm.Settings(overrides=value_map).train_tag() == "6197e57b"
+    assert bm.Settings(overrides=(*value_map, "model.plugins.goal_augmentation.order=next")).train_tag() == "86b9ac5c"
+    assert bm.Settings(epochs=10, overrides=("model.subgoal_dropout=0.5",)).train_tag() == "686d2636"
+    assert bm.Settings(val_maps=5).train_tag() == "c542e0f5"
+    assert len({bm.Settings(epochs=e).train_tag() for e in (1, 2, 3)}) == 3
+
+
 @pytest.mark.slow
 def test_jobs_runs_trainings_side_by_side_and_reports_failures(tmp_path):
     """The real CLI with --jobs 2: two trainings in two processes, both rows in the table, a log per training;

@@ -9,7 +9,8 @@ import hashlib
 import json
 from pathlib import Path
 
-from adaptformer.evaluation.benchmark.jobs import OWN_PLANNER, BenchmarkError, Job, valid_methods, valid_rows
+from adaptformer.evaluation.benchmark.jobs import (OWN_PLANNER, TRAINING_SETTINGS, BenchmarkError, Job, training_settings,
+                                                   valid_methods, valid_rows)
 
 def read_json(path: Path):
     try:
@@ -119,14 +120,6 @@ def written_row(out, job: Job, want: dict, configs: str, seed: int) -> dict | No
     return None
 
 
-TRAINING_SETTINGS = ("overrides", "epochs", "val_maps")  # the settings that change the trained weights
-
-
-def _training_settings(settings: dict | None) -> dict:
-    settings = settings or {}
-    return {k: (list(settings.get(k) or []) if k == "overrides" else settings.get(k)) for k in TRAINING_SETTINGS}
-
-
 def _shown(key: str, value) -> str:
     if key == "overrides":
         return " ".join(value) or "none"
@@ -140,13 +133,13 @@ def replaced_rows(table: str, jobs: list[Job], settings: dict, out, seed_of) -> 
     the training seed of a job's training."""
     if out is None:
         return []
-    want = _training_settings(settings)
+    want = training_settings(settings)
     ids = {job_id(j, seed_of(j.train)) for j in jobs}
     found = []
     for e in read_output_rows(table, Path(out)):
         if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e) or entry_id(e) not in ids:
             continue
-        have = _training_settings(e.get("settings"))
+        have = training_settings(e.get("settings"))
         if have != want:
             diff = ", ".join(f"{k.replace('_', ' ')} {_shown(k, have[k])} (this run: {_shown(k, want[k])})"
                              for k in TRAINING_SETTINGS if have[k] != want[k])

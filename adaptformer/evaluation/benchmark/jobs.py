@@ -242,6 +242,17 @@ def _plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS) -> list
 
 
 # ------------------------------------------------------------------ settings
+# The settings of a run that change the trained weights: they make the training's tag (its folder)
+# and, read from a written row's "settings", tell two trainings of the same row apart.
+TRAINING_SETTINGS = ("epochs", "overrides", "val_maps")
+
+
+def training_settings(settings: dict | None) -> dict:
+    """The TRAINING_SETTINGS of a run's or a written row's evaluation settings (overrides as a list)."""
+    settings = settings or {}
+    return {k: (list(settings.get(k) or []) if k == "overrides" else settings.get(k)) for k in TRAINING_SETTINGS}
+
+
 @dataclass
 class Settings:
     episodes: int | None = None  # maps (trajectory) / initialisations per seed (instruction)
@@ -255,13 +266,13 @@ class Settings:
 
     def train_tag(self) -> str:
         """Short hash of what changes the trained weights beyond the configs ('' for the defaults)."""
-        if self.epochs is None and not self.overrides and self.val_maps is None:
+        mine = training_settings(self.eval_settings())
+        if mine == training_settings(None):
             return ""
-        blob = {"epochs": self.epochs, "overrides": list(self.overrides)}
-        if self.val_maps is not None:
-            blob["val_maps"] = self.val_maps
-        blob = json.dumps(blob, sort_keys=True)
-        return hashlib.sha1(blob.encode()).hexdigest()[:8]
+        # epochs and overrides are always in the hash, later settings only when set, so the tags (and
+        # training folders) made before a setting existed stay the same
+        blob = {k: v for k, v in mine.items() if k in ("epochs", "overrides") or v is not None}
+        return hashlib.sha1(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:8]
 
     def eval_settings(self) -> dict:
         out = {"episodes": self.episodes, "starts": self.starts, "seeds": self.seeds, "epochs": self.epochs,
