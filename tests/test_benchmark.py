@@ -392,6 +392,15 @@ def test_a_differently_trained_run_names_the_written_rows_it_replaces(fake, caps
     bm.benchmark_main(["--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planners", "config", "--override",
                        "model.d_model=16", "--work", str(tmp / "work"), "--out", str(tmp / "other"), "--no-progress"])
     assert "note:" not in capsys.readouterr().out  # its own --out: nothing replaced
+    # settings that reach the fit as they were are no difference: the overlay's own sub-goal dropout
+    # and the config's epoch count (maze.yaml: 30)
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "adaptformer", "--override", "model.subgoal_dropout=0.5",
+         "--epochs", "30")
+    assert "note:" not in capsys.readouterr().out
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "adaptformer", "--override", "model.subgoal_dropout=0.0")
+    note = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note:")]
+    assert len(note) == 1 and "adaptformer (config planner, seed 0; trained with overrides model.subgoal_dropout=0.5 " \
+        "(this run: model.subgoal_dropout=0.0))" in note[0] and "epochs" not in note[0]
 
 
 def test_each_planner_preset_is_its_own_row_from_one_training(fake):

@@ -9,8 +9,8 @@ import hashlib
 import json
 from pathlib import Path
 
-from adaptformer.evaluation.benchmark.jobs import (OWN_PLANNER, TRAINING_SETTINGS, BenchmarkError, Job, training_settings,
-                                                   valid_methods, valid_rows)
+from adaptformer.evaluation.benchmark.jobs import (OWN_PLANNER, TRAINING_SETTINGS, BenchmarkError, Job, effective_training,
+                                                   training_settings, valid_methods, valid_rows)
 
 def read_json(path: Path):
     try:
@@ -128,21 +128,24 @@ def _shown(key: str, value) -> str:
 
 def replaced_rows(table: str, jobs: list[Job], settings: dict, out, seed_of) -> list[str]:
     """The rows of the table written under out that this run's rows replace with a differently
-    trained model (other --override, --epochs or --val-maps; the merged table keeps one row per row,
+    trained model (other --override, --epochs or --val-maps, as they reach the fit: an override equal to
+    the configs' value or --epochs equal to the config's count is no difference; the merged table keeps one row per row,
     method, planner and training seed), each described in a few words; [] when none. seed_of(job):
     the training seed of a job's training."""
     if out is None:
         return []
     want = training_settings(settings)
-    ids = {job_id(j, seed_of(j.train)) for j in jobs}
+    specs = {job_id(j, seed_of(j.train)): j.train for j in jobs}
     found = []
     for e in read_output_rows(table, Path(out)):
-        if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e) or entry_id(e) not in ids:
+        if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e) or entry_id(e) not in specs:
             continue
         have = training_settings(e.get("settings"))
-        if have != want:
+        spec = specs[entry_id(e)]
+        eff_have, eff_want = effective_training(have, spec), effective_training(want, spec)
+        if eff_have != eff_want:
             diff = ", ".join(f"{k.replace('_', ' ')} {_shown(k, have[k])} (this run: {_shown(k, want[k])})"
-                             for k in TRAINING_SETTINGS if have[k] != want[k])
+                             for k in TRAINING_SETTINGS if eff_have[k] != eff_want[k])
             found.append(f"{e['env']} {e['method']} ({e.get('planner', OWN_PLANNER)} planner, seed "
                          f"{e.get('train_seed', 0)}; trained with {diff})")
     return found

@@ -253,6 +253,38 @@ def training_settings(settings: dict | None) -> dict:
     return {k: (list(settings.get(k) or []) if k == "overrides" else settings.get(k)) for k in TRAINING_SETTINGS}
 
 
+def _merged(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in (over or {}).items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def effective_training(settings: dict | None, spec: TrainSpec) -> dict:
+    """training_settings as they reach the fit of spec: epochs None is the row config's max_epochs, and an
+    override that sets what the row config and the method overlay already set is dropped (so
+    ``--override model.subgoal_dropout=0.5`` against an overlay that says 0.5 trains the same model)."""
+    import yaml
+
+    mine = training_settings(settings)
+    config = _merged(spec.load_row_config(), yaml.safe_load(spec.overlay.read_text()) or {})
+    if mine["epochs"] is None:
+        mine["epochs"] = (config.get("trainer") or {}).get("max_epochs")
+    kept = []
+    for item in mine["overrides"]:
+        key, _, value = item.partition("=")
+        node, found = config, True
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                found = False
+                break
+            node = node[part]
+        if not (found and yaml.safe_load(value) == node):
+            kept.append(item)
+    mine["overrides"] = kept
+    return mine
+
+
 @dataclass
 class Settings:
     episodes: int | None = None  # maps (trajectory) / initialisations per seed (instruction)
