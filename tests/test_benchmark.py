@@ -165,6 +165,32 @@ def test_rerunning_some_rows_keeps_the_written_ones(fake):
     assert "--episodes 3" in (tmp / "out" / "table1.md").read_text()  # the kept LEAP rows' commands
 
 
+def test_rows_cached_but_not_asked_for_never_overwrite_the_written_ones(fake, capsys):
+    """A work folder holding rows that differ from the --out table (e.g. a seed half retrained there
+    for another --out) adds rows the table lacks but replaces none of its rows unless this run asks
+    for them: one note names the rows kept; naming them writes them."""
+    calls, tmp = fake
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "adaptformer")
+    written = {r["method"]: r for r in json.loads((tmp / "out" / "table1.json").read_text())["rows"]}
+    other = ["--work", str(tmp / "work"), "--out", str(tmp / "other"), "--no-progress", "--planners", "config"]
+    bm.benchmark_main(["--rows", "GoToObjMazeS4G1", "--methods", "leap", "--episodes", "3", *other])
+    bm.benchmark_main(["--rows", "GoToObjMazeS4G2", "--methods", "leap", "--episodes", "3", *other])
+    capsys.readouterr()
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "adaptformer")  # cached: nothing runs
+    out = capsys.readouterr().out
+    note = [line for line in out.splitlines() if line.startswith("note:")]
+    assert len(note) == 1 and "1 row(s) cached in" in note[0] and "GoToObjMazeS4G1 leap (config planner, seed 0)" in note[0]
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    by = {(r["env"], r["method"], r["stochastic"]): r for r in rows}
+    assert by[("GoToObjMazeS4G1", "leap", False)] == written["leap"]  # the written row, not the cached one
+    assert "--episodes 3" in by[("GoToObjMazeS4G2", "leap", False)]["command"]  # a row the table lacked: added
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--episodes", "3")  # asked for: written
+    assert "note:" not in capsys.readouterr().out
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    leap = [r for r in rows if (r["env"], r["method"]) == ("GoToObjMazeS4G1", "leap")]
+    assert len(leap) == 1 and "--episodes 3" in leap[0]["command"]
+
+
 def test_an_unreadable_output_table_is_refused_before_any_run(fake, capsys):
     """A damaged results/table1.json (a bad merge, a truncated copy) is neither ignored nor overwritten:
     the benchmark stops before training, with one line naming the file and the fixes."""
@@ -396,9 +422,14 @@ def test_a_differently_trained_run_names_the_written_rows_it_replaces(fake, caps
     # and the config's epoch count (maze.yaml: 30)
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "adaptformer", "--override", "model.subgoal_dropout=0.5",
          "--epochs", "30")
-    assert "note:" not in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "replace them there" not in out
+    # the leap row cached for the other --out (d_model=16) does not overwrite the written one (d_model=32)
+    assert "were not asked for by this run" in out and "GoToObjMazeS4G1 leap (config planner, seed 0)" in out
+    rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
+    assert [r["settings"]["overrides"] for r in rows if r["method"] == "leap"] == [["model.d_model=32"]]
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "adaptformer", "--override", "model.subgoal_dropout=0.0")
-    note = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note:")]
+    note = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note:") and "replace" in line]
     assert len(note) == 1 and "adaptformer (config planner, seed 0; trained with overrides model.subgoal_dropout=0.5 " \
         "(this run: model.subgoal_dropout=0.0))" in note[0] and "epochs" not in note[0]
 

@@ -197,21 +197,37 @@ def read_output_rows(table: str, out: Path) -> list[dict]:
     return payload["rows"]
 
 
-def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | None = None) -> list[dict]:
-    """This run's entries plus every other finished row of the table cached under work (rows run by
-    earlier invocations, e.g. with other --rows or settings), then the rows of the table already
-    written under out that neither has (a checkout's committed results, when work is empty), in
-    table order: the written table is the union of what was run, each entry carrying its own command
-    and settings, and rerunning some rows never drops the others."""
+def _same_run(a: dict, b: dict) -> bool:
+    """a and b are copies of one row (the same training and evaluation), whatever their paths say."""
+    keys = ("train_seconds", "eval_seconds", "success_mean", "settings", "configs")
+    return all(a.get(k) == b.get(k) for k in keys)
+
+
+def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | None = None,
+                     kept: list[str] | None = None) -> list[dict]:
+    """This run's entries, then the rows of the table already written under out that they do not
+    replace, then every other finished row of the table cached under work that neither has (rows run
+    by earlier invocations, e.g. with other --rows or settings), in table order: the written table is
+    the union of what was run, each entry carrying its own command and settings, and rerunning some
+    rows never drops the others. A written row is replaced only by a row of this run: a row cached
+    under work that this run did not ask for never overwrites the written one (e.g. a seed half
+    retrained in that work folder); each such row is described in kept, when given."""
     have = {entry_id(e) for e in entries}
     merged = list(entries)
     files = sorted(f for f in (Path(work) / "rows" / table).glob("*.json") if "@" not in f.name)
     cached = [read_json(f) for f in files]  # <key>@<tag>.json: rows set aside (other settings)
     written = read_output_rows(table, Path(out)) if out is not None else []
-    for e in cached + written:
+    by_id = {}
+    for e in written + cached:
         if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e):
             continue
-        if entry_id(e) not in have:
-            have.add(entry_id(e))
-            merged.append(e)
+        first = by_id.setdefault(entry_id(e), e)
+        if entry_id(e) in have:
+            continue
+        if first is not e:
+            if kept is not None and not _same_run(first, e):
+                kept.append(f"{e['env']} {e['method']} ({e.get('planner', OWN_PLANNER)} planner, seed "
+                            f"{e.get('train_seed', 0)})")
+            continue
+        merged.append(e)
     return sorted(merged, key=lambda e: table_order(table, e))

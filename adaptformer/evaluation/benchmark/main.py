@@ -109,7 +109,13 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
     else:
         entries = run_jobs(jobs, Path(args.work), settings, out=args.out, force=args.force,
                            progress=not args.no_progress)
-    entries = with_cached_rows(args.table, entries, Path(args.work), Path(args.out))
+    kept: list[str] = []
+    entries = with_cached_rows(args.table, entries, Path(args.work), Path(args.out), kept)
+    if kept:
+        print(f"note: {len(kept)} row(s) cached in {Path(args.work) / 'rows' / args.table} differ from those of "
+              f"{Path(args.out) / OUTPUT_JSON[args.table]} and were not asked for by this run: the written rows are "
+              f"kept (to write the cached ones, name them with --rows/--methods/--train-seeds/--planners): "
+              + "; ".join(kept), flush=True)
     paths = write_outputs(args.table, entries, Path(args.out), command)
     if failed:  # the rows that did finish are written above
         raise BenchmarkError(f"{len(failed)} of {len(groups)} trainings failed: " + "; ".join(failed))
