@@ -734,6 +734,28 @@ def test_fit_gets_the_training_seed(monkeypatch, tmp_path):
     info = bm.train(bm.TrainSpec("maze", "leap", seed=2), tmp_path / "run", bm.Settings(), progress=False)
     i = seen["cmd"].index("--seed_everything")
     assert seen["cmd"][i + 1] == "2" and "--seed_everything 2" in info["fit_command"]
+    assert info["code"] == bm.training.code_version() == json.loads((tmp_path / "run" / "train.json").read_text())["code"]
+
+
+def test_rows_record_the_code_that_trained_and_evaluated_them(fake):
+    """Each row names the commit its training and its evaluation ran (a row can be traced to the code
+    that made it once the model code moves on); a training from before that was recorded gives None."""
+    import adaptformer
+
+    calls, tmp = fake
+    code = bm.training.code_version()
+    top = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--show-toplevel"], capture_output=True, text=True)
+    imported_here = Path(adaptformer.__file__).resolve().parent.parent == REPO
+    if top.returncode == 0 and Path(top.stdout.strip()).resolve() == REPO and imported_here:
+        head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short=8", "HEAD"], capture_output=True,
+                              text=True).stdout.strip()
+        assert code.removesuffix("+dirty") == head
+    else:  # an installed copy, or a checkout without git: the package version
+        assert code == f"adaptformer {adaptformer.__version__}"
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    row = json.loads((tmp / "out" / "table1.json").read_text())["rows"][0]
+    assert row["eval_code"] == code and row["train_code"] is None  # the fake training records none
+    assert f"evaluated at {code})" in (tmp / "out" / "table1.md").read_text()
 
 
 def test_jobs_start_the_longest_training_first_and_dry_run_estimates_the_wall_time(fake, capsys):

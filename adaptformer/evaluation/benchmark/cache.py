@@ -136,13 +136,20 @@ def replaced_rows(table: str, jobs: list[Job], settings: dict, out, seed_of) -> 
         return []
     want = training_settings(settings)
     specs = {job_id(j, seed_of(j.train)): j.train for j in jobs}
-    found = []
+    found, memo = [], {}
+
+    def effective(have: dict, spec) -> dict:  # reads the row config and overlay once per spec and settings
+        key = (spec, json.dumps(have, sort_keys=True, default=str))
+        if key not in memo:
+            memo[key] = effective_training(have, spec)
+        return memo[key]
+
     for e in read_output_rows(table, Path(out)):
         if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e) or entry_id(e) not in specs:
             continue
         have = training_settings(e.get("settings"))
         spec = specs[entry_id(e)]
-        eff_have, eff_want = effective_training(have, spec), effective_training(want, spec)
+        eff_have, eff_want = effective(have, spec), effective(want, spec)
         if eff_have != eff_want:
             diff = ", ".join(f"{k.replace('_', ' ')} {_shown(k, have[k])} (this run: {_shown(k, want[k])})"
                              for k in TRAINING_SETTINGS if eff_have[k] != eff_want[k])

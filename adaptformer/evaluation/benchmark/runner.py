@@ -183,6 +183,9 @@ def make_entry(job: Job, summary: dict, info: dict, eval_seconds: float, setting
         "settings": job_settings(settings, job),
         "planner": job.planner,
         "train_seed": train_seed(job.train),
+        # the commits that trained (None: a training from before it was recorded) and evaluated the row
+        "train_code": info.get("code"),
+        "eval_code": training.code_version(),
     })
     if info.get("configs"):
         entry["configs"] = info["configs"]  # the digest of the configs' text it was trained from

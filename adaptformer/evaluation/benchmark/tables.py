@@ -39,8 +39,10 @@ def _commands_section(entries: list[dict]) -> list[str]:
         demos = f" {e['demos']} demos" if e.get("demos") else ""
         demos += f" seed {e['train_seed']}" if e.get("train_seed") else ""
         demos += f" ({e['planner']} planner)" if e.get("planner", OWN_PLANNER) != OWN_PLANNER else ""
+        code = "".join(f", {what} at {e[k]}" for what, k in (("trained", "train_code"), ("evaluated", "eval_code"))
+                       if e.get(k))
         lines.append(f"- {e['env']} {e['method']}{setting}{demos}: `{e['command']}` "
-                     f"(train {_dur(e.get('train_seconds'))}, eval {_dur(e.get('eval_seconds'))})")
+                     f"(train {_dur(e.get('train_seconds'))}, eval {_dur(e.get('eval_seconds'))}{code})")
     if entries:
         lines += ["", _totals(entries)]
     return lines
