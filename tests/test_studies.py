@@ -366,6 +366,9 @@ def test_test_preset_is_the_planner_under_the_flags(tiny_ckpt, tmp_path, capsys)
     meta = json.loads((tmp_path / "o" / "results.json").read_text())["meta"]
     planner = meta["planner"]
     assert meta["preset"] == "extended" and planner["iterations"] == 1
+    from adaptformer.evaluation.report import code_version
+
+    assert meta["code"] == code_version()  # the commit that evaluated them (tests/test_benchmark.py checks its form)
     assert planner["plugins"]["noop_explore"]["scope"] == "situation" and "warm_start" in planner["plugins"]
     line = _error(["test", "--ckpt", str(tiny_ckpt), "--preset", "nope", "--out", str(tmp_path / "p")], capsys)
     assert "unknown planner preset 'nope'" in line and not (tmp_path / "p").exists()

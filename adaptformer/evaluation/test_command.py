@@ -154,7 +154,7 @@ def test_main(argv: list[str]) -> dict:
     from adaptformer.envs import EVAL_SEED_BASE
     from adaptformer.envs.registry import resolve_env
     from adaptformer.evaluation.protocol import VAL_SEED_BASE, evaluate, row_protocol
-    from adaptformer.evaluation.report import markdown_table
+    from adaptformer.evaluation.report import code_version, markdown_table
     from adaptformer.planner.config import apply_overrides, parse_overrides
     from adaptformer.training.checkpoint import load_module, resolve_checkpoint
 
@@ -192,7 +192,8 @@ def test_main(argv: list[str]) -> dict:
         progress=not args.no_progress and rank == 0, rank=rank, world=world,
         seed_base=VAL_SEED_BASE if args.split == "val" else EVAL_SEED_BASE, protocol=args.protocol,
         meta={"checkpoint": str(ckpt), "train_env": module.train_env, "goal_source": planner.goal_source,
-              "command": "adaptformer test " + " ".join(argv), "split": args.split, "preset": args.preset,
+              "command": "adaptformer test " + " ".join(argv), "code": code_version(), "split": args.split,
+              "preset": args.preset,
               "protocols": {e: row_protocol(e, args.protocol) for e in env_ids}},
     )
     seconds = time.perf_counter() - t0

@@ -14,39 +14,12 @@ from pathlib import Path
 
 from adaptformer.evaluation.benchmark.cache import read_json as _read_json
 from adaptformer.evaluation.benchmark.jobs import BenchmarkError, Settings, TrainSpec, _override_args, config_demos
-from adaptformer.evaluation.report import atomic_write_text
+from adaptformer.evaluation.report import atomic_write_text, code_version
 
 
 def log_line(msg: str) -> None:
     print(msg, flush=True)
 
-
-_CODE: list[str] = []
-
-
-def code_version() -> str:
-    """The code this process runs, for the rows and trainings it writes: the commit of the git checkout
-    adaptformer is imported from (8 hex digits, "+dirty" where its adaptformer/, plugins/ or configs/
-    differ from that commit), else "adaptformer <version>" (an installed copy). Asked once per process."""
-    if not _CODE:
-        import adaptformer
-
-        root = Path(adaptformer.__file__).resolve().parent.parent
-
-        def git(*args: str) -> str | None:
-            try:
-                done = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=20)
-            except (OSError, subprocess.SubprocessError):
-                return None
-            return done.stdout.strip() if done.returncode == 0 else None
-
-        top, head = git("rev-parse", "--show-toplevel"), git("rev-parse", "--short=8", "HEAD")
-        if top and head and Path(top).resolve() == root:
-            dirty = git("status", "--porcelain", "--", "adaptformer", "plugins", "configs")
-            _CODE.append(head + ("+dirty" if dirty else ""))
-        else:
-            _CODE.append(f"adaptformer {adaptformer.__version__}")
-    return _CODE[0]
 
 def run_dir(work: Path, spec: TrainSpec, settings: Settings) -> Path:
     """train/<config>__<method>[__demos<N>][__<settings tag>]; a --demos count equal to the row
