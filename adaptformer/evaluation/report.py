@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -87,33 +88,28 @@ def write_report(results: dict, out_dir, meta: dict | None = None) -> dict[str, 
     return paths
 
 
-_CODE: list[str] = []
-
-
+@functools.cache
 def code_version() -> str:
     """The code this process runs, for the results, rows and trainings it writes: the commit of the
     git checkout adaptformer is imported from (8 hex digits, "+dirty" where its adaptformer/,
     plugins/ or configs/ differ from that commit), else "adaptformer <version>" (an installed
     copy). Asked once per process."""
-    if not _CODE:
-        import adaptformer
+    import adaptformer
 
-        root = Path(adaptformer.__file__).resolve().parent.parent
+    root = Path(adaptformer.__file__).resolve().parent.parent
 
-        def git(*args: str) -> str | None:
-            try:
-                done = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=20)
-            except (OSError, subprocess.SubprocessError):
-                return None
-            return done.stdout.strip() if done.returncode == 0 else None
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=20)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
 
-        top, head = git("rev-parse", "--show-toplevel"), git("rev-parse", "--short=8", "HEAD")
-        if top and head and Path(top).resolve() == root:
-            dirty = git("status", "--porcelain", "--", "adaptformer", "plugins", "configs")
-            _CODE.append(head + ("+dirty" if dirty else ""))
-        else:
-            _CODE.append(f"adaptformer {adaptformer.__version__}")
-    return _CODE[0]
+    top, head = git("rev-parse", "--show-toplevel"), git("rev-parse", "--short=8", "HEAD")
+    if top and head and Path(top).resolve() == root:
+        dirty = git("status", "--porcelain", "--", "adaptformer", "plugins", "configs")
+        return head + ("+dirty" if dirty else "")
+    return f"adaptformer {adaptformer.__version__}"
 
 
 def json_default(o):

@@ -106,6 +106,11 @@ def cached_row(work: Path, job: Job, want: dict, configs: str) -> dict | None:
     return entry
 
 
+def is_entry(e) -> bool:
+    """e is a table row (a dict naming its env, method and setting), not a damaged or foreign entry."""
+    return isinstance(e, dict) and {"env", "method", "stochastic"} <= set(e)
+
+
 def written_row(out, job: Job, want: dict, configs: str, seed: int) -> dict | None:
     """The job's entry in the table already written under out (e.g. the committed results/), where it
     was evaluated with settings ``want`` from a training of configs with this digest and this training
@@ -114,7 +119,7 @@ def written_row(out, job: Job, want: dict, configs: str, seed: int) -> dict | No
         return None
     key = job_id(job, seed)
     for e in read_output_rows(job.table, Path(out)):
-        if (isinstance(e, dict) and {"env", "method", "stochastic"} <= set(e) and entry_id(e) == key
+        if (is_entry(e) and entry_id(e) == key
                 and e.get("configs") == configs and is_row(e, want, configs)):
             return e
     return None
@@ -145,7 +150,7 @@ def replaced_rows(table: str, jobs: list[Job], settings: dict, out, seed_of) -> 
         return memo[key]
 
     for e in read_output_rows(table, Path(out)):
-        if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e) or entry_id(e) not in specs:
+        if not is_entry(e) or entry_id(e) not in specs:
             continue
         have = training_settings(e.get("settings"))
         spec = specs[entry_id(e)]
@@ -220,21 +225,20 @@ def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | No
     under work that this run did not ask for never overwrites the written one (e.g. a seed half
     retrained in that work folder); each such row is described in kept, when given."""
     have = {entry_id(e) for e in entries}
-    merged = list(entries)
     files = sorted(f for f in (Path(work) / "rows" / table).glob("*.json") if "@" not in f.name)
     cached = [read_json(f) for f in files]  # <key>@<tag>.json: rows set aside (other settings)
     written = read_output_rows(table, Path(out)) if out is not None else []
-    by_id = {}
-    for e in written + cached:
-        if not isinstance(e, dict) or not {"env", "method", "stochastic"} <= set(e):
-            continue
-        first = by_id.setdefault(entry_id(e), e)
-        if entry_id(e) in have:
-            continue
-        if first is not e:
-            if kept is not None and not _same_run(first, e):
-                kept.append(f"{e['env']} {e['method']} ({e.get('planner', OWN_PLANNER)} planner, seed "
-                            f"{e.get('train_seed', 0)})")
-            continue
-        merged.append(e)
+    written_by_id: dict[tuple, dict] = {}
+    for e in filter(is_entry, written):
+        written_by_id.setdefault(entry_id(e), e)
+    merged = list(entries) + [e for i, e in written_by_id.items() if i not in have]
+    seen = have | set(written_by_id)
+    for e in filter(is_entry, cached):
+        i = entry_id(e)
+        if i in written_by_id and i not in have and kept is not None and not _same_run(written_by_id[i], e):
+            kept.append(f"{e['env']} {e['method']} ({e.get('planner', OWN_PLANNER)} planner, seed "
+                        f"{e.get('train_seed', 0)})")
+        if i not in seen:
+            seen.add(i)
+            merged.append(e)
     return sorted(merged, key=lambda e: table_order(table, e))
