@@ -100,11 +100,12 @@ def main(argv=None):
     if unknown:
         raise SystemExit(f"unknown option {unknown[0]!r}; known: {', '.join(OPTIONS)}")
     torch.set_num_threads(args.threads)
+    from adaptformer.configs import config_path
     from adaptformer.envs import EVAL_SEED_BASE, VAL_SEED_BASE
     from adaptformer.evaluation.protocol import protocol_specs
     from adaptformer.training.module import AdaptformerModule
 
-    preset_path = Path(__file__).resolve().parents[1] / "configs" / "planners" / f"{args.preset}.yaml"
+    preset_path = config_path("planners", f"{args.preset}.yaml")
     if not preset_path.is_file():
         raise SystemExit(f"no planner preset {args.preset!r} ({preset_path} is missing)")
     preset = yaml.safe_load(preset_path.read_text()) or {}

@@ -53,10 +53,11 @@ def main() -> None:
     torch.set_num_threads(1)
     import yaml
 
+    from adaptformer.configs import config_path
     from adaptformer.data.datamodule import AdaptformerDataModule
     from adaptformer.training.module import AdaptformerModule
 
-    cfg = yaml.safe_load(open(os.path.join(os.path.dirname(__file__), "..", "configs", "maze.yaml")))
+    cfg = yaml.safe_load(config_path("maze.yaml").read_text())
     model_args = {k: v for k, v in cfg["model"].items() if k not in ("planner",)}
     dm = AdaptformerDataModule(env=args.env, episodes=args.episodes, batch_size=cfg["data"]["batch_size"],
                                horizon=cfg["data"]["horizon"], data_root=args.data_root)

@@ -553,3 +553,55 @@ def test_goal_order_next_trains_its_heat_map_through_the_module(data_root):
     after, before = m.state_dict(), m.initial_state
     assert not torch.equal(after["plugins.goal_augmentation.next_query.weight"],
                            before["plugins.goal_augmentation.next_query.weight"])
+
+
+def _ckpt(path: Path, mtime: float | None = None) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"")  # resolve_checkpoint picks a file; it does not read it
+    if mtime is not None:
+        os.utime(path, (mtime, mtime))
+    return path
+
+
+def test_ckpt_folder_of_one_run_resolves_to_its_last_or_newest_checkpoint(tmp_path):
+    """--ckpt RUN: the one folder holding checkpoints at or below it (the run itself, checkpoints/,
+    version_N/checkpoints/); its newest last.ckpt / last-vN.ckpt there, else its newest .ckpt."""
+    from adaptformer.training.checkpoint import resolve_checkpoint
+
+    run = tmp_path / "runs" / "maze" / "adaptformer" / "version_0"
+    last = _ckpt(run / "checkpoints" / "last.ckpt", 100)
+    _ckpt(run / "checkpoints" / "best-epoch=9.ckpt", 200)
+    for folder in (run / "checkpoints", run, tmp_path / "runs"):
+        assert resolve_checkpoint(folder) == last
+    newer = _ckpt(run / "checkpoints" / "last-v1.ckpt", 150)  # a resumed fit's, beside a last.ckpt not its own
+    assert resolve_checkpoint(run) == newer
+    newer.unlink()
+    last.unlink()
+    _ckpt(run / "checkpoints" / "best-epoch=19.ckpt", 300)
+    assert resolve_checkpoint(run) == run / "checkpoints" / "best-epoch=19.ckpt"
+    own = _ckpt(tmp_path / "plain" / "model.ckpt")  # a folder holding the file itself
+    assert resolve_checkpoint(tmp_path / "plain") == own == resolve_checkpoint(own)
+
+
+def test_ckpt_folder_of_several_runs_is_one_line_naming_them(tmp_path):
+    """A parent of several runs (or logger versions) is not resolved to one of them by name or date:
+    one line lists the candidates and says to pass the file or the run's folder."""
+    from adaptformer.training.checkpoint import CheckpointError, resolve_checkpoint
+
+    runs = tmp_path / "runs"
+    _ckpt(runs / "maze" / "checkpoints" / "last.ckpt")
+    _ckpt(runs / "seq" / "checkpoints" / "last.ckpt")
+    with pytest.raises(CheckpointError) as err:
+        resolve_checkpoint(runs)
+    msg = str(err.value)
+    assert "\n" not in msg and "2 runs" in msg and "pass the .ckpt file or the folder of the run" in msg
+    assert str(runs / "maze" / "checkpoints") in msg and str(runs / "seq" / "checkpoints") in msg
+    assert resolve_checkpoint(runs / "seq") == runs / "seq" / "checkpoints" / "last.ckpt"
+    for n in range(1, 4):  # versions of one logger: several runs too; the list is cut after three
+        _ckpt(runs / "seq" / "adaptformer" / f"version_{n}" / "checkpoints" / "last.ckpt")
+    with pytest.raises(CheckpointError) as err:
+        resolve_checkpoint(runs / "seq")
+    assert "4 runs" in str(err.value) and "and 1 more" in str(err.value) and "\n" not in str(err.value)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(CheckpointError, match="no .ckpt file under"):
+        resolve_checkpoint(tmp_path / "empty")

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from adaptformer.evaluation.compare import (
+from adaptformer.evaluation.records import (
     CompareError, actions_name, cell, first_maps, num, paper_cell, paper_head, parse_row, records,
     result_files, row_name, short_command)
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import torch
 
 from adaptformer import shorten
+from adaptformer.training.interrupt import newest_last_checkpoint
 from adaptformer.training.module import AdaptformerModule, check_schema_version
 
 
@@ -16,13 +17,28 @@ class CheckpointError(ValueError):
 
 
 def resolve_checkpoint(path: str | os.PathLike) -> Path:
-    """A checkpoint file, or the newest `*.ckpt` (preferring `last.ckpt`) under a run folder."""
+    """A checkpoint file as it is, or the checkpoint of the one run a folder holds.
+
+    The run is the one folder at or below ``path`` that holds ``*.ckpt`` files (its own, or those of
+    its ``checkpoints/`` or ``version_N/checkpoints/``); of these, the newest ``last.ckpt`` (or
+    ``last-vN.ckpt``, as a resume takes it), else the newest ``.ckpt``. A folder with checkpoints in
+    several folders (a parent of several runs or logger versions) is an error naming some of them:
+    which one was meant is not guessed."""
     p = Path(path)
     if p.is_dir():
-        found = sorted(p.rglob("last.ckpt")) or sorted(p.rglob("*.ckpt"), key=lambda f: f.stat().st_mtime)
-        if not found:
+        folders: dict[Path, list[Path]] = {}
+        for f in p.rglob("*.ckpt"):
+            if f.is_file():
+                folders.setdefault(f.parent, []).append(f)
+        if not folders:
             raise CheckpointError(f"no .ckpt file under {p}: train one with `adaptformer fit --config ...`")
-        return found[-1]
+        if len(folders) > 1:
+            runs = sorted(folders)
+            named = ", ".join(str(d) for d in runs[:3]) + (f" and {len(runs) - 3} more" if len(runs) > 3 else "")
+            raise CheckpointError(f"{p} holds the checkpoints of {len(runs)} runs ({named}): pass the .ckpt "
+                                  "file or the folder of the run you mean")
+        ((run, files),) = folders.items()
+        return newest_last_checkpoint(run) or max(files, key=lambda f: (f.stat().st_mtime, f.name))
     if not p.exists():
         raise CheckpointError(f"checkpoint {p} does not exist: pass the .ckpt written by `adaptformer fit`")
     return p

@@ -8,7 +8,11 @@ import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-CONFIG_DIR = Path("configs")
+from adaptformer.configs import config_dir, missing_hint, shown
+
+# the shipped configs (adaptformer/configs.py: the checkout's configs/, or a wheel's copy), wherever
+# the command runs from; read at each use, so a test may point it at a copy
+CONFIG_DIR: Path = config_dir()
 STOCHASTIC_P = 0.2
 
 # Table 1 row -> training config (configs/<name>.yaml); rows sharing a config share one training.
@@ -36,7 +40,12 @@ TABLES = ("1", "2", "demos", "landscape")
 # the planner a row is evaluated with: "config", the checkpoint's own (its row config and method
 # overlay, as validation used in training), or a preset configs/planners/<name>.yaml applied on top
 OWN_PLANNER = "config"
-PLANNER_DIR = CONFIG_DIR / "planners"
+
+
+def planner_dir() -> Path:
+    """The folder of the planner presets (configs/planners/)."""
+    return CONFIG_DIR / "planners"
+
 
 DESCRIPTION = """Train (adaptformer fit, in a subprocess) and evaluate (the paper's protocol) every selected
 (row, method), caching each finished row under --work, then write the table with the paper's numbers
@@ -81,8 +90,8 @@ class TrainSpec:
             try:
                 h.update(path.read_bytes() + b"\0")
             except OSError as e:
-                raise BenchmarkError(f"cannot read {path} ({type(e).__name__}): run adaptformer benchmark from "
-                                     "the repository root, where configs/ is") from None
+                raise BenchmarkError(f"cannot read {shown(path)} ({type(e).__name__}): "
+                                     f"{missing_hint(CONFIG_DIR)}") from None
         return h.hexdigest()[:8]
 
 
@@ -104,7 +113,7 @@ class Job:
 
 
 def planner_presets() -> tuple[str, ...]:
-    return (OWN_PLANNER, *sorted(p.stem for p in PLANNER_DIR.glob("*.yaml")))
+    return (OWN_PLANNER, *sorted(p.stem for p in planner_dir().glob("*.yaml")))
 
 
 def planner_preset(name: str) -> dict:
@@ -115,17 +124,18 @@ def planner_preset(name: str) -> dict:
 
     from adaptformer.planner import PlannerConfig, apply_overrides
 
-    path = PLANNER_DIR / f"{name}.yaml"
+    path = planner_dir() / f"{name}.yaml"
     if not path.exists():
+        hint = "" if planner_dir().is_dir() else f"; {missing_hint(CONFIG_DIR)}"
         raise BenchmarkError(f"unknown planner preset {name!r}; valid presets: {', '.join(planner_presets())} "
-                             f"(the files of {PLANNER_DIR}/)")
+                             f"(the files of {shown(planner_dir())}/){hint}")
     try:
         preset = yaml.safe_load(path.read_text()) or {}
         if not isinstance(preset, dict):
             raise ValueError("not a mapping of planner settings")
         PlannerConfig.from_dict(apply_overrides({}, preset))
     except (OSError, ValueError, yaml.YAMLError) as e:
-        raise BenchmarkError(f"{path}: {' '.join(str(e).split())}: fix the preset or restore it") from None
+        raise BenchmarkError(f"{shown(path)}: {' '.join(str(e).split())}: fix the preset or restore it") from None
     return preset
 
 
@@ -176,9 +186,12 @@ def table_defaults(table: str) -> dict:
             raise ValueError("train_seeds must be a list of integers")
         entry["minutes"] = spec.get("minutes") or {}
     except (OSError, ValueError, KeyError, TypeError, AttributeError, yaml.YAMLError) as e:
+        if isinstance(e, OSError):
+            raise BenchmarkError(f"cannot read {shown(path)} ({type(e).__name__}): "
+                                 f"{missing_hint(CONFIG_DIR)}") from None
         problem = f"no entry for table {table}" if isinstance(e, KeyError) else " ".join(str(e).split())
-        raise BenchmarkError(f"{path}: {problem}: run from the repository root, or restore the file "
-                             f"(git checkout -- {path})") from None
+        raise BenchmarkError(f"{shown(path)}: {problem}: fix the file or restore it "
+                             "(git checkout -- configs/benchmark.yaml, or reinstall adaptformer)") from None
     return entry
 
 
@@ -294,7 +307,7 @@ class Settings:
     overrides: tuple[str, ...] = ()  # "model.d_model=32" -> --model.d_model 32
     batch_envs: int = 50
     val_maps: int | None = None  # PlannerCallback n_maps (validation rollouts that pick the best checkpoint)
-    planner: tuple[str, ...] = ()  # "warm_start=true": PlannerConfig overrides at evaluation (not training)
+    planner: tuple[str, ...] = ()  # "plugins.warm_start={}": PlannerConfig overrides at evaluation (not training)
 
     def train_tag(self) -> str:
         """Short hash of what changes the trained weights beyond the configs ('' for the defaults)."""

@@ -186,6 +186,7 @@ def draw(result: dict, env, path: Path, title: str) -> None:
 
 def landscape_main(args, settings, command: str) -> list[dict]:
     """`adaptformer benchmark --table landscape`: train/reuse the row's Adaptformer (or --ckpt) and draw."""
+    from adaptformer.configs import shown
     from adaptformer.envs import EVAL_SEED_BASE, make_env
     from adaptformer.evaluation.benchmark import jobs, training
     from adaptformer.evaluation.report import atomic_write_text
@@ -203,12 +204,13 @@ def landscape_main(args, settings, command: str) -> list[dict]:
         spec = jobs.TrainSpec(jobs.ROW_CONFIG[env_id], "adaptformer")
         rdir = training.run_dir(Path(args.work), spec, settings)
         if args.dry_run:  # moves nothing: a run made from other configs is only reported
-            print(f"train {spec.row_config} + {spec.overlay} -> {rdir}{training.training_plan(rdir, spec, args.force)[1]}")
+            print(f"train {shown(spec.row_config)} + {shown(spec.overlay)} -> {rdir}"
+                  f"{training.training_plan(rdir, spec, args.force)[1]}")
             print(f"draw {env_id} -> {Path(args.out) / 'energy_landscape.png'}")
             return []
         info = None if args.force else training.reusable_training(rdir, spec)
         if info is None:
-            print(f"[benchmark] training {spec.row_config} + {spec.overlay} -> {rdir}", flush=True)
+            print(f"[benchmark] training {shown(spec.row_config)} + {shown(spec.overlay)} -> {rdir}", flush=True)
             training.record_configs(rdir, spec)
             info = training.train(spec, rdir, settings, progress=not args.no_progress)
         ckpt = info["checkpoint"]

@@ -8,6 +8,7 @@ import shlex
 import time
 from pathlib import Path
 
+from adaptformer.configs import shown
 from adaptformer.evaluation import paper
 from adaptformer.evaluation.benchmark import training
 from adaptformer.evaluation.benchmark.cache import cached_row, drop_aside, row_paths, set_aside, written_row
@@ -136,7 +137,7 @@ def _training(spec: TrainSpec, work: Path, settings: Settings, force: bool, prog
     if force and rdir.exists():
         training.clear_run(rdir)
     training.record_configs(rdir, spec)
-    what = f"{spec.config}.yaml + {spec.overlay}" + (f" ({spec.demos} demos)" if spec.demos else "") + (
+    what = f"{spec.config}.yaml + {shown(spec.overlay)}" + (f" ({spec.demos} demos)" if spec.demos else "") + (
         f" (seed {spec.seed})" if spec.seed is not None else "")
     log(f"{tag} training {what} -> {rdir} [{elapsed(t0)}]")
     info = {**training.train(spec, rdir, settings, progress=progress), "configs": spec.digest(), "fresh": True}
@@ -173,8 +174,8 @@ def make_entry(job: Job, summary: dict, info: dict, eval_seconds: float, setting
     entry.update({
         "paper_std": None if ref is None else ref["std"],
         "stochastic_p": STOCHASTIC_P if job.stochastic else 0.0,
-        "train_config": str(job.train.row_config),
-        "overlay": str(job.train.overlay),
+        "train_config": shown(job.train.row_config),
+        "overlay": shown(job.train.overlay),
         "demos": job.train.demos,
         "checkpoint": info.get("checkpoint"),
         "checkpoint_kind": info.get("checkpoint_kind"),

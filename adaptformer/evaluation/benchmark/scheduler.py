@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+from adaptformer.configs import shown
 from adaptformer.evaluation.benchmark.cache import find_row, is_row, read_json, row_paths, written_row
 from adaptformer.evaluation.benchmark.jobs import Job, Settings, TrainSpec, expected_minutes, job_settings
 from adaptformer.evaluation.benchmark.runner import elapsed, settings_args, train_seed
@@ -158,7 +159,8 @@ def dry_run(args, jobs: list[Job], settings: Settings, minutes: dict) -> None:
         n_train, n_eval = n_train + trains, n_eval + todo
         cost = expected_minutes(spec, minutes) * (1.0 if trains else 0.25 * todo / max(1, len(group)))
         costs.append(cost)
-        print(f"train {spec.row_config} + {spec.overlay}{f' (demos {spec.demos})' if spec.demos else ''}"
+        print(f"train {shown(spec.row_config)} + {shown(spec.overlay)}"
+              f"{f' (demos {spec.demos})' if spec.demos else ''}"
               f"{f' (seed {spec.seed})' if spec.seed is not None else ''} [~{cost:.0f} min] -> {rdir}{plan}")
         for j, (entry, tag) in zip(group, found):
             note = "" if entry is None else (" (cached)" if not tag else f" (in {args.out}'s table)" if tag == "out"

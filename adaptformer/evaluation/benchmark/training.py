@@ -12,6 +12,7 @@ import threading
 import time
 from pathlib import Path
 
+from adaptformer.configs import shown
 from adaptformer.evaluation.benchmark.cache import read_json as _read_json
 from adaptformer.evaluation.benchmark.jobs import BenchmarkError, Settings, TrainSpec, _override_args, config_demos
 from adaptformer.evaluation.report import atomic_write_text, code_version
@@ -94,7 +95,7 @@ def train(spec: TrainSpec, rdir: Path, settings: Settings, progress: bool = True
     rdir.mkdir(parents=True, exist_ok=True)
     overlay = rdir / "overlay.yaml"
     atomic_write_text(overlay, yaml.safe_dump(make_overlay(spec, rdir, settings.epochs, settings.val_maps), sort_keys=False))
-    args = ["fit", "--config", str(spec.row_config), "--config", str(spec.overlay), "--config", str(overlay)]
+    args = ["fit", "--config", shown(spec.row_config), "--config", shown(spec.overlay), "--config", str(overlay)]
     if settings.epochs is not None:
         args += ["--trainer.max_epochs", str(settings.epochs)]
     if spec.demos:
@@ -188,8 +189,8 @@ def reusable_training(rdir: Path, spec: TrainSpec, log=None) -> dict | None:
         while aside.exists():  # an earlier copy made from the same text is kept too
             n += 1
             aside = Path(rdir).with_name(f"{Path(rdir).name}@{made}-{n}")
-        (log or log_line)(f"[benchmark] {spec.row_config} or {spec.overlay} changed since {rdir} was trained: "
-                      f"moved it to {aside}, training again")
+        (log or log_line)(f"[benchmark] {shown(spec.row_config)} or {shown(spec.overlay)} changed since {rdir} "
+                          f"was trained: moved it to {aside}, training again")
         Path(rdir).replace(aside)
         return None
     info = finished_training(rdir)
@@ -207,7 +208,7 @@ def record_configs(rdir: Path, spec: TrainSpec) -> None:
     if not (rdir / "configs.json").exists():
         rdir.mkdir(parents=True, exist_ok=True)
         atomic_write_text(rdir / "configs.json", json.dumps(
-            {"digest": spec.digest(), "row_config": str(spec.row_config), "overlay": str(spec.overlay)}) + "\n")
+            {"digest": spec.digest(), "row_config": shown(spec.row_config), "overlay": shown(spec.overlay)}) + "\n")
 
 
 def clear_run(rdir: Path) -> None:
