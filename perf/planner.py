@@ -266,7 +266,7 @@ def per_sequence_forward_ms(model, planner, env_id, batch_size, reps):
     env = make_env(env_id)
     reset_with_start(env, 1_000_000, 0)
     dev = next(model.parameters()).device
-    base = base_batch([extract_state(env)] * batch_size, planner.config.horizon, planner.missions, None, dev)
+    base = base_batch([extract_state(env)] * batch_size, planner.config.horizon, planner.missions, dev)
     base["goals"] = torch.full((batch_size, planner.max_goals, 2), -1, device=dev)
     base["subgoal"] = torch.full((batch_size, 2), -1, device=dev)
     mask = torch.zeros(batch_size, planner.config.horizon, dtype=torch.bool, device=dev)

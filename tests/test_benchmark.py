@@ -471,7 +471,7 @@ def test_planner_settings_are_part_of_the_row_cache(fake):
         _run(tmp, "--rows", "GoToObjMazeS4G1", "--planner", "bogus=1")
     with pytest.raises(ValueError, match="accept must be one of"):  # a bad value too fails before any work
         _run(tmp, "--rows", "GoToObjMazeS4G2", "--planner", "accept=far")
-    with pytest.raises(ValueError, match="is now the planner plug-in warm_start"):  # a flag of old: one line
+    with pytest.raises(ValueError, match="unknown planner key 'warm_start'"):  # a plug-in is no key: one line
         _run(tmp, "--rows", "GoToObjMazeS4G2", "--planner", "warm_start=true")
     assert len(calls["eval"]) == 2 and len(calls["train"]) == 1
 
@@ -622,7 +622,7 @@ def test_training_tags_stay_the_folders_that_trainings_were_saved_under():
     value_map = ("model.value_iteration=20", "model.value_iteration_kind=shortest_path",
                  "model.value_supervision=1.0", "model.value_features=relative")
     assert bm.Settings().train_tag() == ""
-    assert bm.Settings(episodes=5, seeds=2, planner=("warm_start=true",)).train_tag() == ""  # evaluation only
+    assert bm.Settings(episodes=5, seeds=2, planner=("plugins.warm_start={}",)).train_tag() == ""  # evaluation only
     assert bm.Settings(overrides=value_map).train_tag() == "6197e57b"
     assert bm.Settings(overrides=(*value_map, "model.plugins.goal_augmentation.order=next")).train_tag() == "86b9ac5c"
     assert bm.Settings(epochs=10, overrides=("model.subgoal_dropout=0.5",)).train_tag() == "686d2636"

@@ -217,7 +217,7 @@ def test_window_energy_is_the_masked_nll_of_the_pass_given_tau_without_i(model, 
 
     p = make_planner(model, goal_source="none", iterations=0, energy="window", plan_length="horizon")
     plan = p.plan(STATES, [EpisodeMemory(i) for i in range(5)])
-    batch = base_batch(STATES, 4, p.missions, None, torch.device("cpu"))
+    batch = base_batch(STATES, 4, p.missions, torch.device("cpu"))
     batch["goals"], batch["subgoal"] = torch.full((5, 4, 2), -1), torch.full((5, 2), -1)
     mask = torch.ones(5, 4, dtype=torch.bool)
     with torch.no_grad():
@@ -232,7 +232,7 @@ def test_argmax_mode_is_greedy(model):
     actions = p.plan(STATES, [EpisodeMemory(i) for i in range(5)]).actions
     from adaptformer.planner.window import base_batch
 
-    batch = base_batch(STATES, 4, p.missions, None, torch.device("cpu"))
+    batch = base_batch(STATES, 4, p.missions, torch.device("cpu"))
     batch["goals"], batch["subgoal"] = torch.full((5, 4, 2), -1), torch.full((5, 2), -1)
     mask = torch.ones(5, 4, dtype=torch.bool)
     current = torch.zeros_like(mask)
@@ -361,16 +361,6 @@ def test_a_sub_goal_of_a_pick_up_mission_is_reached_when_the_agent_leaves_it():
     go_to = EpisodeMemory(0, goals=np.array([[5, 5]]), subgoal=np.array([4, 5]))
     go_to.observe(fake_state(4, 5, 1))
     assert go_to.reached == {(4, 5)}
-    arrival = EpisodeMemory(0, goals=np.array([[5, 5]]), subgoal=np.array([4, 5]))
-    arrival.observe(fake_state(4, 5, 0, mission=mission), reach="arrival")  # the go-to rule for every mission
-    assert arrival.reached == {(4, 5), (5, 5)}
-    leave = EpisodeMemory(0, goals=np.array([[5, 5]]), subgoal=np.array([2, 2]))
-    leave.observe(fake_state(2, 2, 1), reach="leave")  # a go-to mission: the sub-goal waits for leaving
-    assert leave.reached == set()
-    leave.observe(fake_state(2, 3, 1), reach="leave")
-    assert leave.reached == {(2, 2)}
-    with pytest.raises(ValueError, match="rule must be 'arrival' or 'leave'"):
-        PlannerConfig(plugins={"reach": {"rule": "never"}})
 
 
 def test_drop_reached_pads_and_dedups():
@@ -398,26 +388,12 @@ def test_config_validation():
     for key, value in (("energy", "joint"), ("accept", "sometimes")):
         with pytest.raises(ValueError, match=f"{key} must be one of"):
             PlannerConfig.from_dict({key: value})
-    with pytest.raises(ValueError, match="unknown planner plug-in 'warm'; registered planner plug-ins: avoid_noops"):
+    with pytest.raises(ValueError, match="unknown planner plug-in 'warm'; registered planner plug-ins: noop_explore, "
+                                         "warm_start"):
         PlannerConfig(plugins={"warm": {}})
     with pytest.raises(ValueError, match="planner plug-in 'noop_explore' has no argument"):
         PlannerConfig(plugins={"noop_explore": {"scpoe": "local"}})
-    with pytest.raises(ValueError, match="noop_explore and avoid_noops both track no-ops"):
-        PlannerConfig(plugins={"noop_explore": {}, "avoid_noops": {}})
     assert PlannerConfig(plugins=["warm_start"]).plugins == {"warm_start": {}}
-
-
-@pytest.mark.parametrize("flag, plugin", [("warm_start", "warm_start"), ("explore_noops", "noop_explore"),
-                                          ("avoid_noops", "avoid_noops"), ("turns_last", "noop_explore"),
-                                          ("noop_scope", "avoid_noops"), ("goal_order", "nearest_goal"),
-                                          ("reach", "reach"), ("loop_scope", "noop_explore")])
-def test_the_flags_of_old_name_the_plug_in_that_replaces_them(flag, plugin):
-    from adaptformer.planner.config import parse_overrides
-
-    with pytest.raises(ValueError, match=f"planner key '{flag}' is now the planner plug-in {plugin}"):
-        PlannerConfig.from_dict({flag: True})
-    with pytest.raises(ValueError, match=f"--planner plugins.{plugin}="):
-        parse_overrides([f"{flag}=true"])
 
 
 # ------------------------------------------------------------------ rollouts in the real envs
@@ -474,20 +450,6 @@ def test_chunked_model_calls_match_one_call(model, ga):
     assert torch.allclose(one.energy, chunked.energy, atol=1e-4)
 
 
-def test_commit_nearest_keeps_its_goal_until_reached():
-    from plugins.planner import commit_nearest
-
-    goals = np.array([[7, 1], [2, 2], [-1, -1]])
-    out, c = commit_nearest(goals, (1, 1), None)
-    assert c == (2, 2) and out.tolist() == [[2, 2], [7, 1], [-1, -1]]
-    out, c = commit_nearest(goals, (7, 2), c)  # now nearer to (7, 1): the commitment holds
-    assert c == (2, 2) and out[0].tolist() == [2, 2]
-    out, c = commit_nearest(np.array([[7, 1], [-1, -1], [-1, -1]]), (1, 1), c)  # (2, 2) reached / dropped
-    assert c == (7, 1) and out.tolist() == [[7, 1], [-1, -1], [-1, -1]]
-    out, c = commit_nearest(np.full((3, 2), -1), (1, 1), c)
-    assert c is None and (out == -1).all()
-
-
 def test_test_command_planner_overrides():
     from adaptformer.planner import apply_overrides
     from adaptformer.planner.config import parse_overrides
@@ -496,10 +458,10 @@ def test_test_command_planner_overrides():
                            "plugins.noop_explore.scope=local"])
     assert got == {"accept": "always", "iterations": 2, "temperature": 0.5, "plugins.warm_start": {},
                    "plugins.noop_explore.scope": "local"}
-    base = {"iterations": 4, "plugins": {"noop_explore": {"turns_last": True}, "nearest_goal": {}}}
+    base = {"iterations": 4, "plugins": {"noop_explore": {"turns_last": True}}}
     assert apply_overrides(base, got) == {
         "iterations": 2, "accept": "always", "temperature": 0.5,
-        "plugins": {"noop_explore": {"turns_last": True, "scope": "local"}, "nearest_goal": {}, "warm_start": {}}}
+        "plugins": {"noop_explore": {"turns_last": True, "scope": "local"}, "warm_start": {}}}
     assert apply_overrides(base, parse_overrides(["plugins={}"]))["plugins"] == {}  # the whole field replaced
     assert base["plugins"]["noop_explore"] == {"turns_last": True}  # the config given is left as it was
     with pytest.raises(ValueError, match="unknown planner key 'bogus'"):
@@ -582,25 +544,21 @@ def _with_logvar(model, value: float):
     return m
 
 
-def test_action_noise_scales_the_gaussian_policys_logit_noise(model):
-    """action_noise 0 samples softmax(mean logits): the policy's sigma no longer changes any plan;
-    with 1 (the default, the paper's policy) a wide sigma plans other actions than a narrow one."""
+def test_sampled_actions_follow_the_gaussian_policys_logit_noise(model):
+    """The paper's stochastic policy samples logits z ~ N(mu, sigma^2), then a ~ softmax(z): a wide
+    sigma plans other actions than a narrow one."""
     narrow, wide = _with_logvar(model, -9.0), _with_logvar(model, 3.0)
     states, mems = STATES, lambda: [EpisodeMemory(i) for i in range(5)]
 
     def actions(m, **kw):
         return make_planner(m, goal_source="none", **kw).plan(states, mems()).actions
 
-    assert torch.equal(actions(narrow, action_noise=0.0), actions(wide, action_noise=0.0))
     assert not torch.equal(actions(narrow), actions(wide))
-    assert torch.equal(actions(wide), actions(wide, action_noise=1.0))  # the default is the paper's policy
-    with pytest.raises(ValueError, match="action_noise must be a number >= 0, got -1"):
-        PlannerConfig(action_noise=-1)
 
 
-def test_far_return_conditions_the_clipped_steps_to_go_class_only():
-    """size_plans: where the steps-to-go head says "the horizon or more" (its last class), far_return is
-    R_0 (rtg_t = far_return + t); chains with a shorter prediction keep R_t = 1 - (k - t)."""
+def test_size_plans_sets_each_chains_length_and_return_to_go_from_the_steps_to_go_head():
+    """size_plans: a chain predicted k more steps plans L = k + 1 steps with R_t = 1 - (k - t); where
+    the head says "the horizon or more" (its last class), R_0 = 1 - T."""
     from adaptformer.planner.window import size_plans
 
     T = 4
@@ -610,8 +568,4 @@ def test_far_return_conditions_the_clipped_steps_to_go_class_only():
     batch = {"valid": torch.ones(2, T, dtype=torch.bool), "rtg": torch.zeros(2, T)}
     size_plans(batch, togo)
     assert batch["rtg"].tolist() == [[-3, -2, -1, 0], [-1, 0, 1, 1]]
-    size_plans(batch, togo, far_return=-20)
-    assert batch["rtg"].tolist() == [[-20, -19, -18, -17], [-1, 0, 1, 1]]
     assert batch["valid"].tolist() == [[True] * 4, [True, True, True, False]]
-    with pytest.raises(ValueError, match="far_return must be a number or null"):
-        PlannerConfig(far_return="far")

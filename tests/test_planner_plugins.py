@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from adaptformer.envs.cells import local_situation, situation
-from adaptformer.planner import EpisodeMemory, GibbsPlanner, PlannerConfig
+from adaptformer.planner import EpisodeMemory, PlannerConfig
 from plugins.planner import NoopMemory, WarmStart
 from test_planner import STATES, fake_state, make_planner as core_planner
 from test_planner import ga, model, one_thread  # noqa: F401  (the same fixtures: tiny model, one thread)
@@ -15,7 +15,7 @@ def make_planner(model, ga=None, plugins=None, **kw):
     return core_planner(model, ga, plugins=plugins or {}, **kw)
 
 
-def noops(mem: EpisodeMemory, name: str = "avoid_noops") -> NoopMemory:
+def noops(mem: EpisodeMemory, name: str = "noop_explore") -> NoopMemory:
     return mem.plugins[name]
 
 
@@ -51,33 +51,9 @@ def test_a_plan_replaced_by_a_plug_in_action_is_not_warm_started_from(model, ga)
     assert mem.plan is None and mem.queue == []
 
 
-def test_avoid_noops_records_failed_actions_and_never_proposes_them(model, ga):
-    """An action after which the state did not change is never chosen again in that state; the
-    other actions stay available, and a changed grid (a door opened) is not a no-op."""
-    p = make_planner(model, ga, {"warm_start": {}, "avoid_noops": {}}, iterations=3)
-    st = STATES[0]
-    mem = p.new_episode(0)
-    seen = []
-    for _ in range(5):  # the environment never changes: every executed action is a no-op here
-        seen.append(int(p.act([st], [mem])[0]))
-    assert len(set(seen)) == 5  # each replan excludes every action that already failed
-    assert sorted(noops(mem).banned(st)) == sorted(seen[:4])  # the fifth is recorded at the next observation
-    p.act([st], [mem])
-    assert sorted(noops(mem).banned(st)) == sorted(seen)
-    for _ in range(3):  # all six failed: nothing is excluded any more (the planner still acts)
-        assert 0 <= int(p.act([st], [mem])[0]) < 6
-    assert noops(mem).banned(STATES[1]) == []  # another pose is not affected
-    moved = {**st, "grid": st["grid"].copy()}
-    moved["grid"][5, 5] = (1, 0, 0)  # the same pose with a changed grid: not a no-op
-    mem2 = p.new_episode(0)
-    p.act([st], [mem2])
-    p.act([moved], [mem2])
-    assert noops(mem2).noops == set()
-
-
-def test_avoid_noops_with_nothing_recorded_keeps_plans_unchanged(model, ga):
+def test_noop_explore_with_nothing_recorded_keeps_plans_unchanged(model, ga):
     a = make_planner(model, ga).plan(STATES, [EpisodeMemory(i) for i in range(len(STATES))])
-    p = make_planner(model, ga, {"avoid_noops": {}})
+    p = make_planner(model, ga, {"noop_explore": {}})
     b = p.plan(STATES, [p.new_episode(i) for i in range(len(STATES))])
     assert torch.equal(a.actions, b.actions)
 
@@ -120,13 +96,21 @@ def test_noop_explore_draws_uniformly_from_actions_not_seen_to_fail(model, ga):
 
 def test_no_ops_are_judged_from_the_observed_states_alone(model, ga):
     """In a noisy env the executed action may differ from the chosen one; the planner sees only the
-    next state, as a real agent does: a state that did not change makes the chosen action a no-op."""
-    p = make_planner(model, ga, {"avoid_noops": {}})
+    next state, as a real agent does: a state that did not change makes the chosen action a no-op, and
+    a changed grid (a door opened) is not a no-op."""
+    p = make_planner(model, ga, {"noop_explore": {}})
     st = STATES[0]
     mem = p.new_episode(0)
     chosen = int(p.act([st], [mem])[0])
     p.act([st], [mem])  # the state did not change (whatever the wrapper executed)
     assert noops(mem).banned(st) == [chosen]
+    assert noops(mem).banned(STATES[1]) == []  # another pose is not affected
+    moved = {**st, "grid": st["grid"].copy()}
+    moved["grid"][5, 5] = (1, 0, 0)  # the same pose with a changed grid: not a no-op
+    mem2 = p.new_episode(0)
+    p.act([st], [mem2])
+    p.act([moved], [mem2])
+    assert noops(mem2).noops == set()
 
 
 def test_noop_explore_tries_each_action_once_before_repeating(model, ga):
@@ -165,9 +149,9 @@ def test_turns_last_explores_the_other_non_turn_actions_before_turning(model, ga
     assert any(explored(k)[0] in (0, 1) for k in range(8))  # uniform: a turn is drawn first somewhere
 
 
-def _loop(mem: NoopMemory, last, state, scope="loop") -> bool:
+def _loop(mem: NoopMemory, last, state) -> bool:
     mem.last = last
-    return mem.note_loop(state, scope)
+    return mem.note_loop(state)
 
 
 def test_turn_loops_records_the_turns_that_led_back_to_a_faced_direction():
@@ -181,13 +165,12 @@ def test_turn_loops_records_the_turns_that_led_back_to_a_faced_direction():
     assert _loop(mem, (south, 0), east)  # left: east again
     assert mem.noops == {situation(east) + (1,), situation(south) + (0,)}
 
-    # a loop that closes one direction after the first one faced: right, right, left (south again)
-    for scope, turn_before in (("loop", False), ("cell", True)):
-        mem = NoopMemory()
-        assert not _loop(mem, (east, 1), south, scope) and not _loop(mem, (south, 1), west, scope)
-        assert _loop(mem, (west, 0), south, scope)
-        loop = {situation(south) + (1,), situation(west) + (0,)}
-        assert mem.noops == (loop | {situation(east) + (1,)} if turn_before else loop)
+    # a loop that closes one direction after the first one faced: right, right, left (south again);
+    # the turn before the loop is none of its turns
+    mem = NoopMemory()
+    assert not _loop(mem, (east, 1), south) and not _loop(mem, (south, 1), west)
+    assert _loop(mem, (west, 0), south)
+    assert mem.noops == {situation(south) + (1,), situation(west) + (0,)}
 
     mem = NoopMemory()
     assert not _loop(mem, (east, 1), south) and not _loop(mem, (south, 1), west)
@@ -220,8 +203,9 @@ def test_turn_loops_explore_where_the_agent_turned_full_circle(model, ga):
             assert mem.replans == before and got in (2, 3, 4, 5)
         else:
             assert mem.replans == before + 1
-    with pytest.raises(ValueError, match="turn_loops must be null, 'loop' or 'cell'"):
-        PlannerConfig(plugins={"noop_explore": {"turn_loops": "room"}})
+    for bad in ("room", "cell"):
+        with pytest.raises(ValueError, match="turn_loops must be null or 'loop'"):
+            PlannerConfig(plugins={"noop_explore": {"turn_loops": bad}})
     assert PlannerConfig(plugins={"noop_explore": {"turn_loops": True}})  # true is "loop"
 
 
@@ -283,130 +267,4 @@ def test_scope_local_shares_noops_across_cells_with_the_same_cell_ahead(model, g
         assert m.replans == 1  # a plan was made in both cases
         assert (got == first) == expect_first
     with pytest.raises(ValueError, match="scope must be one of"):
-        PlannerConfig(plugins={"avoid_noops": {"scope": "global"}})
-
-
-def test_nearest_goal_orders_the_proposals_and_reach_changes_the_rule(model):
-    from test_planner import FixedProposals
-
-    props = FixedProposals([[6, 6], [2, 1]], [-1, -1])
-    plain = GibbsPlanner(model, PlannerConfig(horizon=4, n_samples=1, iterations=0), goal_augmentation=props)
-    near = GibbsPlanner(model, PlannerConfig(horizon=4, n_samples=1, iterations=0, plugins=["nearest_goal"]),
-                        goal_augmentation=props)
-    st = fake_state(1, 1, 1)
-    assert plain.plan([st], [plain.new_episode(0)]).goals[0, :2].tolist() == [[6, 6], [2, 1]]
-    mem = near.new_episode(0)
-    assert near.plan([st], [mem]).goals[0, :2].tolist() == [[2, 1], [6, 6]]
-    assert mem.plugins["nearest_goal"] == (2, 1)  # committed until reached
-    leave = GibbsPlanner(model, PlannerConfig(horizon=4, plugins={"reach": {"rule": "leave"}}), goal_augmentation=props)
-    assert (plain.reach, near.reach, leave.reach) == ("mission", "mission", "leave")
-
-
-def test_novelty_counts_the_planned_poses_already_visited():
-    from plugins.planner import Novelty
-    from plugins.planner.base import Chains
-
-    p = Novelty(weight=2.0)
-    m = EpisodeMemory(0)
-    p.new_episode(m)
-    for x, y, d in ((1, 1, 0), (2, 1, 0), (2, 1, 1)):
-        p.observe({"pos": np.array([x, y]), "direction": d}, m)
-    pos = np.array([[[1, 1], [2, 1], [2, 1], [3, 1]],  # steps 1 and 2 visited (step 0 never counts)
-                    [[1, 1], [1, 2], [1, 3], [2, 1]]])  # step 3 visited but past the plan's length 3
-    dirs = np.array([[0, 0, 1, 0], [0, 1, 1, 0]])
-    penalty = p.chain_penalty(Chains(pos=pos, direction=dirs, length=np.array([4, 3])), None, m)
-    assert penalty.tolist() == [4.0, 0.0]
-    with pytest.raises(ValueError, match="novelty weight must be a number >= 0"):
-        PlannerConfig(plugins={"novelty": {"weight": -1}})
-
-
-def test_novelty_picks_the_chain_with_the_fewest_visited_planned_poses(model, ga):
-    """weight 0 plans as no plug-in; a large weight executes, in every env, a chain with the least
-    visited planned poses (the energy only breaking ties)."""
-    from plugins.planner.base import Chains
-
-    kw = dict(n_samples=4, iterations=2)
-    plain = core_planner(model, ga, **kw).plan(STATES, [EpisodeMemory(i) for i in range(5)])
-    zero = core_planner(model, ga, plugins={"novelty": {"weight": 0}}, **kw)
-    mems = [zero.new_episode(i) for i in range(5)]
-    assert torch.equal(plain.actions, zero.plan(STATES, mems).actions)
-
-    big = core_planner(model, ga, plugins={"novelty": {"weight": 1e6}}, **kw)
-    mems = [big.new_episode(i) for i in range(5)]
-    for st, m in zip(STATES, mems):
-        x, y = (int(v) for v in st["pos"])
-        for dx in (-1, 0, 1):  # every pose around the agent visited once
-            for dy in (-1, 0, 1):
-                for d in range(4):
-                    m.plugins["novelty"][(x + dx, y + dy, d)] += 1
-    seen = {}
-
-    def spy(batch, *args):
-        seen["batch"] = {k: batch[k].clone() for k in ("pos", "direction", "valid")}
-        return type(big)._chain_penalty(big, batch, *args)
-
-    big._chain_penalty = spy
-    plan = big.plan(STATES, mems)
-    b = seen["batch"]
-    for n, m in enumerate(mems):
-        rows = slice(n * 4, n * 4 + 4)
-        chains = Chains(pos=b["pos"][rows].numpy(), direction=b["direction"][rows].numpy(),
-                        length=b["valid"][rows].sum(1).numpy())
-        counts = big.plugins[0].chain_penalty(chains, None, m) / 1e6
-        picked = [s for s in range(4) if torch.equal(b["pos"][n * 4 + s], plan.pos[n])
-                  and torch.equal(b["direction"][n * 4 + s], plan.direction[n])]
-        assert picked and min(counts[s] for s in picked) == counts.min()
-
-
-def test_value_progress_rewards_the_planned_steps_nearer_the_target_by_the_value_map():
-    from plugins.planner import ValueProgress
-    from plugins.planner.base import Chains
-
-    v = np.zeros((2, 6, 6))
-    v[0] = -np.add.outer(np.arange(6), np.arange(6))  # goal map: minus the grid distance to (0, 0)
-    v[1] = -v[0]  # sub-goal map: the other way
-    pos = np.array([[[3, 3], [2, 3], [1, 3], [1, 2]],  # 4 planned steps, ends 3 nearer (6 -> 3)
-                    [[3, 3], [3, 4], [3, 5], [0, 0]]])  # length 3: ends at (3, 5), 2 farther; (0, 0) is padding
-    chains = Chains(pos=pos, direction=np.zeros((2, 4), dtype=np.int64), length=np.array([4, 3]), values=v)
-    assert ValueProgress(weight=2.0).chain_penalty(chains, None, None).tolist() == [-6.0, 4.0]
-    assert ValueProgress(weight=1.0, target="subgoal").chain_penalty(chains, None, None).tolist() == [3.0, -2.0]
-    with pytest.raises(ValueError, match="value_progress weight must be a number >= 0"):
-        PlannerConfig(plugins={"value_progress": {"weight": -1}})
-    with pytest.raises(ValueError, match="value_progress target must be one of goal, subgoal"):
-        PlannerConfig(plugins={"value_progress": {"target": "door"}})
-
-
-def test_value_progress_needs_a_model_with_value_maps_and_reads_this_replans_maps(model, ga):
-    """One line for a model without value maps; with them the plug-in sees each env's own maps of
-    this replan in steps, and a large weight executes a chain of the most planned progress."""
-    from adaptformer.data.tokenizer import MissionTokenizer
-    from adaptformer.model.transformer import EnergyTransformer, ModelConfig
-
-    with pytest.raises(ValueError, match="value_progress reads the model's value maps, and this model has none"):
-        core_planner(model, ga, plugins={"value_progress": {}})
-    torch.manual_seed(0)
-    vmodel = EnergyTransformer(ModelConfig(vocab_size=MissionTokenizer().vocab_size, d_model=32, n_layers=1,
-                                           n_heads=2, horizon=4, cnn_channels=8, value_iteration=6,
-                                           value_iteration_kind="shortest_path")).eval()
-    kw = dict(n_samples=4, iterations=2, goal_source="oracle")
-    goals = [np.array([[5, 5]])] * 5
-    seen = {}
-    big = core_planner(vmodel, ga, plugins={"value_progress": {"weight": 1e6}}, **kw)
-    real = big.plugins[0].chain_penalty
-
-    def spy(chains, state, memory):
-        seen.setdefault("chains", []).append(chains)
-        return real(chains, state, memory)
-
-    big.plugins[0].chain_penalty = spy
-    plan = big.plan(STATES, [EpisodeMemory(i) for i in range(5)], oracle_goals=goals)
-    for n, st in enumerate(STATES):
-        c = seen["chains"][n]
-        batch = {"grid": torch.as_tensor(st["grid"])[None].long(), "pos": torch.zeros(1, 4, 2, dtype=torch.long),
-                 "goals": torch.tensor([[[5, 5]]]), "subgoal": plan.subgoal[n:n + 1]}
-        with torch.no_grad():
-            want = vmodel.value_maps(batch)[0].numpy() * vmodel.config.rtg_scale
-        assert np.allclose(c.values, want, atol=1e-5)  # this env's maps (another batch shape: rounding)
-        progress = -real(c, st, None) / 1e6
-        picked = [s for s in range(4) if np.array_equal(c.pos[s], plan.pos[n].numpy())]
-        assert picked and max(progress[s] for s in picked) == progress.max()
+        PlannerConfig(plugins={"noop_explore": {"scope": "global"}})

@@ -42,7 +42,7 @@ def test_inference_mode_plans_the_no_grad_numbers_bit_for_bit(model, ga, kw):
 
 
 def window_batch(model, goals_used: int, subgoal: bool):
-    batch = base_batch(STATES, 4, MissionTokens(MissionTokenizer(), model.config), None, torch.device("cpu"))
+    batch = base_batch(STATES, 4, MissionTokens(MissionTokenizer(), model.config), torch.device("cpu"))
     N = len(STATES)
     batch["goals"] = torch.full((N, model.config.max_goals, 2), -1)
     batch["goals"][:, :goals_used] = 3

@@ -199,8 +199,7 @@ def probe_values(args) -> str:
         goals = [g for g in mem.goals if g[0] >= 0]
         if not goals:
             return
-        batch = base_batch([state], planner.config.horizon, planner.missions, planner.config.target_return,
-                           planner._device())
+        batch = base_batch([state], planner.config.horizon, planner.missions, planner._device())
         batch["goals"] = torch.as_tensor(np.asarray(mem.goals)[None], device=batch["grid"].device)
         batch["subgoal"] = torch.as_tensor(np.asarray(mem.subgoal)[None], device=batch["grid"].device)
         with torch.inference_mode():

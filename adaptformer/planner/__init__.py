@@ -1,4 +1,4 @@
-"""The paper's Algorithm 2 (``gibbs``), its goal tokens and reach rules (``goals``) and model batches (``window``)."""
+"""The paper's Algorithm 2 (``gibbs``), its goal tokens and reach rule (``goals``) and model batches (``window``)."""
 
 from adaptformer.planner.config import PlannerConfig, apply_overrides, build_plugins
 from adaptformer.planner.gibbs import GibbsPlanner, Plan

@@ -14,12 +14,6 @@ from adaptformer.planner.goals import GOAL_SOURCES
 
 ENERGIES = ("per_step", "window")
 ACCEPTS = ("lower", "always")
-# flags of the planner before its plug-ins -> the plug-in that replaces each (PlannerConfig.from_dict)
-LEGACY_FLAGS = {"warm_start": "warm_start", "avoid_noops": "avoid_noops", "explore_noops": "noop_explore",
-                "noop_scope": "avoid_noops / noop_explore (scope)", "turns_last": "noop_explore (turns_last)",
-                "turn_loops": "noop_explore (turn_loops)", "loop_scope": "noop_explore (turn_loops: cell)",
-                "enter_cleared": "noop_explore (enter_cleared)", "goal_order": "nearest_goal",
-                "reach": "reach (rule)"}
 
 
 @dataclass
@@ -31,9 +25,6 @@ class PlannerConfig:
     execute: str = "first"  # "first": execute a_0 and replan every step; "horizon": the plan open loop (LEAP)
     argmax: bool = False  # False: sample (the paper's stochastic policy); True: greedy (LEAP)
     temperature: float = 1.0  # of the sampled actions and states; 1 = the model's own distribution
-    # scale of the Gaussian policy's logit noise when sampling actions: 1 = the model's own sigma (the
-    # paper's stochastic policy); 0 = no logit noise, the categorical softmax of the mean logits
-    action_noise: float = 1.0
     goal_source: str = "augmentation"  # "augmentation" (no oracle), "oracle" (LEAP), "none" (LEAP w/o GC)
     # goal_source "oracle": "remaining", the nearest of every remaining goal (LEAP's); "next", the nearest
     # of those the mission can take now (a "then" / "after you" clause's second side waits for its first)
@@ -45,14 +36,11 @@ class PlannerConfig:
     # "lower": keep a proposal only if its energy is lower (scores every iteration); "always": Algorithm
     # 2's update, every proposal taken and the energy evaluated once, to pick the chain
     accept: str = "lower"
-    # "model": the steps-to-go predicted at s_0 sizes each plan (return-to-go R_t = 1 - (L - 1 - t)), as
-    # demonstration windows end where the mission ends; "horizon": every plan spans the horizon
+    # "model": the steps-to-go predicted at s_0 sizes each plan (return-to-go R_t = 1 - (L - 1 - t); where
+    # the head says "the horizon or more", its clipped last class, R_0 = 1 - horizon), as demonstration
+    # windows end where the mission ends; "horizon": every plan spans the horizon (R_0 = 2 - horizon,
+    # the return of reaching the goal at the window's last step)
     plan_length: str = "model"
-    target_return: float | None = None  # plan_length "horizon": R_0 (rtg_t = R_0 + t, capped at 1); None: 2 - T
-    # plan_length "model": R_0 where the steps-to-go head says "the horizon or more" (its clipped last
-    # class); None: 1 - horizon, as if the mission ended right after the window (a shorter remaining
-    # horizon than the map has there: far from the goal, demonstration windows have R_0 << 1 - horizon)
-    far_return: float | None = None
     seed: int = 0  # of the counter-based random streams; with the episode key it fixes every draw
     # most sequences per model call (the per-step energy counts its T copies); on a 2-core CPU the
     # per-sequence cost is lowest near 200 rows (perf/planner.py); None = one call
@@ -78,12 +66,6 @@ class PlannerConfig:
         for name in ("argmax", "timing", "trim_padding", "compile"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"planner {name} must be true or false, got {getattr(self, name)!r}")
-        if not isinstance(self.action_noise, (int, float)) or isinstance(self.action_noise, bool) \
-                or not self.action_noise >= 0:
-            raise ValueError(f"planner action_noise must be a number >= 0, got {self.action_noise!r}")
-        if self.far_return is not None and (isinstance(self.far_return, bool)
-                                            or not isinstance(self.far_return, (int, float))):
-            raise ValueError(f"planner far_return must be a number or null, got {self.far_return!r}")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:
             raise ValueError("planner horizon, n_samples, n_mask must be >= 1 and iterations >= 0")
         if isinstance(self.plugins, (list, tuple)):
@@ -100,13 +82,8 @@ class PlannerConfig:
 
 
 def _check_key(key: str) -> None:
-    """One line for a key that is no PlannerConfig field (naming the plug-in for a flag of old)."""
+    """One line for a key that is no PlannerConfig field."""
     known = sorted(f.name for f in fields(PlannerConfig))
-    if key in LEGACY_FLAGS:
-        plugin = LEGACY_FLAGS[key]
-        raise ValueError(f"planner key {key!r} is now the planner plug-in {plugin}: set it under "
-                         f"model.planner.plugins, e.g. --planner plugins.{plugin.split()[0]}={{}} "
-                         "(`adaptformer plugins` lists them)")
     if key not in known:
         raise ValueError(f"unknown planner key {key!r}; known keys: {', '.join(known)}")
 
@@ -131,15 +108,10 @@ def parse_overrides(items: list[str]) -> dict:
 
 
 def build_plugins(spec: dict) -> list:
-    """Planner plug-in instances of a spec {name: args}, in its order; one line for a bad name or pair."""
+    """Planner plug-in instances of a spec {name: args}, in its order; one line for a bad name or argument."""
     from plugins.planner import PLANNER_PLUGINS
 
-    built = PLANNER_PLUGINS.build(spec)
-    for name, plugin in built.items():
-        clash = [c for c in getattr(plugin, "conflicts", ()) if c in built]
-        if clash:
-            raise ValueError(f"planner plug-ins {name} and {clash[0]} both track no-ops: use one of them")
-    return list(built.values())
+    return list(PLANNER_PLUGINS.build(spec).values())
 
 
 def apply_overrides(config: dict | None, overrides: dict | None) -> dict:

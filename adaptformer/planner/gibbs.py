@@ -38,7 +38,6 @@ from adaptformer.planner.goals import EpisodeMemory, goal_tokens, propose_goals
 from adaptformer.planner.window import (MissionTokens, Plan, banned_actions, base_batch, chunked, current_state,
                                         pass_options, size_plans)
 from adaptformer.streams import P_ACT, P_DIR, P_EPS1, P_EPS2, P_MASK, P_X, P_Y, hash_uniform
-from plugins.planner.base import Chains, PlannerPlugin
 
 
 class GibbsPlanner:
@@ -79,12 +78,6 @@ class GibbsPlanner:
         self.plugins = build_plugins(config.plugins)
         for p in self.plugins:
             p.setup(config)
-        rules = [p.reach_rule for p in self.plugins if p.reach_rule]
-        self.reach = rules[0] if rules else "mission"
-        needs = [p.name for p in self.plugins if p.needs_value_maps]
-        if needs and getattr(model, "value_iteration", None) is None:
-            raise ValueError(f"planner plug-in {needs[0]} reads the model's value maps, and this model has none: "
-                             "use a checkpoint trained with model.value_iteration=K (K > 0), or leave the plug-in out")
         self._cache_static, self._static = False, None  # plan(): the map and mission encoded once per replan
         self._passes, self._energy_rows = None, 0  # per replan: the model's PassOptions, energy rows run
         self.stats = {"plan_s": 0.0, "forward_s": 0.0, "energy_s": 0.0, "context_s": 0.0,
@@ -106,7 +99,7 @@ class GibbsPlanner:
         oracle_goals: list of (G, 2) arrays, read only for goal_source "oracle"."""
         chosen = {}  # env index -> a plug-in's action instead of the plan's
         for i, (st, m) in enumerate(zip(states, memories)):
-            m.observe(st, self.reach)
+            m.observe(st)
             for p in self.plugins:
                 a = p.observe(st, m)
                 if a is not None and i not in chosen:
@@ -143,7 +136,7 @@ class GibbsPlanner:
     def _plan(self, states, memories, oracle_goals) -> Plan:
         t_start = self._now()
         cfg, T, S, N, dev = self.config, self.config.horizon, self.config.n_samples, len(states), self._device()
-        base = base_batch(states, T, self.missions, cfg.target_return, dev)  # N rows
+        base = base_batch(states, T, self.missions, dev)  # N rows
         # the map and mission of each env, encoded once: for the goal proposals and, repeated, every chain's pass
         static = (self.model.encode_static(base) if self._cache_static and hasattr(self.model, "encode_static")
                   else None)
@@ -165,7 +158,7 @@ class GibbsPlanner:
         # line 2: tau^0 = (s_0, [M], ..., [M]), every step sampled in one pass
         out = self._propose(batch, torch.ones(B, T, dtype=torch.bool, device=dev), keys, chain, 0, ban_rows)
         if cfg.plan_length == "model":
-            size_plans(batch, out.togo_logits, cfg.far_return)
+            size_plans(batch, out.togo_logits)
         for n, (st, m) in enumerate(zip(states, memories)):
             for p in self.plugins:
                 p.seed_chains(batch, n, S, st, m, None if ban is None else ban[n])
@@ -194,10 +187,7 @@ class GibbsPlanner:
             energy = self._energy(batch, lam) if S > 1 else torch.full((B,), float("nan"), dtype=torch.float64,
                                                                           device=dev)
         trace = trace or [energy]
-        pick = energy
-        if S > 1 and any(type(p).chain_penalty is not PlannerPlugin.chain_penalty for p in self.plugins):
-            pick = energy + self._chain_penalty(batch, states, memories, N, S)
-        best = pick.view(N, S).nan_to_num(0.0).argmin(1)  # (N,) lowest index wins ties: deterministic
+        best = energy.view(N, S).nan_to_num(0.0).argmin(1)  # (N,) lowest index wins ties: deterministic
         rows = torch.arange(N, device=dev) * S + best  # (N,)
         plan = Plan(actions=batch["actions"][rows], pos=batch["pos"][rows], direction=batch["direction"][rows],
                     energy=energy[rows], energy_trace=torch.stack(trace, 1).view(N, S, -1),
@@ -212,28 +202,6 @@ class GibbsPlanner:
         return plan
 
     # ------------------------------------------------------------------ internals
-    def _chain_penalty(self, batch, states, memories, N, S) -> torch.Tensor:
-        """(B,) float64: the plug-ins' chain penalties (``PlannerPlugin.chain_penalty``), 0 where none."""
-        pos, dirs, lens = (t.cpu().numpy() for t in (batch["pos"], batch["direction"], batch["valid"].sum(1)))
-        values = None
-        if any(p.needs_value_maps for p in self.plugins):  # every chain of an env has the env's maps
-            maps = self.model.static_value_maps(self._static)  # (B, 2, W, H)
-            if maps is None:  # not cached: the maps of one chain row per env
-                maps = self.model.value_maps({k: v[::S] for k, v in batch.items()})
-            else:
-                maps = maps[::S]
-            values = (maps * self.model.config.rtg_scale).cpu().numpy()  # (N, 2, W, H) in steps
-        out = np.zeros(N * S)
-        for n, (st, m) in enumerate(zip(states, memories)):
-            rows = slice(n * S, (n + 1) * S)
-            chains = Chains(pos=pos[rows], direction=dirs[rows], length=lens[rows],
-                            values=None if values is None else values[n])
-            for p in self.plugins:
-                extra = p.chain_penalty(chains, st, m)
-                if extra is not None:
-                    out[rows] += np.asarray(extra, dtype=np.float64)
-        return torch.as_tensor(out, device=batch["pos"].device)
-
     def _device(self):
         try:
             return next(self.model.parameters()).device
@@ -252,14 +220,7 @@ class GibbsPlanner:
             proposals = propose_goals(self.model, self.goal_augmentation, base, self.max_goals, self.config.n_goals,
                                       self.use_subgoal, static)
             self.stats["context_s"] += self._now() - t0
-
-        def order(goals, state, memory):
-            for p in self.plugins:
-                goals = p.order_goals(goals, state, memory)
-            return goals
-
-        return goal_tokens(self.config.goal_source, states, memories, self.max_goals, proposals, oracle_goals,
-                           self.reach, order)
+        return goal_tokens(self.config.goal_source, states, memories, self.max_goals, proposals, oracle_goals)
 
     def _random_mask(self, keys, chain, it, B, T, dev, valid=None) -> torch.Tensor:
         """n_mask distinct random steps per chain -> (B, T) bool."""
@@ -296,8 +257,7 @@ class GibbsPlanner:
         self.stats["n_forward_rows"] += mask.shape[0]
         z = out.action_mean  # (B, T, 6)
         B, T, D = z.shape
-        gaussian = (getattr(out, "action_logvar", None) is not None and not self.config.argmax
-                    and self.config.action_noise > 0)
+        gaussian = getattr(out, "action_logvar", None) is not None and not self.config.argmax
         shapes = {} if self.config.argmax else {P_ACT: (T, N_ACTIONS), P_X: (T, out.x_logits.shape[-1]),
                                                   P_Y: (T, out.y_logits.shape[-1]), P_DIR: (T, out.dir_logits.shape[-1])}
         if gaussian:
@@ -306,7 +266,7 @@ class GibbsPlanner:
         if gaussian:
             # Gaussian policy over logits: z ~ N(mu, sigma^2), then a ~ softmax(z) (model.sample_actions)
             eps = torch.sqrt(-2.0 * torch.log(u[P_EPS1])) * torch.cos(2 * np.pi * u[P_EPS2])  # (B, T, D) N(0, 1)
-            z = z.double() + self.config.action_noise * (0.5 * out.action_logvar.double()).exp() * eps
+            z = z.double() + (0.5 * out.action_logvar.double()).exp() * eps
         z = z[..., :N_ACTIONS]
         if ban is not None:  # step 0 never proposes an action a plug-in excluded here
             z = z.clone()

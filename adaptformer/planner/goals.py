@@ -3,7 +3,7 @@
 Sources: "augmentation" (the goal-augmentation plug-in's proposals: Adaptformer, no oracle), "oracle"
 (the environment's nearest remaining goal: LEAP) and "none" (no goal tokens: LEAP without goal
 conditioning). Proposals the agent has reached are remembered per episode and never conditioned on
-again, or the planner would stall at the first goal. The reach rules are all here, in ``observe``.
+again, or the planner would stall at the first goal. The reach rule is here, in ``observe``.
 """
 
 from __future__ import annotations
@@ -15,11 +15,6 @@ import numpy as np
 from adaptformer.envs.cells import ahead, cell, front, stand_on
 
 GOAL_SOURCES = ("augmentation", "oracle", "none")
-# "mission": a goal on arrival (facing an object, standing on a square) in go-to missions; where the
-# mission acts on objects, once its cell changed, and a sub-goal once stood on and left.
-# "arrival": on arrival for every mission. "leave": as "mission", and a sub-goal once stood on and
-# left in go-to missions too. Only "mission" is the default; the others are the reach plug-in's.
-REACH_RULES = ("mission", "arrival", "leave")
 _OBJECT_VERBS = ("pick up", "open", "put ")
 
 
@@ -36,13 +31,13 @@ class EpisodeMemory:
     subgoal: np.ndarray | None = None  # (2,) sub-goal of the last replan, -1 when none
     last_energy: float = float("nan")  # energy of the executed plan of the last replan
     faced: dict = field(default_factory=dict)  # missions that act on objects: faced goal -> its cell then
-    arrived: set = field(default_factory=set)  # sub-goals stood on and not yet left (rules that wait for leaving)
+    arrived: set = field(default_factory=set)  # sub-goals stood on and not yet left (missions acting on objects)
     # the last replan's plan (actions (T,), pos (T, 2), direction (T,), length) while its actions are
     # executed; None once a plug-in executed another action instead
     plan: tuple | None = None
     plugins: dict = field(default_factory=dict)  # planner plug-in name -> its per-episode state
 
-    def observe(self, state: dict, reach: str = "mission") -> None:
+    def observe(self, state: dict) -> None:
         """Mark the last proposals reached when the agent stands on them or faces them; a goal on a
         cell one stands on (MultiRoom's goal square) only by standing on it: facing it is not there yet.
 
@@ -53,7 +48,8 @@ class EpisodeMemory:
         left it. Demonstration windows that end with the pick-up have the agent's own cell as sub-goal
         and the object as goal; dropping either on arrival leaves the model a context it never saw
         (KeyCorridor: in the doorway facing the ball, it planned to walk away instead of picking up).
-        See REACH_RULES for the other rules."""
+        In go-to missions a goal or the sub-goal is reached on arrival (facing an object, standing on
+        a square)."""
         goals = set()
         if self.goals is not None:
             goals = {tuple(int(v) for v in g) for g in self.goals if g[0] >= 0}
@@ -66,10 +62,10 @@ class EpisodeMemory:
             self.reached.add(c)
             self.arrived.discard(c)
         cells = set(goals)
-        acts = reach != "arrival" and acts_on_objects(state.get("mission", ""))
+        acts = acts_on_objects(state.get("mission", ""))
         if self.subgoal is not None and self.subgoal[0] >= 0:
             sub = tuple(int(v) for v in self.subgoal)
-            if (acts or reach == "leave") and sub not in goals:
+            if acts and sub not in goals:
                 if sub == pos:
                     self.arrived.add(sub)  # reached when the agent leaves it (above)
             else:
@@ -139,13 +135,11 @@ def propose_goals(model, goal_augmentation, base: dict, max_goals: int, n_goals:
     return goals, sub
 
 
-def goal_tokens(source: str, states, memories, max_goals: int, proposals=None, oracle_goals=None,
-                reach: str = "mission", order=None):
+def goal_tokens(source: str, states, memories, max_goals: int, proposals=None, oracle_goals=None):
     """Goal and sub-goal tokens of N envs -> (goals (N, G, 2), subgoal (N, 2)) int64, -1 padded.
 
     proposals: (goals (N, K, 2), subgoal (N, 2)) numpy arrays of the augmentation source; oracle_goals:
-    the environments' remaining goals of the oracle source. order(goals (G, 2), state, memory): the
-    plug-ins' reordering of an env's remaining proposals (augmentation only)."""
+    the environments' remaining goals of the oracle source."""
     N = len(states)
     goals = np.full((N, max_goals, 2), -1, dtype=np.int64)
     subgoal = np.full((N, 2), -1, dtype=np.int64)
@@ -154,10 +148,8 @@ def goal_tokens(source: str, states, memories, max_goals: int, proposals=None, o
         for i, m in enumerate(memories):
             # a proposal the agent is on / facing right now counts as reached before conditioning
             m.goals, m.subgoal = prop_goals[i], prop_sub[i]
-            m.observe(states[i], reach)
+            m.observe(states[i])
             goals[i], subgoal[i] = drop_reached(prop_goals[i], prop_sub[i], m.reached, max_goals)
-            if order is not None:
-                goals[i] = order(goals[i], states[i], m)
     elif source == "oracle":
         if oracle_goals is None:
             raise ValueError("goal_source 'oracle' needs oracle_goals (remaining_goals of each env)")

@@ -51,7 +51,7 @@ class MissionTokens:
         return self._cache[mission]
 
 
-def base_batch(states: list[dict], horizon: int, missions: MissionTokens, target_return, dev) -> dict:
+def base_batch(states: list[dict], horizon: int, missions: MissionTokens, dev) -> dict:
     """One window per env (N rows); steps >= 1 hold step 0's pose until sampled."""
     T, N = horizon, len(states)
     grid = torch.as_tensor(np.stack([s["grid"] for s in states]), dtype=torch.long, device=dev)  # (N, W, H, 3)
@@ -59,8 +59,8 @@ def base_batch(states: list[dict], horizon: int, missions: MissionTokens, target
     dir0 = torch.tensor([int(s["direction"]) for s in states], dtype=torch.long, device=dev)  # (N,)
     carry0 = torch.tensor([int(s.get("carrying", 0)) for s in states], dtype=torch.long, device=dev)  # (N,)
     toks = [missions(s["mission"]) for s in states]
-    r0 = target_return if target_return is not None else 2.0 - T  # the return of reaching the goal at step T-1
-    rtg = (r0 + torch.arange(T, device=dev, dtype=torch.float32)).clamp(max=1.0)  # (T,)
+    # R_0 = 2 - T, the return of reaching the goal at step T-1 (plan_length "model" resizes it per chain)
+    rtg = (2.0 - T + torch.arange(T, device=dev, dtype=torch.float32)).clamp(max=1.0)  # (T,)
     return {
         "grid": grid,
         "pos": pos0[:, None].expand(N, T, 2).clone(),  # (N, T, 2)
@@ -99,23 +99,18 @@ def pass_options(model, config, batch: dict) -> PassOptions | None:
     return PassOptions(attention=config.attention, keep=keep, compile=config.compile, precision=config.precision)
 
 
-def size_plans(batch: dict, togo_logits: torch.Tensor, far_return: float | None = None) -> None:
+def size_plans(batch: dict, togo_logits: torch.Tensor) -> None:
     """Set each chain's plan length and return-to-go from the steps-to-go predicted at s_0.
 
     Demonstration windows stop where the mission is completed (padding after it) and their
     return-to-go counts down to +1 there; a plan of the predicted length is in that distribution.
-    The head's last class is clipped ("the horizon or more"); far_return, where given, is R_0 of the
-    chains predicted there (rtg_t = far_return + t, capped at 1) instead of "the mission ends right
-    after the window"."""
+    The head's last class is clipped ("the horizon or more"): chains predicted there get R_0 = 1 - T,
+    as if the mission ended right after the window."""
     T = batch["valid"].shape[1]
     k = togo_logits[:, 0].argmax(-1)  # (B,) steps after this one until the mission ends
     steps = torch.arange(T, device=k.device)
     batch["valid"] = steps[None] <= k[:, None]  # (B, T): L = k + 1 steps, at most T
-    rtg = (1 - k[:, None] + steps[None]).clamp(max=1).float()  # (B, T) R_t = 1 - (k - t)
-    if far_return is not None:
-        far = (k == togo_logits.shape[-1] - 1)[:, None]  # (B, 1) the clipped class
-        rtg = torch.where(far, (float(far_return) + steps[None]).clamp(max=1).float(), rtg)
-    batch["rtg"] = rtg  # (B, T)
+    batch["rtg"] = (1 - k[:, None] + steps[None]).clamp(max=1).float()  # (B, T) R_t = 1 - (k - t)
 
 
 def current_state(mask: torch.Tensor) -> torch.Tensor:

@@ -5,12 +5,7 @@ local}}``) or per run with ``--planner plugins.warm_start={}``; ``adaptformer pl
 """
 
 from plugins.planner.base import PLANNER_PLUGINS, PlannerPlugin, register_planner_plugin
-from plugins.planner.goals import NearestGoal, Reach, commit_nearest
-from plugins.planner.noops import AvoidNoops, NoopExplore, NoopMemory
-from plugins.planner.novelty import Novelty
-from plugins.planner.progress import ValueProgress
+from plugins.planner.noops import NoopExplore, NoopMemory
 from plugins.planner.warm_start import WarmStart
 
-__all__ = ["PLANNER_PLUGINS", "PlannerPlugin", "register_planner_plugin", "NearestGoal", "Reach",
-           "commit_nearest", "AvoidNoops", "NoopExplore", "NoopMemory", "Novelty",
-           "ValueProgress", "WarmStart"]
+__all__ = ["PLANNER_PLUGINS", "PlannerPlugin", "register_planner_plugin", "NoopExplore", "NoopMemory", "WarmStart"]

@@ -7,39 +7,19 @@ The planner calls every enabled plug-in, in the order of the spec, at these poin
   planning (the first plug-in that returns one wins), or None. May clear ``memory.queue`` to force
   a replan of an open-loop plan;
 * ``banned(state, memory)``: actions step 0 of every proposal of this replan must not take;
-* ``order_goals(goals, state, memory)``: reorder the remaining proposed goals (G, 2) of one env;
 * ``seed_chains(batch, n, S, state, memory, banned)``: after the first proposal, overwrite chain rows
   ``n * S .. n * S + S - 1`` of the batch (e.g. with the previous plan);
-* ``chain_penalty(plans, state, memory)``: after the last iteration, with S > 1 chains: (S,) numbers
-  added to the chains' energies where the planner picks the one to execute (``plans``: the env's
-  chains as host arrays, see ``Chains``), or None;
 * ``planned(state, memory)``: after a replan, ``memory.queue`` holds the plan's actions; return an
   action to execute instead, or None;
 * ``chosen(state, memory, action)``: the action the agent executes this step.
 
 When a plug-in's action replaces the plan, the planner drops the plan (``memory.queue`` and
-``memory.plan``), so no plug-in builds on a plan that was not followed. ``reach_rule`` (not None)
-replaces the default rule of when a goal counts as reached (``adaptformer.planner.goals``).
+``memory.plan``), so no plug-in builds on a plan that was not followed.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
-import numpy as np
-
 from plugins.registry import Registry
-
-
-class Chains(NamedTuple):
-    """One env's S chains after a replan's last iteration, on the host: planned poses and lengths."""
-
-    pos: np.ndarray  # (S, T, 2) planned cells, step 0 = the current one
-    direction: np.ndarray  # (S, T)
-    length: np.ndarray  # (S,) planned steps (the valid prefix)
-    # (2, W, H): the model's value maps of this replan toward the first goal and the sub-goal, in
-    # steps (v x rtg_scale), for a plug-in with ``needs_value_maps``; None otherwise
-    values: np.ndarray | None = None
 
 
 class PlannerPlugin:
@@ -47,8 +27,6 @@ class PlannerPlugin:
 
     name: str = ""
     description: str = ""
-    reach_rule: str | None = None
-    needs_value_maps: bool = False  # True: chain_penalty reads Chains.values (a model with value maps)
 
     def setup(self, config) -> None:
         """Called once with the planner's PlannerConfig (seed, horizon, execute mode)."""
@@ -63,14 +41,8 @@ class PlannerPlugin:
     def banned(self, state: dict, memory) -> list[int]:
         return []
 
-    def order_goals(self, goals, state: dict, memory):
-        return goals
-
     def seed_chains(self, batch: dict, n: int, S: int, state: dict, memory, banned) -> None:
         pass
-
-    def chain_penalty(self, plans, state: dict, memory):
-        return None
 
     def planned(self, state: dict, memory) -> int | None:
         return None

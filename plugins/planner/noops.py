@@ -1,8 +1,8 @@
-"""No-op memory and exploration: actions seen to do nothing are not planned again, or are explored past.
+"""No-op memory and exploration: where an action was seen to do nothing, the agent explores past it.
 
 The energy ranks plans by the demonstrations' action likelihoods and cannot see that a planned step
 failed (plans are imagined by the model), so an agent facing a closed door the demonstrations
-always found open pushes forward forever. These plug-ins remember, per episode, each action whose
+always found open pushes forward forever. The plug-in remembers, per episode, each action whose
 execution left the observed state unchanged, judged from the observed states alone.
 """
 
@@ -16,7 +16,6 @@ from adaptformer.streams import P_EXPLORE, hash_uniform
 from plugins.planner.base import PlannerPlugin, register_planner_plugin
 
 SCOPES = ("situation", "local")
-LOOP_SCOPES = ("loop", "cell")
 
 
 @dataclass
@@ -43,11 +42,10 @@ class NoopMemory:
         self.local_noops.add(local_situation(state) + (action,))
         return True
 
-    def note_loop(self, state: dict, scope: str = "loop") -> bool:
+    def note_loop(self, state: dict) -> bool:
         """When the agent faces a direction it already faced in this cell and only its direction changed
-        since (every action in between turned it or did nothing), record each action of that loop
-        (scope "loop"), or every action taken in the cell since the agent arrived (scope "cell"), as
-        a no-op in the situation it was taken in; True if a loop closed."""
+        since (every action in between turned it or did nothing), record each action of that loop as a
+        no-op in the situation it was taken in; True if a loop closed."""
         if self.last is None:
             return False
         before, action = self.last
@@ -63,7 +61,7 @@ class NoopMemory:
         here = situation(state)
         for k, (sit, _) in enumerate(self.spin):
             if sit == here:  # back to a direction faced before: each turn since led here
-                self.noops.update(s + (a,) for s, a in self.spin[k if scope == "loop" else 0:])
+                self.noops.update(s + (a,) for s, a in self.spin[k:])
                 self.spin = []
                 return True
         return False
@@ -85,72 +83,47 @@ class NoopMemory:
         return [a for a in range(N_ACTIONS) if key + (a,) in seen]
 
 
-class _NoopPlugin(PlannerPlugin):
-    def __init__(self, scope: str = "situation"):
-        if scope not in SCOPES:
-            raise ValueError(f"{self.name} plug-in: scope must be one of {SCOPES}, got {scope!r}")
-        self.scope = scope
-
-    def new_episode(self, memory) -> None:
-        memory.plugins[self.name] = NoopMemory()
-
-    def chosen(self, state, memory, action) -> None:
-        memory.plugins[self.name].last = (state, int(action))
-
-
-@register_planner_plugin("avoid_noops")
-class AvoidNoops(_NoopPlugin):
-    """Never plan, as the next action, one seen to do nothing in the same situation (scope)."""
-
-    # scope "situation": no-ops of the same cell, direction, carried object and cell ahead; "local":
-    # of the same carried object and cell ahead anywhere in the episode (toggle against a wall, once
-    # seen to do nothing, is not tried against another wall).
-    conflicts = ("noop_explore",)
-
-    def observe(self, state, memory):
-        if memory.plugins[self.name].note_noop(state):
-            memory.queue = []  # an open-loop plan that already failed a step: replan
-        return None
-
-    def banned(self, state, memory):
-        return memory.plugins[self.name].banned(state, self.scope)
-
-
 @register_planner_plugin("noop_explore")
-class NoopExplore(_NoopPlugin):
+class NoopExplore(PlannerPlugin):
     """Where an action was seen to do nothing, execute an untried other action instead of the plan."""
 
     # The energy ranks plans by the demonstrations' action likelihoods, so an action absent from them
     # (toggle at a door that demonstrations found open) is never the lowest-energy plan; this lets
     # the agent try it where the planned action failed. Arguments:
-    #   scope: which past no-ops ban an action (as avoid_noops; exploration still starts only where
-    #     the exact situation failed, and with "local" also where the plan repeats a known no-op);
+    #   scope: which past no-ops ban an action: "situation", those of the same cell, direction, carried
+    #     object and cell ahead; "local", those of the same carried object and cell ahead anywhere in
+    #     the episode (toggle against a wall, once seen to do nothing, is not tried against another
+    #     wall). Exploration still starts only where the exact situation failed, and with "local" also
+    #     where the plan repeats a known no-op;
     #   turns_last: draw the untried actions that are not turns (forward, pick up, drop, toggle) first;
-    #   turn_loops: None, "loop" or "cell": facing again, by turns alone, a direction already faced in
-    #     the same cell makes the turns of that loop ("loop") or every turn in the cell since arriving
-    #     ("cell") no-ops, so exploration starts there too (a plan circling in place loops forever);
+    #   turn_loops: None or "loop": facing again, by turns alone, a direction already faced in the same
+    #     cell makes the turns of that loop no-ops, so exploration starts there too (a plan circling in
+    #     place loops forever);
     #   enter_cleared: after an exploration step made the cell ahead enterable (a door opened, an
     #     object picked up), step into it; facing an enterable cell not yet entered, enter it first.
-    conflicts = ("avoid_noops",)
 
     def __init__(self, scope: str = "situation", turns_last: bool = False, turn_loops: str | bool | None = None,
                  enter_cleared: bool = False):
-        super().__init__(scope)
+        if scope not in SCOPES:
+            raise ValueError(f"{self.name} plug-in: scope must be one of {SCOPES}, got {scope!r}")
         if turn_loops is True:
             turn_loops = "loop"
         if turn_loops is False:
             turn_loops = None
-        if turn_loops is not None and turn_loops not in LOOP_SCOPES:
-            raise ValueError(f"noop_explore plug-in: turn_loops must be null, 'loop' or 'cell', got {turn_loops!r}")
+        if turn_loops not in (None, "loop"):
+            raise ValueError(f"noop_explore plug-in: turn_loops must be null or 'loop', got {turn_loops!r}")
         for flag, value in (("turns_last", turns_last), ("enter_cleared", enter_cleared)):
             if not isinstance(value, bool):
                 raise ValueError(f"noop_explore plug-in: {flag} must be true or false, got {value!r}")
-        self.turns_last, self.turn_loops, self.enter_cleared = turns_last, turn_loops, enter_cleared
+        self.scope, self.turns_last, self.turn_loops, self.enter_cleared = scope, turns_last, turn_loops, enter_cleared
+
+    def new_episode(self, memory) -> None:
+        memory.plugins[self.name] = NoopMemory()
 
     def observe(self, state, memory):
         mem = memory.plugins[self.name]
         if self.turn_loops:
-            mem.note_loop(state, self.turn_loops)
+            mem.note_loop(state)
         if mem.note_noop(state):
             memory.queue = []  # an open-loop plan that already failed a step: replan
         if self.enter_cleared and mem.cleared(state) and FORWARD not in mem.banned(state, self.scope):
@@ -170,8 +143,9 @@ class NoopExplore(_NoopPlugin):
         return None
 
     def chosen(self, state, memory, action) -> None:
-        super().chosen(state, memory, action)
-        memory.plugins[self.name].tried.add(situation(state) + (int(action),))
+        mem = memory.plugins[self.name]
+        mem.last = (state, int(action))
+        mem.tried.add(situation(state) + (int(action),))
 
     def _explore(self, state, memory) -> int | None:
         """A uniform draw from the actions not recorded as no-ops (scope), those not yet executed in
