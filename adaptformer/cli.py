@@ -16,6 +16,7 @@ commands:
   fit       train a planner:            adaptformer fit --config configs/maze.yaml
   validate  validation loss/rollouts:   adaptformer validate --config configs/maze.yaml --ckpt_path PATH
   test      plan in the env suite:      adaptformer test --ckpt PATH [--env ID] [--stochastic 0.2]
+  finetune  learn online (hindsight):   adaptformer finetune --ckpt PATH --env ROW --out DIR [--rounds N]
   benchmark reproduce the paper:      adaptformer benchmark --table 1|2|demos|landscape [--rows ROW ...]
   demos     generate demonstrations:    adaptformer demos --env GoToObjMazeS4 --episodes 500 --expert bot
   compare   tables of saved results:    adaptformer compare results/kc_val | PATH ... [--by env]
@@ -169,6 +170,12 @@ def _test(argv: list[str]) -> None:
     test_main(argv)
 
 
+def _finetune(argv: list[str]) -> None:
+    from adaptformer.online.command import finetune_main
+
+    finetune_main(argv)
+
+
 def _benchmark(argv: list[str]) -> None:
     from adaptformer.evaluation.benchmark import benchmark_main
 
@@ -220,7 +227,8 @@ def _union_cause(text: str, err: BaseException) -> str:
     return f"{where.removeprefix('- ').rstrip(':')}: {cause.replace('`', '').rstrip('.')}{hint}".strip(": ")
 
 
-COMMANDS = {"benchmark": _benchmark, "compare": _compare, "demos": _demos, "envs": _envs, "plugins": _plugins,
+COMMANDS = {"benchmark": _benchmark, "compare": _compare, "demos": _demos, "envs": _envs, "finetune": _finetune,
+            "plugins": _plugins,
             "probe": _probe, "replay": _replay, "test": _test}
 
 
@@ -254,7 +262,8 @@ def main(argv: Sequence[str] | None = None) -> None:
               file=sys.stderr)
         raise SystemExit(2)
     except KeyboardInterrupt:
-        hint = "; finished rows are cached: the same command resumes" if command == "benchmark" else ""
+        hint = {"benchmark": "; finished rows are cached: the same command resumes",
+                "finetune": "; finished rounds are kept: the same command resumes"}.get(command, "")
         print(f"adaptformer: interrupted{hint}", file=sys.stderr)
         raise SystemExit(130)
     except SystemExit as exc:
@@ -264,10 +273,16 @@ def main(argv: Sequence[str] | None = None) -> None:
             print("adaptformer: stopped by SIGTERM while generating demonstrations; none were written, "
                   "the same command generates them", file=sys.stderr)
             raise SystemExit(143) from None
+        from adaptformer.online.command import FinetuneStopped
+
+        if isinstance(exc, FinetuneStopped):
+            print("adaptformer: stopped by SIGTERM; finished rounds are kept: the same command resumes", file=sys.stderr)
+            raise SystemExit(143) from None
         if isinstance(exc, SIGTERMException):  # Lightning stops after the batch it was running
             from adaptformer.training.interrupt import STOPPED_BY
 
-            hint = "; resume with --ckpt_path last" if command == "fit" else ""
+            hint = {"fit": "; resume with --ckpt_path last",
+                    "finetune": "; finished rounds are kept: the same command resumes"}.get(command, "")
             by = STOPPED_BY["signal"] or "SIGTERM"
             print(f"adaptformer: stopped by {by}{hint}", file=sys.stderr)
             raise SystemExit(130 if by == "Ctrl-C" else 143) from None

@@ -198,9 +198,12 @@ def _buffer(r: Any, i: int):
 
 
 def _episode_metadata(r: Any) -> dict:
-    """Per-episode attributes: success and, where the record has them, the expert-action flags (one per
-    action, 1 = the demonstrator's own, 0 = a perturbed expert's random action)."""
+    """Per-episode attributes: success, ``hindsight`` where the goals were relabelled, and, where the
+    record has them, the expert-action flags (one per action, 1 = the demonstrator's own, 0 = a perturbed
+    expert's random action)."""
     m = {"success": bool(r.success)}
+    if getattr(r, "hindsight", False):
+        m["hindsight"] = True
     flags = getattr(r, "expert_action", None)
     if flags is not None:
         m["expert_action"] = np.asarray(flags, dtype=np.uint8)
@@ -504,6 +507,7 @@ def _read_episodes(p: Path, meta: dict) -> list[StoredEpisode]:
                     success=bool(m.get("success", bool(np.asarray(ep["terminations"])[-1]))),
                     expert_action=(None if m.get("expert_action") is None
                                    else np.asarray(m["expert_action"]).astype(bool).reshape(-1)),
+                    hindsight=bool(m.get("hindsight", False)),
                 )
             )
         for i, e in enumerate(out):

@@ -10,7 +10,8 @@ Rewards for the return-to-go: ``r_t = +1`` on the step that completes the missio
 step of a successful episode), ``-1`` on every other step; ``rtg_t = sum_{k >= t} r_k`` to the
 episode's end. ``subgoal`` is the agent position at the window's last valid step. ``goal_togo``
 is the number of steps from each step to the one at which the demonstration reaches the goal that
-comes first (see ``reached_first``), -1 where it never does (and on padding).
+comes first (see ``reached_first``), -1 where it never does (and on padding). ``hindsight`` (only when
+some episode was relabelled in hindsight) marks the windows whose goals are what the episode reached.
 
 ``expert`` marks the valid steps whose action is a training target: every valid step, except the
 random actions of a perturbed expert (``bot_noiseP`` / ``bfs_noiseP``, flagged per step in the
@@ -151,6 +152,10 @@ class WindowDataset(Dataset):
         goals = np.full((n, g, 2), -1, np.int64)
         subgoal = np.zeros((n, 2), np.int64)
         ep_index = np.zeros(n, np.int64)
+        # relabelled episodes (EpisodeRecord.hindsight) mark their windows; the key is in the batch only
+        # when some episode is relabelled, so demonstration batches keep their format
+        self.has_hindsight = any(bool(getattr(e, "hindsight", False)) for e in eps)
+        hindsight = np.zeros(n, bool)
         t0_index = np.zeros(n, np.int64)
         missions = np.zeros((max(1, len(eps)), max_mission_len), np.int64)
         clauses = np.zeros((max(1, len(eps)), max_clauses, max_mission_len), np.int64)
@@ -190,6 +195,7 @@ class WindowDataset(Dataset):
             last = np.minimum(np.arange(T) + H - 1, T - 1)
             subgoal[sl] = np.asarray(e.pos)[last]
             ep_index[sl] = ei
+            hindsight[sl] = bool(getattr(e, "hindsight", False))
             t0_index[sl] = np.arange(T)
             row += T
 
@@ -204,6 +210,7 @@ class WindowDataset(Dataset):
         self.goals = torch.from_numpy(goals)
         self.subgoal = torch.from_numpy(subgoal)
         self.episode_index = torch.from_numpy(ep_index)
+        self.hindsight = torch.from_numpy(hindsight)
         self.t0 = torch.from_numpy(t0_index)
         self._mission = torch.from_numpy(missions)
         self._clauses = torch.from_numpy(clauses)
@@ -218,7 +225,7 @@ class WindowDataset(Dataset):
         """One window (an int) or a whole batch (an index tensor) in one gather, faster than collating items."""
         index = torch.as_tensor(index, dtype=torch.long)
         e = self.episode_index[index]
-        return {
+        out = {
             "grid": self._grid[index].long(),
             "pos": self.pos[index],
             "direction": self.direction[index],
@@ -233,3 +240,6 @@ class WindowDataset(Dataset):
             "goals": self.goals[index],
             "subgoal": self.subgoal[index],
         }
+        if self.has_hindsight:
+            out["hindsight"] = self.hindsight[index]
+        return out

@@ -8,6 +8,7 @@ from adaptformer.envs.registry import (
     ENV_INFO,
     EVAL_SEED_BASE,
     VAL_SEED_BASE,
+    ONLINE_SEED_BASE,
     G_MAX,
     NAMESPACE,
     TRAIN_SEED_BASE,
@@ -19,7 +20,8 @@ from adaptformer.envs.registry import (
     register_all,
     short_name,
 )
-from adaptformer.envs.state import extract_state, next_goals, remaining_goal_groups, remaining_goals, skip_view
+from adaptformer.envs.state import (extract_state, next_goals, padded_goals, remaining_goal_groups, remaining_goals,
+                                    skip_view)
 from adaptformer.envs.wrappers import StochasticActionWrapper, reset_with_start
 from adaptformer.envs.experts import (
     EXPERTS,
@@ -35,9 +37,9 @@ from adaptformer.envs.experts import (
 register_all()
 
 __all__ = [
-    "ENV_INFO", "EVAL_SEED_BASE", "G_MAX", "NAMESPACE", "TRAIN_SEED_BASE", "VAL_SEED_BASE", "EnvInfo",
+    "ENV_INFO", "EVAL_SEED_BASE", "G_MAX", "NAMESPACE", "ONLINE_SEED_BASE", "TRAIN_SEED_BASE", "VAL_SEED_BASE", "EnvInfo",
     "UnknownEnvError", "full_id", "list_envs", "make_env", "register_all", "short_name",
-    "extract_state", "next_goals", "remaining_goal_groups", "remaining_goals", "skip_view", "StochasticActionWrapper",
+    "extract_state", "next_goals", "padded_goals", "remaining_goal_groups", "remaining_goals", "skip_view", "StochasticActionWrapper",
     "reset_with_start", "EXPERTS", "EpisodeRecord", "ExpertError", "bfs_optimal_length",
     "bfs_plan", "check_expert", "default_expert", "expert_episode",
 ]

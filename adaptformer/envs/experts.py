@@ -58,6 +58,10 @@ class EpisodeRecord:
     # (T,) bool: True where the action is the demonstrator's own, False where a perturbed expert
     # (bot_noiseP / bfs_noiseP) executed a random one instead; None: every action is the demonstrator's
     expert_action: np.ndarray | None = None
+    # True where the goals and the success flag were relabelled in hindsight (online fine-tuning,
+    # adaptformer/online/hindsight.py): the goal cells are what the episode reached, not what its mission
+    # names, so goal augmentation does not learn them as the mission's goals
+    hindsight: bool = False
 
     def __len__(self) -> int:
         return len(self.actions)

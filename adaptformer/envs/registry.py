@@ -21,6 +21,9 @@ NAMESPACE = "Adaptformer"
 TRAIN_SEED_BASE = 0
 EVAL_SEED_BASE = 1_000_000
 VAL_SEED_BASE = EVAL_SEED_BASE // 2  # held-out validation maps: neither training nor test seeds
+# maps of online fine-tuning (`adaptformer finetune`): below the validation maps, far above any
+# demonstration seed, so the online phase never sees a validation or test map
+ONLINE_SEED_BASE = VAL_SEED_BASE // 2
 G_MAX = 4
 
 _L = "adaptformer.envs.levels:"

@@ -41,10 +41,12 @@ class EpisodeResult:
     actions: list = field(default_factory=list)  # executed actions
     optimal_error: str | None = None  # why the search for the optimum failed (the episode has none then)
     frames: list | None = None  # (H, W, 3) uint8 frames, only for recorded episodes
+    trace: object = None  # the episode as an EpisodeRecord (every state and goal set), only with trace=True
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
         d.pop("frames")
+        d.pop("trace")
         return d
 
 
@@ -86,14 +88,33 @@ class _Slot:
     def __init__(self, env):
         self.env = env
 
-    def start(self, env_id, spec, planner, record):
+    def start(self, env_id, spec, planner, record, trace=False):
         self.seed, self.start_index, self.group = spec
         with contextlib.redirect_stdout(io.StringIO()):  # level generation prints "Sampling rejected"
             envs_mod.reset_with_start(self.env, self.seed, self.start_index)
         self.state = envs_mod.extract_state(self.env)
         self.memory = planner.new_episode(episode_key(self.seed, self.start_index))
         self.actions, self.noops, self.reward, self.success = [], [], 0.0, False
+        self.rewards: list[float] = []
         self.frames = [_frame(self.env)] if record else None
+        self.states = [self.state] if trace else None
+        self.goals = [envs_mod.padded_goals(self.env, envs_mod.G_MAX)] if trace else None
+
+    def record(self, env_id):
+        """The episode so far as an EpisodeRecord (its states, remaining goals and executed actions)."""
+        from adaptformer.envs.experts import EpisodeRecord
+
+        s = self.states
+        return EpisodeRecord(
+            grid=np.stack([x["grid"] for x in s]).astype(np.uint8),
+            pos=np.stack([x["pos"] for x in s]).astype(np.int64),
+            direction=np.array([x["direction"] for x in s], dtype=np.int64),
+            carrying=np.array([x["carrying"] for x in s], dtype=np.int64),
+            goals=np.stack(self.goals).astype(np.int64),
+            actions=np.array(self.actions, dtype=np.int64),
+            rewards=np.array(self.rewards, dtype=np.float32),
+            mission=s[0]["mission"], env_id=env_id, seed=int(self.seed), success=bool(self.success),
+        )
 
 
 def oracle_goals(planner, env) -> np.ndarray:
@@ -106,12 +127,13 @@ def oracle_goals(planner, env) -> np.ndarray:
 
 def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0, batch_envs: int = 50,
                  record: int | list[bool] = 0, progress: bool = True, optimal: bool = True,
-                 env_kwargs: dict | None = None) -> list[EpisodeResult]:
+                 env_kwargs: dict | None = None, trace: bool = False) -> list[EpisodeResult]:
     """Run one episode per (seed, start_index[, group]) with the planner, batch_envs in lock-step.
 
     record: the first `record` episodes keep their frames (for GIFs); or one flag per episode. optimal: compute the BFS
     optimum per episode (cached). env_kwargs go to ``make_env`` (e.g. ``max_steps``). The oracle (:func:`oracle_goals`) is read only when the planner's
-    goal_source is "oracle". Results come back in the order of seeds_and_starts.
+    goal_source is "oracle". trace: keep each episode's states and goal sets as ``EpisodeResult.trace``
+    (an EpisodeRecord, the dataset format). Results come back in the order of seeds_and_starts.
     """
     specs = [_spec(s) for s in seeds_and_starts]
     keep = [i < record for i in range(len(specs))] if isinstance(record, int) else [bool(f) for f in record]
@@ -137,7 +159,7 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
             while queue and free:
                 sid = free.pop()
                 idx, spec = queue.popleft()
-                slots[sid].start(env_id, spec, planner, keep[idx])
+                slots[sid].start(env_id, spec, planner, keep[idx], trace)
                 active[sid] = (idx, slots[sid])
             order = sorted(active)
             live = [active[s][1] for s in order]
@@ -152,6 +174,10 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
                 sl.noops.append(same_state(sl.state, new))
                 sl.state = new
                 sl.reward += float(r)
+                sl.rewards.append(float(r))
+                if sl.states is not None:
+                    sl.states.append(new)
+                    sl.goals.append(envs_mod.padded_goals(sl.env, envs_mod.G_MAX))
                 sl.success = sl.success or r > 0
                 if sl.frames is not None:
                     sl.frames.append(_frame(sl.env))
@@ -166,6 +192,7 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
                         stalls=stalling_actions(sl.actions, sl.noops), noops=int(sum(sl.noops)),
                         turns_wasted=wasted_turns(sl.actions), reward=sl.reward,
                         mission=sl.state["mission"], actions=sl.actions, frames=sl.frames,
+                        trace=sl.record(env_id) if sl.states is not None else None,
                     )
                     if bar is not None:
                         bar.update(1)

@@ -370,7 +370,7 @@ class AdaptformerModule(pl.LightningModule):
                 logs["train/g_loss"] = g_loss.detach()
             if ga is not None:
                 context = self.model.encode_context(batch)
-                ga_loss, ga_logs = ga.training_loss(self.model, batch, context)
+                ga_loss, ga_logs = ga.training_loss(self.model, _mission_goals(batch), context)
                 loss = loss + ga_loss
                 logs["train/ga_loss"] = ga_loss.detach()
                 logs.update(self._prefixed(ga_logs))
@@ -482,6 +482,16 @@ class AdaptformerModule(pl.LightningModule):
             tokenizer=self.tokenizer,
             use_subgoal=self.hparams.get("use_subgoal", True),
         )
+
+
+def _mission_goals(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The batch as goal augmentation learns from it: windows relabelled in hindsight (online
+    fine-tuning) keep their sub-goal but have no goal labels, since their goals are what the episode
+    reached, not what the mission names."""
+    if "hindsight" not in batch:
+        return batch
+    hide = batch["hindsight"][:, None, None]  # (B, 1, 1)
+    return {**batch, "goals": torch.where(hide, torch.full_like(batch["goals"], -1), batch["goals"])}
 
 
 def _rng_state() -> dict[str, Any]:

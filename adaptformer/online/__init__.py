@@ -1,0 +1,1 @@
+"""Online fine-tuning with hindsight replay (`adaptformer finetune`, docs/online.md)."""

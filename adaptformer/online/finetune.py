@@ -1,0 +1,466 @@
+"""Online fine-tuning with hindsight replay: a trained checkpoint plans in a level, learns from what
+its own episodes reached, and plans again (``adaptformer finetune``; docs/online.md).
+
+One round r = 1, 2, ...:
+  1. rollouts: the round's model plans ``episodes`` maps of the level (seeds from ``ONLINE_SEED_BASE``,
+     disjoint from the demonstrations', validation and test maps) with the ``paper`` planner preset
+     (Algorithm 2, no planner plug-in; sampling at ``temperature``);
+  2. the replay buffer: the round's episodes, relabelled in hindsight (``online/hindsight.py``), are
+     written as a dataset of the project's Minari format, ``<run>/buffer/<Level>-online-r<r>-v0``;
+     the buffer is every round's dataset so far (the newest ``buffer`` episodes, if capped);
+  3. fine-tuning: ``steps`` batches of the same LightningModule, losses and plug-ins, each batch
+     ``online_fraction`` windows of the buffer and the rest of the offline demonstrations the
+     checkpoint was trained on, a fresh AdamW at ``lr``; the entropy constraint stays on (its reading
+     and bound can be switched for the online phase: ``entropy``, ``beta``);
+  4. ``<run>/checkpoints/round-<r>.ckpt``, an ordinary checkpoint (``adaptformer test --ckpt``), and,
+     when asked, the test maps under the paper's planner: ``<run>/eval/round-<r>/results.json``.
+
+Every file is written whole or not at all (a temp file renamed into place), and each round starts from
+the previous round's checkpoint file with its random streams seeded by (seed, round): a run stopped
+anywhere (SIGTERM, Ctrl-C, a crash) and started again with the same command repeats the unfinished
+round and ends with the same weights as one that was never stopped. The round's rollouts are read
+back from its buffer dataset when that was written before the stop.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+
+RUN_FILE = "finetune.json"  # the run's settings and starting checkpoint (a folder holds one run)
+STATE_FILE = "state.json"  # the rounds finished so far, with their rollout statistics
+ENTROPY_READINGS = ("gaussian", "policy")
+# settings a resumed run may change: how many rounds, which maps evaluate, and how the work is done
+RESUMABLE = ("rounds", "eval_every", "eval_envs", "eval_episodes", "eval_starts", "eval_split")
+EVAL_SPLITS = ("test", "val")
+
+
+class FinetuneError(ValueError):
+    """A user error (bad setting, checkpoint or run folder) reported in one line."""
+
+
+@dataclass
+class FinetuneSettings:
+    env: str  # the level the rollouts run in (a suite row, e.g. GoToObjMazeS4G2Close)
+    rounds: int = 5
+    episodes: int = 100  # online episodes per round
+    steps: int = 150  # fine-tuning batches per round
+    batch_size: int = 64
+    online_fraction: float = 0.5  # share of each batch from the replay buffer (the rest: demonstrations)
+    buffer: int | None = None  # the newest episodes kept in the buffer (None: every round's)
+    lr: float = 1e-4
+    seed: int = 0  # seeds the rollouts' sampling and the fine-tuning's random streams
+    temperature: float = 1.0  # of the rollouts' sampled actions and states
+    entropy: str | None = None  # the entropy constraint's reading in the online phase (None: the checkpoint's)
+    beta: float | None = None  # its bound (None: the checkpoint's)
+    max_steps: int | None = None  # cap of an online episode (None: the level's own)
+    preset: str = "paper"  # the rollouts' planner preset (configs/planners/); "paper": no planner plug-in
+    planner: dict = field(default_factory=dict)  # planner overrides of the rollouts, on top of the preset
+    eval_every: int = 0  # evaluate every N rounds (and round 0 and the last); 0: never
+    eval_envs: list = field(default_factory=list)  # rows evaluated (default: the fine-tuned level)
+    eval_episodes: int | None = None  # maps (trajectory rows) or initialisations per seed (instruction)
+    eval_starts: int | None = None
+    eval_split: str = "test"  # "test": the paper's test maps; "val": the validation maps (to choose settings on)
+
+    def check(self) -> None:
+        from adaptformer.envs import ONLINE_SEED_BASE, VAL_SEED_BASE
+
+        for name in ("rounds", "episodes", "steps", "batch_size"):
+            if int(getattr(self, name)) < 1:
+                raise FinetuneError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if not 0.0 <= self.online_fraction <= 1.0:
+            raise FinetuneError(f"--online-fraction is a share of each batch in [0, 1], got {self.online_fraction}")
+        if self.lr <= 0 or self.temperature <= 0:
+            raise FinetuneError("--lr and --temperature must be > 0")
+        if self.entropy is not None and self.entropy not in ENTROPY_READINGS:
+            raise FinetuneError(f"--entropy must be one of {', '.join(ENTROPY_READINGS)}, got {self.entropy!r}")
+        for name in ("buffer", "max_steps", "eval_episodes", "eval_starts"):
+            value = getattr(self, name)
+            if value is not None and int(value) < 1:
+                raise FinetuneError(f"--{name.replace('_', '-')} must be >= 1, got {value}")
+        if self.eval_split not in EVAL_SPLITS:
+            raise FinetuneError(f"--eval-split must be one of {', '.join(EVAL_SPLITS)}, got {self.eval_split!r}")
+        if self.eval_every < 0:
+            raise FinetuneError(f"--eval-every must be >= 0, got {self.eval_every}")
+        if ONLINE_SEED_BASE + self.rounds * self.episodes > VAL_SEED_BASE:
+            raise FinetuneError(f"{self.rounds} rounds x {self.episodes} episodes would reach the validation maps "
+                                f"(seeds from {VAL_SEED_BASE}): use fewer")
+
+    def online_seeds(self, round_: int) -> list[int]:
+        """The maps of round ``round_`` (1-based): the same for every training seed, so runs pair."""
+        from adaptformer.envs import ONLINE_SEED_BASE
+
+        first = ONLINE_SEED_BASE + (round_ - 1) * self.episodes
+        return list(range(first, first + self.episodes))
+
+
+# ----------------------------------------------------------------------------- files
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _write_json(path: Path, data: dict) -> None:
+    from adaptformer.evaluation.report import atomic_write_text
+
+    atomic_write_text(path, json.dumps(data, indent=1, default=_jsonable) + "\n")
+
+
+def _jsonable(value):
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating,)):
+        return float(value)
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON: {type(value).__name__}")
+
+
+def round_checkpoint(run: Path, round_: int) -> Path:
+    return Path(run) / "checkpoints" / f"round-{round_:03d}.ckpt"
+
+
+def buffer_dataset(run: Path, env: str, round_: int) -> Path:
+    return Path(run) / "buffer" / f"{env}-online-r{round_:03d}-v0"
+
+
+def read_state(run: Path) -> dict:
+    p = Path(run) / STATE_FILE
+    if not p.exists():
+        return {"rounds_done": 0, "rounds": []}
+    try:
+        return json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise FinetuneError(f"{p} is unreadable ({type(err).__name__}): restore it or start another --out") from None
+
+
+def open_run(run: Path, ckpt: Path, settings: FinetuneSettings, train_seed: int | None) -> dict:
+    """The run record of folder ``run``: made for a new run; for an existing one, checked to be this
+    run (the same starting checkpoint and settings, but for RESUMABLE ones), else one line."""
+    from adaptformer.evaluation.report import code_version
+
+    run = Path(run)
+    if run.exists() and not run.is_dir():
+        raise FinetuneError(f"--out {run} is a file, not a folder: pass a folder path")
+    record = {"checkpoint": str(ckpt), "checkpoint_sha256": _sha256(ckpt), "train_seed": train_seed,
+              "settings": asdict(settings), "code": code_version()}
+    p = run / RUN_FILE
+    if not p.exists():
+        if run.exists() and any(run.iterdir()):
+            raise FinetuneError(f"--out {run} holds files but no {RUN_FILE}: it is not a fine-tuning run; "
+                                "pass an empty or new folder")
+        run.mkdir(parents=True, exist_ok=True)
+        _write_json(p, record)
+        return record
+    try:
+        old = json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise FinetuneError(f"{p} is unreadable ({type(err).__name__}): restore it or pass another --out") from None
+    if old.get("checkpoint_sha256") != record["checkpoint_sha256"]:
+        raise FinetuneError(f"--out {run} holds the fine-tuning of another checkpoint ({old.get('checkpoint')}): "
+                            "pass another --out, or that --ckpt to resume it")
+    mine, theirs = record["settings"], old.get("settings", {})
+    for key in mine:
+        if key not in RESUMABLE and mine[key] != theirs.get(key):
+            raise FinetuneError(f"--out {run} holds a run with {key}={theirs.get(key)!r}, not {mine[key]!r}: "
+                                "pass another --out, or the same settings to resume it")
+    if train_seed is not None and old.get("train_seed") not in (None, train_seed):
+        raise FinetuneError(f"--out {run} holds a run of training seed {old.get('train_seed')}, not {train_seed}")
+    merged = {**old, "settings": {**theirs, **{k: mine[k] for k in RESUMABLE}}}
+    if merged != old:
+        _write_json(p, merged)
+    return merged
+
+
+# ----------------------------------------------------------------------------- the model
+
+
+def load_round_module(path: Path, settings: FinetuneSettings):
+    """The module of a checkpoint with the online phase's settings applied (the entropy reading and bound,
+    the learning rate), written into its hyperparameters so every round's checkpoint records them."""
+    from adaptformer.training.checkpoint import load_module
+
+    module = load_module(path)
+    module.hparams["lr"] = float(settings.lr)
+    entropy = module.plugin("entropy")
+    if (settings.entropy is not None or settings.beta is not None) and entropy is None:
+        raise FinetuneError("--entropy / --beta: the checkpoint was trained without the entropy plug-in")
+    if entropy is not None:
+        spec = dict(module.hparams.get("plugins") or {})
+        args = dict(spec.get("entropy") or {})
+        if settings.entropy is not None:
+            entropy.measure = args["measure"] = settings.entropy
+        if settings.beta is not None:
+            entropy.beta = args["beta"] = float(settings.beta)
+        spec["entropy"] = args
+        module.hparams["plugins"] = spec
+    return module
+
+
+def check_level(module, env: str) -> str:
+    """The suite level ``env`` resolved, when the checkpoint can plan there: one of its training level's
+    rows or the level itself, on a grid the model covers; else one line."""
+    from adaptformer.envs.registry import resolve_env
+    from adaptformer.evaluation.test_command import check_env_fits, default_envs
+
+    env_id = resolve_env(env)
+    rows = default_envs(module.train_env)
+    train = resolve_env(module.train_env)
+    if env_id not in rows and env_id != train:
+        raise FinetuneError(f"the checkpoint was trained on {train}; its rows are {', '.join([train, *rows])}: "
+                            f"--env {env} is another level's, pass one of these or a checkpoint of that level")
+    check_env_fits(module, env_id)
+    return env_id
+
+
+def offline_episodes(ckpt: Path) -> tuple[list, tuple[int, int]]:
+    """The training episodes the checkpoint was fit on (its datamodule's own split; generated on first
+    use like `fit`) and their grid size."""
+    from adaptformer.data.datamodule import AdaptformerDataModule
+    from adaptformer.data.storage import load_dataset
+    from adaptformer.data.windows import split_episodes
+    from adaptformer.training.checkpoint import read_checkpoint
+
+    raw = read_checkpoint(ckpt)
+    hp = {k: v for k, v in (raw.get("datamodule_hyper_parameters") or {}).items() if not str(k).startswith("_")}
+    if not hp:
+        raise FinetuneError(f"{ckpt} does not record the data it was trained on (no datamodule hyperparameters): "
+                            "fine-tune a checkpoint written by `adaptformer fit`")
+    dm = AdaptformerDataModule(**hp)
+    if dm.source is not None:
+        episodes, meta = dm.source.load()
+    else:
+        dm.prepare_data()
+        episodes, meta = load_dataset(dm.dataset_path, dm.env_name,
+                                      expected={"expert": dm.expert, "seed": dm.seed, "episodes": dm.episodes})
+    train, _ = split_episodes(len(episodes), dm.val_fraction, dm.seed)
+    return [episodes[i] for i in train], (int(meta["grid_size"][0]), int(meta["grid_size"][1]))
+
+
+# ----------------------------------------------------------------------------- one round
+
+
+def make_planner(module, preset: str, overrides: dict):
+    from adaptformer.evaluation.benchmark.jobs import planner_preset
+    from adaptformer.planner.config import apply_overrides
+
+    return module.make_planner(**apply_overrides(planner_preset(preset), overrides))
+
+
+def collect(module, env_id: str, settings: FinetuneSettings, round_: int, batch_envs: int, progress: bool):
+    """The round's rollouts -> (EpisodeResults with their traces)."""
+    from adaptformer.planner.rollout import run_episodes
+
+    planner = make_planner(module, settings.preset, {
+        "seed": settings.seed * 1_000 + round_, "temperature": settings.temperature, **settings.planner})
+    kwargs = {"max_steps": int(settings.max_steps)} if settings.max_steps else None
+    with torch.no_grad():
+        return run_episodes(planner, env_id, [(s, 0) for s in settings.online_seeds(round_)], batch_envs=batch_envs,
+                            progress=progress, optimal=False, env_kwargs=kwargs, trace=True)
+
+
+class MixedBatches:
+    """``steps`` batches of window indices: ``round(fraction * B)`` drawn from the online windows
+    (indices ``n_demo`` on), the rest from the demonstrations', with replacement, from a generator
+    seeded by ``seed`` (with no online window yet, all from the demonstrations)."""
+
+    def __init__(self, n_demo: int, n_online: int, batch_size: int, fraction: float, steps: int, seed: int):
+        self.n_demo, self.n_online, self.batch_size = int(n_demo), int(n_online), int(batch_size)
+        self.fraction, self.steps, self.seed = float(fraction), int(steps), int(seed)
+
+    def __len__(self) -> int:
+        return self.steps
+
+    def __iter__(self):
+        g = torch.Generator()
+        g.manual_seed(self.seed)
+        k = int(round(self.fraction * self.batch_size)) if self.n_online else 0
+        if not self.n_demo:
+            k = self.batch_size
+        for _ in range(self.steps):
+            online = self.n_demo + torch.randint(self.n_online, (k,), generator=g) if k else torch.zeros(0, dtype=torch.long)
+            demo = torch.randint(self.n_demo, (self.batch_size - k,), generator=g) if self.batch_size > k else \
+                torch.zeros(0, dtype=torch.long)
+            yield torch.cat([demo, online])
+
+
+@contextlib.contextmanager
+def _quiet_lightning():
+    """A round's fit without Lightning's per-fit notices (devices, tips, the missing val loop): the
+    round's own line says what ran."""
+    import logging
+    import warnings
+
+    names = ("lightning.pytorch", "lightning.pytorch.utilities.rank_zero", "lightning.fabric")
+    levels = {n: logging.getLogger(n).level for n in names}
+    for n in names:
+        logging.getLogger(n).setLevel(logging.WARNING)
+    try:
+        with warnings.catch_warnings():
+            for text in ("You defined a `validation_step`", "The number of training batches", "Found .* module",
+                         "`weights_only` was not set"):
+                warnings.filterwarnings("ignore", message=f".*{text}")
+            yield
+    finally:
+        for n, level in levels.items():
+            logging.getLogger(n).setLevel(level)
+
+
+def fine_tune(module, demos: list, buffer: list, grid_size: tuple[int, int], settings: FinetuneSettings,
+              round_: int, run: Path, progress: bool, accelerator: str = "auto") -> dict:
+    """``settings.steps`` batches of the module's own training step on demonstrations and buffer."""
+    import lightning.pytorch as pl
+    from lightning.pytorch.loggers import CSVLogger
+    from torch.utils.data import DataLoader
+
+    from adaptformer.data.datamodule import _Batched
+    from adaptformer.data.windows import WindowDataset
+
+    windows = WindowDataset(list(demos) + list(buffer), horizon=module.config.horizon, tokenizer=module.tokenizer,
+                            max_mission_len=int(module.hparams.max_mission_len),
+                            max_clauses=int(module.hparams.max_clauses), grid_size=grid_size)
+    n_demo = int(sum(len(e.actions) for e in demos if len(e.actions)))
+    n_online = len(windows) - n_demo
+    seed = settings.seed * 1_000 + round_
+    pl.seed_everything(seed, verbose=False)
+    sampler = MixedBatches(n_demo, n_online, settings.batch_size, settings.online_fraction, settings.steps, seed)
+    loader = DataLoader(_Batched(windows), batch_size=None, sampler=sampler)
+    with _quiet_lightning():
+        trainer = pl.Trainer(
+            max_epochs=1, limit_val_batches=0, num_sanity_val_steps=0, accelerator=accelerator, devices=1,
+            logger=CSVLogger(str(run), name="logs", version=f"round-{round_:03d}"), enable_checkpointing=False,
+            enable_model_summary=False, enable_progress_bar=progress, log_every_n_steps=10,
+        )
+    module.train()
+    with _quiet_lightning():
+        trainer.fit(module, train_dataloaders=loader)
+    tmp = round_checkpoint(run, round_).with_name(f".round-{round_:03d}.ckpt.tmp-{os.getpid()}")
+    tmp.parent.mkdir(parents=True, exist_ok=True)
+    trainer.save_checkpoint(tmp, weights_only=False)
+    os.replace(tmp, round_checkpoint(run, round_))
+    entropy = module.plugin("entropy")
+    return {"windows_demo": n_demo, "windows_online": n_online,
+            "lambda1": float(entropy.lambda1) if entropy is not None else None}
+
+
+def eval_folder(run: Path, split: str, round_: int) -> Path:
+    return Path(run) / ("eval" if split == "test" else f"eval-{split}") / f"round-{round_:03d}"
+
+
+def evaluate_round(ckpt: Path, run: Path, round_: int, settings: FinetuneSettings, envs: list[str],
+                   batch_envs: int, progress: bool) -> Path:
+    """The test (or validation) maps under the paper's planner (as `adaptformer test --preset paper`), cached."""
+    from adaptformer.envs import EVAL_SEED_BASE, VAL_SEED_BASE
+    from adaptformer.evaluation.protocol import evaluate
+    from adaptformer.evaluation.report import code_version
+    from adaptformer.training.checkpoint import load_module
+
+    out = eval_folder(run, settings.eval_split, round_)
+    if (out / "results.json").exists():
+        return out
+    module = load_module(ckpt)
+    planner = make_planner(module, "paper", {"seed": 0})
+    with torch.no_grad():
+        evaluate(planner, envs, out_dir=out, n_maps=settings.eval_episodes, n_starts=settings.eval_starts,
+                 batch_envs=batch_envs, progress=progress,
+                 seed_base=VAL_SEED_BASE if settings.eval_split == "val" else EVAL_SEED_BASE,
+                 meta={"checkpoint": str(ckpt), "train_env": module.train_env, "goal_source": planner.goal_source,
+                       "command": "adaptformer finetune (round evaluation)", "code": code_version(),
+                       "split": settings.eval_split,
+                       "preset": "paper", "round": round_, "online_episodes": round_ * settings.episodes})
+    return out
+
+
+# ----------------------------------------------------------------------------- the run
+
+
+def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int | None = None,
+             batch_envs: int = 50, progress: bool = True, accelerator: str = "auto", log=print) -> dict:
+    """Run (or resume) the rounds of a fine-tuning run in folder ``run``; returns its state."""
+    from adaptformer.data.storage import is_complete, load_dataset, write_dataset
+    from adaptformer.training.checkpoint import load_module, resolve_checkpoint
+
+    settings.check()
+    ckpt = resolve_checkpoint(ckpt)
+    start = load_module(ckpt)
+    env_id = check_level(start, settings.env)
+    eval_envs = [check_level(start, e) for e in (settings.eval_envs or [settings.env])]
+    del start
+    from adaptformer.evaluation.benchmark.jobs import planner_preset
+
+    planner_preset(settings.preset)  # an unknown preset: one line, before the run folder is made
+    run = Path(run)
+    open_run(run, ckpt, settings, train_seed)
+    state = read_state(run)
+    demos, grid_size = offline_episodes(ckpt)
+    should_eval = settings.eval_every > 0
+    if should_eval:
+        evaluate_round(ckpt, run, 0, settings, eval_envs, batch_envs, progress)
+
+    buffer: list = []
+    for r in range(1, state["rounds_done"] + 1):  # the buffer as the finished rounds left it
+        buffer.extend(load_dataset(buffer_dataset(run, env_id, r))[0])
+    for r in range(state["rounds_done"] + 1, settings.rounds + 1):
+        t0 = time.perf_counter()
+        prev = ckpt if r == 1 else round_checkpoint(run, r - 1)
+        module = load_round_module(prev, settings)
+        path = buffer_dataset(run, env_id, r)
+        if is_complete(path):  # collected before a stop: read back, not planned again
+            episodes, meta = load_dataset(path)
+            stats = meta["rollouts"]
+        else:
+            results = collect(module, env_id, settings, r, batch_envs, progress)
+            kept = [k for k in (relabel_trace(res.trace) for res in results) if k is not None]
+            stats = {"episodes": len(results), "successes": int(sum(res.success for res in results)),
+                     "success_rate": float(np.mean([res.success for res in results])),
+                     "mean_length": float(np.mean([res.length for res in results])),
+                     "relabelled": int(sum(k.hindsight for k in kept)), "kept": len(kept),
+                     "seconds": time.perf_counter() - t0}
+            episodes = []
+            if kept:  # read back, so a resumed run trains on exactly what an unstopped one does
+                write_dataset(kept, path, env_id=env_id, expert="online", seed=settings.online_seeds(r)[0],
+                              tokenizer=module.tokenizer, extra={"rollouts": stats, "round": r})
+                episodes = load_dataset(path)[0]
+        buffer.extend(episodes)
+        if settings.buffer is not None:
+            buffer = buffer[-int(settings.buffer):]
+        t1 = time.perf_counter()
+        train = fine_tune(module, demos, buffer, grid_size, settings, r, run, progress, accelerator)
+        done = {"round": r, "online_episodes": r * settings.episodes, "rollouts": stats, **train,
+                "train_seconds": time.perf_counter() - t1, "seconds": time.perf_counter() - t0}
+        state = {"rounds_done": r, "rounds": [*state["rounds"][: r - 1], done]}
+        _write_json(run / STATE_FILE, state)
+        log(f"round {r}/{settings.rounds}: online success {stats['success_rate']:.1%} over {stats['episodes']} "
+            f"episodes ({stats['relabelled']} relabelled), {settings.steps} batches, "
+            f"{done['seconds']:.0f} s -> {round_checkpoint(run, r)}")
+        if should_eval and (r % settings.eval_every == 0 or r == settings.rounds):
+            evaluate_round(round_checkpoint(run, r), run, r, settings, eval_envs, batch_envs, progress)
+    if should_eval:  # the evaluations a stop left undone (each is cached)
+        for r in range(1, settings.rounds + 1):
+            if r % settings.eval_every == 0 or r == settings.rounds:
+                evaluate_round(round_checkpoint(run, r), run, r, settings, eval_envs, batch_envs, progress)
+    return state
+
+
+def relabel_trace(trace):
+    from adaptformer.online.hindsight import relabel
+
+    return relabel(trace)
+
+
+__all__ = ["FinetuneError", "FinetuneSettings", "MixedBatches", "finetune", "open_run", "read_state",
+           "round_checkpoint", "buffer_dataset"]
