@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# The online fine-tuning study of docs/online.md, one job per call, each for one 1-thread lane:
+#   results/online/run.sh model S [VARIANT]      train the GoToObjMazeS4 model of training seed S
+#                                                (VARIANT: a configs/variants/ overlay, e.g. entropy_policy)
+#   results/online/run.sh pilot NAME S FLAGS...  fine-tune it on GoToObjMazeS4G2Close, 4 rounds, scored on
+#                                                validation maps (20 maps x 2 starts): to choose the settings
+#   results/online/run.sh curve NAME S ROW FLAGS...  the learning curve: 8 rounds of 100 episodes on ROW,
+#                                                the paper's test protocol at rounds 0, 4 and 8
+#   results/online/run.sh collect                copy every run's light files (settings, state, evaluations)
+#                                                to results/online/runs/ and write curve.{json,md,png}
+# Work folders under $WORK (default runs/online). A stopped job resumes when called again the same way.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+WORK=${WORK:-runs/online}
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+
+model_dir() { echo "$WORK/models/maze${2:+_$2}_s$1"; }
+best() {  # the checkpoint selected by val/success, as the benchmark selects it
+  ls -t "$1"/checkpoints/best-*.ckpt "$1"/*/version_*/checkpoints/best-*.ckpt 2>/dev/null | head -1
+}
+
+case "${1:-}" in
+  model)
+    S=$2; V=${3:-}; D=$(model_dir "$S" "$V")
+    overlay=configs/methods/adaptformer.yaml; [ -n "$V" ] && overlay=configs/variants/$V.yaml
+    adaptformer fit --config configs/maze.yaml --config "$overlay" --seed_everything "$S" \
+      --trainer.default_root_dir "$D" --trainer.logger.init_args.save_dir "$D" --trainer.enable_progress_bar false ;;
+  pilot)
+    NAME=$2; S=$3; shift 3; V=""; [[ "$NAME" == policy_model* ]] && V=entropy_policy
+    adaptformer finetune --ckpt "$(best "$(model_dir "$S" "$V")")" --env GoToObjMazeS4G2Close \
+      --out "$WORK/pilot/$NAME" --train-seed "$S" --rounds 4 --episodes 100 --max-steps 128 \
+      --eval-every 4 --eval-split val --eval-episodes 20 --eval-starts 2 --no-progress "$@" ;;
+  curve)
+    NAME=$2; S=$3; ROW=$4; shift 4
+    adaptformer finetune --ckpt "$(best "$(model_dir "$S")")" --env "$ROW" --out "$WORK/curve/${ROW}__${NAME}__s$S" \
+      --train-seed "$S" --rounds 8 --episodes 100 --max-steps 128 --eval-every 4 --no-progress "$@" ;;
+  collect)
+    for run in "$WORK"/pilot/* "$WORK"/curve/*; do
+      [ -f "$run/finetune.json" ] || continue
+      dest=results/online/runs/$(basename "$(dirname "$run")")/$(basename "$run")
+      mkdir -p "$dest"
+      cp "$run/finetune.json" "$dest/"; [ -f "$run/state.json" ] && cp "$run/state.json" "$dest/"
+      for ev in "$run"/eval*/round-*; do
+        [ -f "$ev/results.json" ] || continue
+        mkdir -p "$dest/$(basename "$(dirname "$ev")")/$(basename "$ev")"
+        cp "$ev"/results.json "$ev"/results.md "$dest/$(basename "$(dirname "$ev")")/$(basename "$ev")/"
+      done
+    done
+    ls -d results/online/runs/pilot/* >/dev/null 2>&1 && \
+      adaptformer finetune report results/online/runs/pilot/* --out results/online/pilot
+    ls -d results/online/runs/curve/* >/dev/null 2>&1 && \
+      adaptformer finetune report results/online/runs/curve/* --out results/online ;;
+  *) sed -n 2,13p "$0"; exit 2 ;;
+esac
