@@ -42,7 +42,7 @@ def test_no_torch_import():
 
 def test_names_and_table():
     assert set(list_envs()) == {
-        "GoToLocalS8N7", "GoToObjMazeS4", "GoToSeqS5R2", "KeyCorridorS3R3", "GoToLocalS8N7G2",
+        "GoToLocalS8N7", "GoToObjMazeS4", "GoToObjMazeS4Close", "GoToSeqS5R2", "KeyCorridorS3R3", "GoToLocalS8N7G2",
         "GoToObjMazeS4G1", "GoToObjMazeS4G2", "GoToObjMazeS4G2Close", "MultiRoomN2S4",
     }
     for n in list_envs():

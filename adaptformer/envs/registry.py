@@ -55,6 +55,9 @@ _add("GoToLocalS8N7", "GoToLocal", "GoToLocalS8N7", "trajectory", "bot", "train"
 _add("GoToObjMazeS4", "GoToObjMaze", "GoToObjMazeS4", "trajectory", "bot", "train",
      "GoToObjMazeLevel", {"room_size": 4, "num_goals": 1, "doors_open": True},
      "BabyAI GoToObjMazeS4, 3x3 rooms, doors open, 1 goal")
+_add("GoToObjMazeS4Close", "GoToObjMaze", "GoToObjMazeS4Close", "trajectory", "bot", "train",
+     "GoToObjMazeLevel", {"room_size": 4, "num_goals": 1, "doors_open": False},
+     "GoToObjMazeS4 with its doors closed, 1 goal (upstream BabyAI-GoToObjMazeS4-v0): its demonstrations open doors")
 _add("GoToSeqS5R2", "GoToSeq", "GoToSeqS5R2", "instruction", "bot", "train",
      "GoToSeqLevel", {"room_size": 5, "num_rows": 2, "num_cols": 2, "num_dists": 4},
      "BabyAI GoToSeqS5R2, sequences of GoTo instructions")
