@@ -2,6 +2,8 @@
 # The online fine-tuning study of docs/online.md, one job per call, each for one 1-thread lane:
 #   results/online/run.sh model S [VARIANT]      train the GoToObjMazeS4 model of training seed S
 #                                                (VARIANT: a configs/variants/ overlay, e.g. entropy_policy)
+#   results/online/run.sh model_close S          the same model on GoToObjMazeS4Close, whose demonstrations
+#                                                open doors (the reference for the skill G2Close needs)
 #   results/online/run.sh pilot NAME S FLAGS...  fine-tune it on GoToObjMazeS4G2Close, 4 rounds, scored on
 #                                                validation maps (20 maps x 2 starts): to choose the settings
 #   results/online/run.sh curve NAME S ROW FLAGS...  the learning curve: 8 rounds of 100 episodes on ROW,
@@ -24,6 +26,10 @@ case "${1:-}" in
     S=$2; V=${3:-}; D=$(model_dir "$S" "$V")
     overlay=configs/methods/adaptformer.yaml; [ -n "$V" ] && overlay=configs/variants/$V.yaml
     adaptformer fit --config configs/maze.yaml --config "$overlay" --seed_everything "$S" \
+      --trainer.default_root_dir "$D" --trainer.logger.init_args.save_dir "$D" --trainer.enable_progress_bar false ;;
+  model_close)
+    S=$2; D=$(model_dir "$S" close)
+    adaptformer fit --config configs/maze.yaml --data.env GoToObjMazeS4Close --seed_everything "$S" \
       --trainer.default_root_dir "$D" --trainer.logger.init_args.save_dir "$D" --trainer.enable_progress_bar false ;;
   pilot)
     NAME=$2; S=$3; shift 3; V=""; [[ "$NAME" == policy_model* ]] && V=entropy_policy
@@ -50,5 +56,5 @@ case "${1:-}" in
       adaptformer finetune report results/online/runs/pilot/* --out results/online/pilot
     ls -d results/online/runs/curve/* >/dev/null 2>&1 && \
       adaptformer finetune report results/online/runs/curve/* --out results/online ;;
-  *) sed -n 2,13p "$0"; exit 2 ;;
+  *) sed -n 2,15p "$0"; exit 2 ;;
 esac
