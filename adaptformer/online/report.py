@@ -182,11 +182,13 @@ def report_main(argv: list[str]) -> dict:
     p.add_argument("--out", required=True, help="folder for curve.json, curve.md and curve.png")
     p.add_argument("--reference", action="append", default=[], metavar="LABEL=RESULTS.json",
                    help="results.json of `adaptformer test` shown beside the curve (repeatable; one per seed)")
+    p.add_argument("--split", choices=("test", "val", "all"), default="all",
+                   help="the evaluations shown: the test maps, the validation maps, or both (default)")
     p.add_argument("--no-figure", action="store_true")
     args = p.parse_args(argv)
     from adaptformer.evaluation.report import atomic_write_text
 
-    rows = [row for run in args.runs for row in run_rows(Path(run))]
+    rows = [row for run in args.runs for row in run_rows(Path(run)) if args.split in ("all", row["split"])]
     if not rows:
         raise FinetuneError("no evaluated rounds in those runs: run `adaptformer finetune ... --eval-every N`")
     refs = reference_rows(args.reference)

@@ -7,7 +7,9 @@
 #   results/online/run.sh pilot NAME S FLAGS...  fine-tune it on GoToObjMazeS4G2Close, 4 rounds, scored on
 #                                                validation maps (20 maps x 2 starts): to choose the settings
 #   results/online/run.sh curve NAME S ROW FLAGS...  the learning curve: 8 rounds of 100 episodes on ROW,
-#                                                the paper's test protocol at rounds 0, 4 and 8
+#                                                the paper's test protocol at rounds 0, 4 and 8 (NAME
+#                                                policy_model*: the entropy_policy model; a G2Close pilot
+#                                                of that NAME and seed is continued, its first 4 rounds)
 #   results/online/run.sh collect                copy every run's light files (settings, state, evaluations)
 #                                                to results/online/runs/ and write curve.{json,md,png}
 # Work folders under $WORK (default runs/online). A stopped job resumes when called again the same way.
@@ -37,8 +39,14 @@ case "${1:-}" in
       --out "$WORK/pilot/$NAME" --train-seed "$S" --rounds 4 --episodes 100 --max-steps 128 \
       --eval-every 4 --eval-split val --eval-episodes 20 --eval-starts 2 --no-progress "$@" ;;
   curve)
-    NAME=$2; S=$3; ROW=$4; shift 4
-    adaptformer finetune --ckpt "$(best "$(model_dir "$S")")" --env "$ROW" --out "$WORK/curve/${ROW}__${NAME}__s$S" \
+    NAME=$2; S=$3; ROW=$4; shift 4; V=""; [[ "$NAME" == policy_model* ]] && V=entropy_policy
+    out="$WORK/curve/${ROW}__${NAME}__s$S"
+    # a pilot of the same settings is the curve's first 4 rounds: the curve continues it
+    if [ "$ROW" = GoToObjMazeS4G2Close ] && [ -d "$WORK/pilot/$NAME" ] && [ ! -e "$out" ] && [ "$S" = \
+        "$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['train_seed'])" "$WORK/pilot/$NAME/finetune.json")" ]; then
+      mkdir -p "$WORK/curve"; ln -s "$(cd "$WORK/pilot/$NAME" && pwd)" "$out"
+    fi
+    adaptformer finetune --ckpt "$(best "$(model_dir "$S" "$V")")" --env "$ROW" --out "$out" \
       --train-seed "$S" --rounds 8 --episodes 100 --max-steps 128 --eval-every 4 --no-progress "$@" ;;
   collect)
     for run in "$WORK"/pilot/* "$WORK"/curve/*; do
@@ -53,8 +61,8 @@ case "${1:-}" in
       done
     done
     ls -d results/online/runs/pilot/* >/dev/null 2>&1 && \
-      adaptformer finetune report results/online/runs/pilot/* --out results/online/pilot
+      adaptformer finetune report results/online/runs/pilot/* --split val --out results/online/pilot
     ls -d results/online/runs/curve/* >/dev/null 2>&1 && \
-      adaptformer finetune report results/online/runs/curve/* --out results/online ;;
-  *) sed -n 2,15p "$0"; exit 2 ;;
+      adaptformer finetune report results/online/runs/curve/* --split test --out results/online ;;
+  *) sed -n 2,17p "$0"; exit 2 ;;
 esac
