@@ -413,7 +413,8 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
 
     buffer: list = []
     for r in range(1, state["rounds_done"] + 1):  # the buffer as the finished rounds left it
-        buffer.extend(load_dataset(buffer_dataset(run, env_id, r))[0])
+        if is_complete(buffer_dataset(run, env_id, r)):  # (a round that kept no episode wrote none)
+            buffer.extend(load_dataset(buffer_dataset(run, env_id, r))[0])
     for r in range(state["rounds_done"] + 1, settings.rounds + 1):
         t0 = time.perf_counter()
         prev = ckpt if r == 1 else round_checkpoint(run, r - 1)
