@@ -10,6 +10,8 @@
 #                                                the paper's test protocol at rounds 0, 4 and 8 (NAME
 #                                                policy_model*: the entropy_policy model; a G2Close pilot
 #                                                of that NAME and seed is continued, its first 4 rounds)
+#   results/online/run.sh reference MODEL S PRESET ROW   the offline model (MODEL: default, policy_model or
+#                                                close) of seed S on ROW's test maps under a planner preset
 #   results/online/run.sh collect                copy every run's light files (settings, state, evaluations)
 #                                                to results/online/runs/ and write curve.{json,md,png}
 # Work folders under $WORK (default runs/online). A stopped job resumes when called again the same way.
@@ -48,6 +50,11 @@ case "${1:-}" in
     fi
     adaptformer finetune --ckpt "$(best "$(model_dir "$S" "$V")")" --env "$ROW" --out "$out" \
       --train-seed "$S" --rounds 8 --episodes 100 --max-steps 128 --eval-every 4 --no-progress "$@" ;;
+  reference)
+    M=$2; S=$3; P=$4; ROW=$5; V=""
+    case "$M" in policy_model) V=entropy_policy ;; close) V=close ;; default) V="" ;; *) echo "unknown model $M"; exit 2 ;; esac
+    adaptformer test --ckpt "$(best "$(model_dir "$S" "$V")")" --env "$ROW" --preset "$P" --no-progress \
+      --out "$WORK/reference/${M}__${P}__${ROW}__s$S" ;;
   collect)
     for run in "$WORK"/pilot/* "$WORK"/curve/*; do
       [ -f "$run/finetune.json" ] || continue
@@ -60,9 +67,16 @@ case "${1:-}" in
         cp "$ev"/results.json "$ev"/results.md "$dest/$(basename "$(dirname "$ev")")/$(basename "$ev")/"
       done
     done
+    refs=()
+    for ref in "$WORK"/reference/*; do
+      [ -f "$ref/results.json" ] || continue
+      dest=results/online/runs/reference/$(basename "$ref"); mkdir -p "$dest"
+      cp "$ref"/results.json "$ref"/results.md "$dest/"
+      name=$(basename "$ref"); label=${name%__s*}; refs+=(--reference "offline ${label//__/ }=$dest/results.json")
+    done
     ls -d results/online/runs/pilot/* >/dev/null 2>&1 && \
       adaptformer finetune report results/online/runs/pilot/* --split val --out results/online/pilot
     ls -d results/online/runs/curve/* >/dev/null 2>&1 && \
-      adaptformer finetune report results/online/runs/curve/* --split test --out results/online ;;
-  *) sed -n 2,17p "$0"; exit 2 ;;
+      adaptformer finetune report results/online/runs/curve/* --split test "${refs[@]}" --out results/online ;;
+  *) sed -n 2,19p "$0"; exit 2 ;;
 esac
