@@ -14,6 +14,7 @@
 #                                                close) of seed S on ROW's test maps under a planner preset
 #   results/online/run.sh collect                copy every run's light files (settings, state, evaluations)
 #                                                to results/online/runs/ and write curve.{json,md,png}
+#                                                and mechanism.md (toggles, rooms left, per round)
 # Work folders under $WORK (default runs/online). A stopped job resumes when called again the same way.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -74,9 +75,11 @@ case "${1:-}" in
       cp "$ref"/results.json "$ref"/results.md "$dest/"
       name=$(basename "$ref"); label=${name%__s*}; refs+=(--reference "offline ${label//__/ }=$dest/results.json")
     done
+    runs=(); for run in "$WORK"/pilot/* "$WORK"/curve/*; do [ -f "$run/state.json" ] && runs+=("$run"); done
+    [ ${#runs[@]} -gt 0 ] && python results/online/mechanism.py "${runs[@]}" > results/online/mechanism.md
     ls -d results/online/runs/pilot/* >/dev/null 2>&1 && \
       adaptformer finetune report results/online/runs/pilot/* --split val --out results/online/pilot
     ls -d results/online/runs/curve/* >/dev/null 2>&1 && \
       adaptformer finetune report results/online/runs/curve/* --split test "${refs[@]}" --out results/online ;;
-  *) sed -n 2,19p "$0"; exit 2 ;;
+  *) sed -n 2,20p "$0"; exit 2 ;;
 esac
