@@ -75,7 +75,7 @@ case "${1:-}" in
       cp "$ref"/results.json "$ref"/results.md "$dest/"
       name=$(basename "$ref"); label=${name%__s*}; refs+=(--reference "offline ${label//__/ }=$dest/results.json")
     done
-    runs=(); for run in "$WORK"/pilot/* "$WORK"/curve/*; do [ -f "$run/state.json" ] && runs+=("$run"); done
+    runs=(); for run in "$WORK"/pilot/* "$WORK"/curve/*; do [ -L "$run" ] || { [ -f "$run/state.json" ] && runs+=("$run"); }; done
     [ ${#runs[@]} -gt 0 ] && python results/online/mechanism.py "${runs[@]}" > results/online/mechanism.md
     ls -d results/online/runs/pilot/* >/dev/null 2>&1 && \
       adaptformer finetune report results/online/runs/pilot/* --split val --out results/online/pilot
