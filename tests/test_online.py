@@ -224,7 +224,7 @@ def test_finetune_resumes_after_sigterm_with_the_weights_of_an_unstopped_run(tin
     rows = json.loads((curve / "curve.json").read_text())["rows"]
     assert [(r["round"], r["online_episodes"], r["train_seed"]) for r in rows] == [(0, 0, 0), (2, 8, 0)]
     assert {"env", "method", "planner", "train_seed", "success_mean", "spl", "online_episodes"} <= set(rows[0])
-    assert "| GoToLocalS8N7G2 | adaptformer | online " in (curve / "curve.md").read_text()
+    assert "| GoToLocalS8N7G2 | adaptformer | gaussian | online " in (curve / "curve.md").read_text()
 
 
 @pytest.mark.slow

@@ -148,6 +148,17 @@ def read_state(run: Path) -> dict:
         raise FinetuneError(f"{p} is unreadable ({type(err).__name__}): restore it or start another --out") from None
 
 
+def describe_model(ckpt: Path) -> dict:
+    """What the curve's rows say of the starting checkpoint: its level, goal source and entropy reading."""
+    from adaptformer.training.checkpoint import read_checkpoint
+
+    raw = read_checkpoint(ckpt)
+    hp = raw.get("hyper_parameters", {})
+    entropy = (hp.get("plugins") or {}).get("entropy")
+    return {"train_env": raw.get("adaptformer_train_env"), "goal_source": hp.get("goal_source"),
+            "entropy": None if entropy in (None, False) else dict(entropy).get("measure", "gaussian")}
+
+
 def open_run(run: Path, ckpt: Path, settings: FinetuneSettings, train_seed: int | None) -> dict:
     """The run record of folder ``run``: made for a new run; for an existing one, checked to be this
     run (the same starting checkpoint and settings, but for RESUMABLE ones), else one line."""
@@ -157,7 +168,7 @@ def open_run(run: Path, ckpt: Path, settings: FinetuneSettings, train_seed: int 
     if run.exists() and not run.is_dir():
         raise FinetuneError(f"--out {run} is a file, not a folder: pass a folder path")
     record = {"checkpoint": str(ckpt), "checkpoint_sha256": _sha256(ckpt), "train_seed": train_seed,
-              "settings": asdict(settings), "code": code_version()}
+              "start_model": describe_model(ckpt), "settings": asdict(settings), "code": code_version()}
     p = run / RUN_FILE
     if not p.exists():
         if run.exists() and any(run.iterdir()):
@@ -181,6 +192,7 @@ def open_run(run: Path, ckpt: Path, settings: FinetuneSettings, train_seed: int 
     if train_seed is not None and old.get("train_seed") not in (None, train_seed):
         raise FinetuneError(f"--out {run} holds a run of training seed {old.get('train_seed')}, not {train_seed}")
     merged = {**old, "settings": {**theirs, **{k: mine[k] for k in RESUMABLE}}}
+    merged.setdefault("start_model", record["start_model"])  # runs recorded before it was
     if merged != old:
         _write_json(p, merged)
     return merged

@@ -58,6 +58,7 @@ def run_rows(run: Path) -> list[dict]:
                 "env": env, "method": METHOD_OF_SOURCE.get(meta.get("goal_source"), str(meta.get("goal_source"))),
                 "variant": variant_label(settings) + ("" if split == "test" else f" [{split} maps]"),
                 "split": split, "planner": "paper", "train_seed": record.get("train_seed"),
+                "start_entropy": (record.get("start_model") or {}).get("entropy"),
                 "online_seed": settings.get("seed"), "round": r, "online_episodes": r * int(settings.get("episodes", 0)),
                 **{k: summary.get(k) for k in KEYS},
                 "checkpoint": meta.get("checkpoint"), "run": str(run), "finetune_env": settings.get("env"),
@@ -107,10 +108,11 @@ def markdown(rows: list[dict], refs: list[dict], command: str) -> str:
              "from round 0 on the same training seed (mean ± SE).", ""]
     groups: dict = {}
     for r in rows:
-        groups.setdefault((r["env"], r["method"], r["variant"]), {}).setdefault(r["online_episodes"], []).append(r)
-    lines += ["| env | method | variant | online episodes | seeds | success % | paired vs round 0 | SPL | length / optimum |",
-              "|---|---|---|---|---|---|---|---|---|"]
-    for (env, method, variant), by_n in sorted(groups.items()):
+        groups.setdefault((r["env"], r["method"], r.get("start_entropy"), r["variant"]), {}).setdefault(
+            r["online_episodes"], []).append(r)
+    lines += ["| env | method | entropy reading of the model | variant | online episodes | seeds | success % | "
+              "paired vs round 0 | SPL | length / optimum |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for (env, method, reading, variant), by_n in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
         base = {r["train_seed"]: r["success_mean"] for r in by_n.get(0, [])}
         for n in sorted(by_n):
             pts = by_n[n]
@@ -119,7 +121,7 @@ def markdown(rows: list[dict], refs: list[dict], command: str) -> str:
             dm, dse = _mean_se(diffs) if n else (float("nan"), float("nan"))
             spl, spl_se = _mean_se([r["spl"] for r in pts])
             lo, lo_se = _mean_se([r["length_over_optimal"] for r in pts])
-            lines.append(f"| {env} | {method} | {variant} | {n} | {len(pts)} | {_fmt(m, se)} | "
+            lines.append(f"| {env} | {method} | {reading or '-'} | {variant} | {n} | {len(pts)} | {_fmt(m, se)} | "
                          f"{_fmt(dm, dse) if n else '-'} | {_fmt(spl, spl_se, False)} | {_fmt(lo, lo_se, False)} |")
     if refs:
         lines += ["", "References (the same rows, `adaptformer test`):", "",
@@ -148,7 +150,8 @@ def figure(rows: list[dict], refs: list[dict], path: Path) -> None:
         lines: dict = {}
         for r in rows:
             if r["env"] == env:
-                lines.setdefault(f"{r['method']} {r['variant']}", {}).setdefault(r["online_episodes"], []).append(
+                label = f"{r['method']} ({r.get('start_entropy') or '-'} entropy) {r['variant']}"
+                lines.setdefault(label, {}).setdefault(r["online_episodes"], []).append(
                     r["success_mean"])
         for label, by_n in sorted(lines.items()):
             xs = sorted(by_n)
