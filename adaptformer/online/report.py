@@ -103,9 +103,10 @@ def reference_rows(items: list[str]) -> list[dict]:
 def markdown(rows: list[dict], refs: list[dict], command: str) -> str:
     lines = ["# Online fine-tuning: test success against online episodes", "",
              f"Written by: `{command}`", "",
-             "Each cell: mean ± standard error over training seeds (n seeds) of the test success under the paper's "
-             "planner (Algorithm 2, no planner plug-in); round 0 is the offline checkpoint. `paired` is the change "
-             "from round 0 on the same training seed (mean ± SE).", ""]
+             "Each cell: mean ± standard error over training seeds (n seeds) of the success on the paper's test maps "
+             "and protocol (the validation maps where the variant says `[val maps]`) under the paper's planner "
+             "(Algorithm 2, no planner plug-in); round 0 is the offline checkpoint. `paired` is the change from "
+             "round 0 on the same training seed (mean ± SE); one seed is an anecdote, its SE is left out.", ""]
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["env"], r["method"], r.get("start_entropy"), r["variant"]), {}).setdefault(
