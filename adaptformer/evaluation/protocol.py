@@ -88,7 +88,8 @@ def _gather_objects(obj, world: int) -> list:
 def evaluate(planner, env_ids, stochastic: float = 0.0, out_dir=None, n_maps: int | None = None,
              n_starts: int | None = None, n_seeds: int | None = None, episodes: int | None = None,
              batch_envs: int = 50, record: int = 0, progress: bool = True, seed_base: int = EVAL_SEED_BASE,
-             meta: dict | None = None, rank: int = 0, world: int = 1, protocol: str | None = None) -> dict:
+             meta: dict | None = None, rank: int = 0, world: int = 1, protocol: str | None = None,
+             should_stop=None) -> dict:
     """Run the protocol on each env id; returns row name -> summary, writes a report if out_dir.
 
     With ``world > 1`` (an initialised torch.distributed group, e.g. from Lightning Fabric) each rank
@@ -104,7 +105,8 @@ def evaluate(planner, env_ids, stochastic: float = 0.0, out_dir=None, n_maps: in
         name = label + (f" (stochastic {stochastic:g})" if stochastic else "")
         mine = shard_specs(specs, rank, world)
         res = run_episodes(planner, env_id, [specs[i] for i in mine], stochastic=stochastic,
-                           batch_envs=batch_envs, record=[i < record for i in mine], progress=progress)
+                           batch_envs=batch_envs, record=[i < record for i in mine], progress=progress,
+                           should_stop=should_stop)
         if out_dir is not None:
             for r in res:
                 if r.frames:

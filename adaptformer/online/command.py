@@ -7,7 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from adaptformer.online.finetune import ENTROPY_READINGS, EVAL_SPLITS, FinetuneSettings, finetune
+from adaptformer.online.finetune import (ENTROPY_READINGS, EVAL_SPLITS, FinetuneSettings, FinetuneStopped,  # noqa: F401
+                                         finetune)  # FinetuneStopped: the CLI reports it
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,12 +77,12 @@ def settings_from(args) -> FinetuneSettings:
         eval_split=args.eval_split)
 
 
-class FinetuneStopped(SystemExit):
-    """SIGTERM outside the fit's own handling (rollouts, writes): the unfinished round is dropped."""
-
-
 def _stop(signum, frame):
-    raise FinetuneStopped(143)
+    """SIGTERM: a flag the rounds check at their next safe point (a lock-step of the rollouts, a phase);
+    the fit in progress stops after its batch through Lightning's own handler."""
+    from adaptformer.online.finetune import STOP
+
+    STOP["requested"] = True
 
 
 def finetune_main(argv: list[str]) -> dict:

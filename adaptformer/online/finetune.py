@@ -48,6 +48,33 @@ class FinetuneError(ValueError):
     """A user error (bad setting, checkpoint or run folder) reported in one line."""
 
 
+class FinetuneStopped(SystemExit):
+    """SIGTERM between the fit's batches (rollouts, evaluations, writes): the unfinished round is dropped."""
+
+
+STOP = {"requested": False}  # set by the command's SIGTERM handler
+
+
+def stop_requested() -> bool:
+    return STOP["requested"]
+
+
+def check_stop() -> None:
+    if STOP["requested"]:
+        raise FinetuneStopped(143)
+
+
+@contextlib.contextmanager
+def _stoppable():
+    """Rollouts that end when a stop is requested, as FinetuneStopped."""
+    from adaptformer.planner.rollout import RolloutsStopped
+
+    try:
+        yield
+    except RolloutsStopped:
+        raise FinetuneStopped(143) from None
+
+
 @dataclass
 class FinetuneSettings:
     env: str  # the level the rollouts run in (a suite row, e.g. GoToObjMazeS4G2Close)
@@ -280,9 +307,10 @@ def collect(module, env_id: str, settings: FinetuneSettings, round_: int, batch_
     planner = make_planner(module, settings.preset, {
         "seed": settings.seed * 1_000 + round_, "temperature": settings.temperature, **settings.planner})
     kwargs = {"max_steps": int(settings.max_steps)} if settings.max_steps else None
-    with torch.no_grad():
+    with torch.no_grad(), _stoppable():
         return run_episodes(planner, env_id, [(s, 0) for s in settings.online_seeds(round_)], batch_envs=batch_envs,
-                            progress=progress, optimal=False, env_kwargs=kwargs, trace=True)
+                            progress=progress, optimal=False, env_kwargs=kwargs, trace=True,
+                            should_stop=stop_requested)
 
 
 class MixedBatches:
@@ -386,8 +414,8 @@ def evaluate_round(ckpt: Path, run: Path, round_: int, settings: FinetuneSetting
         return out
     module = load_module(ckpt)
     planner = make_planner(module, "paper", {"seed": 0})
-    with torch.no_grad():
-        evaluate(planner, envs, out_dir=out, n_maps=settings.eval_episodes, n_starts=settings.eval_starts,
+    with torch.no_grad(), _stoppable():
+        evaluate(planner, envs, out_dir=out, should_stop=stop_requested, n_maps=settings.eval_episodes, n_starts=settings.eval_starts,
                  batch_envs=batch_envs, progress=progress,
                  seed_base=VAL_SEED_BASE if settings.eval_split == "val" else EVAL_SEED_BASE,
                  meta={"checkpoint": str(ckpt), "train_env": module.train_env, "goal_source": planner.goal_source,
@@ -428,6 +456,7 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
         if is_complete(buffer_dataset(run, env_id, r)):  # (a round that kept no episode wrote none)
             buffer.extend(load_dataset(buffer_dataset(run, env_id, r))[0])
     for r in range(state["rounds_done"] + 1, settings.rounds + 1):
+        check_stop()
         t0 = time.perf_counter()
         prev = ckpt if r == 1 else round_checkpoint(run, r - 1)
         module = load_round_module(prev, settings)
@@ -451,6 +480,7 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
         buffer.extend(episodes)
         if settings.buffer is not None:
             buffer = buffer[-int(settings.buffer):]
+        check_stop()
         t1 = time.perf_counter()
         train = fine_tune(module, demos, buffer, grid_size, settings, r, run, progress, accelerator)
         done = {"round": r, "online_episodes": r * settings.episodes, "rollouts": stats, **train,

@@ -24,6 +24,10 @@ from adaptformer.envs.cells import same_state
 _OPTIMAL_CACHE: dict[tuple, tuple[int | None, str | None]] = {}
 
 
+class RolloutsStopped(Exception):
+    """``run_episodes`` ended early because its ``should_stop`` said so."""
+
+
 @dataclass
 class EpisodeResult:
     env_id: str
@@ -127,13 +131,15 @@ def oracle_goals(planner, env) -> np.ndarray:
 
 def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0, batch_envs: int = 50,
                  record: int | list[bool] = 0, progress: bool = True, optimal: bool = True,
-                 env_kwargs: dict | None = None, trace: bool = False) -> list[EpisodeResult]:
+                 env_kwargs: dict | None = None, trace: bool = False, should_stop=None) -> list[EpisodeResult]:
     """Run one episode per (seed, start_index[, group]) with the planner, batch_envs in lock-step.
 
     record: the first `record` episodes keep their frames (for GIFs); or one flag per episode. optimal: compute the BFS
     optimum per episode (cached). env_kwargs go to ``make_env`` (e.g. ``max_steps``). The oracle (:func:`oracle_goals`) is read only when the planner's
     goal_source is "oracle". trace: keep each episode's states and goal sets as ``EpisodeResult.trace``
-    (an EpisodeRecord, the dataset format). Results come back in the order of seeds_and_starts.
+    (an EpisodeRecord, the dataset format). should_stop: a callable asked before every lock-step; True
+    ends the rollouts with ``RolloutsStopped`` (a signal handler sets a flag, the loop raises: an
+    exception raised inside a handler can be lost). Results come back in the order of seeds_and_starts.
     """
     specs = [_spec(s) for s in seeds_and_starts]
     keep = [i < record for i in range(len(specs))] if isinstance(record, int) else [bool(f) for f in record]
@@ -156,6 +162,8 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
             bar = None
     try:
         while queue or active:
+            if should_stop is not None and should_stop():
+                raise RolloutsStopped("rollouts stopped on request")
             while queue and free:
                 sid = free.pop()
                 idx, spec = queue.popleft()
