@@ -64,6 +64,8 @@ case "${1:-}" in
       cp "$run/finetune.json" "$dest/"; [ -f "$run/state.json" ] && cp "$run/state.json" "$dest/"
       for ev in "$run"/eval*/round-*; do
         [ -f "$ev/results.json" ] || continue
+        # a pilot's own evaluations are its validation maps; a curve continuing it holds the test ones
+        [[ "$run" == */pilot/* && "$ev" != */eval-val/* ]] && continue
         mkdir -p "$dest/$(basename "$(dirname "$ev")")/$(basename "$ev")"
         cp "$ev"/results.json "$ev"/results.md "$dest/$(basename "$(dirname "$ev")")/$(basename "$ev")/"
       done
