@@ -273,7 +273,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             print("adaptformer: stopped by SIGTERM while generating demonstrations; none were written, "
                   "the same command generates them", file=sys.stderr)
             raise SystemExit(143) from None
-        from adaptformer.online.command import FinetuneStopped
+        from adaptformer.online.finetune import FinetuneStopped
 
         if isinstance(exc, FinetuneStopped):
             print("adaptformer: stopped by SIGTERM; finished rounds are kept: the same command resumes", file=sys.stderr)

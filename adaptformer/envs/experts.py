@@ -67,6 +67,26 @@ class EpisodeRecord:
         return len(self.actions)
 
 
+def record_from_states(states: list, goals: list, actions: list, rewards: list, env_id: str, seed: int,
+                       success: bool, expert_action: np.ndarray | None = None) -> EpisodeRecord:
+    """An EpisodeRecord of an episode's ``extract_state`` dicts (T+1), padded goal sets (T+1), actions and
+    rewards (T): what the demonstrators' recorder and the planner's traced rollouts both keep."""
+    return EpisodeRecord(
+        grid=np.stack([x["grid"] for x in states]).astype(np.uint8),
+        pos=np.stack([x["pos"] for x in states]).astype(np.int64),
+        direction=np.array([x["direction"] for x in states], dtype=np.int64),
+        carrying=np.array([x["carrying"] for x in states], dtype=np.int64),
+        goals=np.stack(goals).astype(np.int64),
+        actions=np.array(actions, dtype=np.int64),
+        rewards=np.array(rewards, dtype=np.float32),
+        mission=states[0]["mission"],
+        env_id=env_id,
+        seed=int(seed),
+        success=bool(success),
+        expert_action=expert_action,
+    )
+
+
 class _Recorder:
     def __init__(self, env):
         self.env = env
@@ -90,21 +110,8 @@ class _Recorder:
         return r, term, trunc
 
     def record(self, env_id, seed, success) -> EpisodeRecord:
-        s = self.states
-        return EpisodeRecord(
-            grid=np.stack([x["grid"] for x in s]).astype(np.uint8),
-            pos=np.stack([x["pos"] for x in s]).astype(np.int64),
-            direction=np.array([x["direction"] for x in s], dtype=np.int64),
-            carrying=np.array([x["carrying"] for x in s], dtype=np.int64),
-            goals=np.stack(self.goals).astype(np.int64),
-            actions=np.array(self.actions, dtype=np.int64),
-            rewards=np.array(self.rewards, dtype=np.float32),
-            mission=s[0]["mission"],
-            env_id=env_id,
-            seed=int(seed),
-            success=bool(success),
-            expert_action=np.array(self.own, dtype=bool),
-        )
+        return record_from_states(self.states, self.goals, self.actions, self.rewards, env_id, seed, success,
+                                  expert_action=np.array(self.own, dtype=bool))
 
 
 def bfs_plan(env) -> list[int] | None:

@@ -7,8 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from adaptformer.online.finetune import (ENTROPY_READINGS, EVAL_SPLITS, FinetuneSettings, FinetuneStopped,  # noqa: F401
-                                         finetune)  # FinetuneStopped: the CLI reports it
+from adaptformer.online.finetune import ENTROPY_READINGS, EVAL_SPLITS, FinetuneSettings, finetune
 
 
 def build_parser() -> argparse.ArgumentParser:

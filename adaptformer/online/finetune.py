@@ -25,12 +25,10 @@ back from its buffer dataset when that was written before the stop.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
-import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -133,14 +131,6 @@ class FinetuneSettings:
 # ----------------------------------------------------------------------------- files
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _write_json(path: Path, data: dict) -> None:
     from adaptformer.evaluation.report import atomic_write_text
 
@@ -175,27 +165,26 @@ def read_state(run: Path) -> dict:
         raise FinetuneError(f"{p} is unreadable ({type(err).__name__}): restore it or start another --out") from None
 
 
-def describe_model(ckpt: Path) -> dict:
-    """What the curve's rows say of the starting checkpoint: its level, goal source and entropy reading."""
-    from adaptformer.training.checkpoint import read_checkpoint
-
-    raw = read_checkpoint(ckpt)
+def describe_model(raw: dict) -> dict:
+    """What the curve's rows say of the starting checkpoint (its dict): its level, goal source and entropy
+    reading."""
     hp = raw.get("hyper_parameters", {})
     entropy = (hp.get("plugins") or {}).get("entropy")
     return {"train_env": raw.get("adaptformer_train_env"), "goal_source": hp.get("goal_source"),
             "entropy": None if entropy in (None, False) else dict(entropy).get("measure", "gaussian")}
 
 
-def open_run(run: Path, ckpt: Path, settings: FinetuneSettings, train_seed: int | None) -> dict:
+def open_run(run: Path, ckpt: Path, settings: FinetuneSettings, train_seed: int | None, start_model: dict) -> dict:
     """The run record of folder ``run``: made for a new run; for an existing one, checked to be this
     run (the same starting checkpoint and settings, but for RESUMABLE ones), else one line."""
+    from adaptformer.data.storage import _sha256
     from adaptformer.evaluation.report import code_version
 
     run = Path(run)
     if run.exists() and not run.is_dir():
         raise FinetuneError(f"--out {run} is a file, not a folder: pass a folder path")
     record = {"checkpoint": str(ckpt), "checkpoint_sha256": _sha256(ckpt), "train_seed": train_seed,
-              "start_model": describe_model(ckpt), "settings": asdict(settings), "code": code_version()}
+              "start_model": start_model, "settings": asdict(settings), "code": code_version()}
     p = run / RUN_FILE
     if not p.exists():
         if run.exists() and any(run.iterdir()):
@@ -266,15 +255,13 @@ def check_level(module, env: str) -> str:
     return env_id
 
 
-def offline_episodes(ckpt: Path) -> tuple[list, tuple[int, int]]:
-    """The training episodes the checkpoint was fit on (its datamodule's own split; generated on first
-    use like `fit`) and their grid size."""
+def offline_episodes(ckpt: Path, raw: dict) -> tuple[list, tuple[int, int]]:
+    """The training episodes the checkpoint (``raw``, its dict, read from ``ckpt``) was fit on (its
+    datamodule's own split; generated on first use like `fit`) and their grid size."""
     from adaptformer.data.datamodule import AdaptformerDataModule
     from adaptformer.data.storage import load_dataset
     from adaptformer.data.windows import split_episodes
-    from adaptformer.training.checkpoint import read_checkpoint
 
-    raw = read_checkpoint(ckpt)
     hp = {k: v for k, v in (raw.get("datamodule_hyper_parameters") or {}).items() if not str(k).startswith("_")}
     if not hp:
         raise FinetuneError(f"{ckpt} does not record the data it was trained on (no datamodule hyperparameters): "
@@ -388,6 +375,7 @@ def fine_tune(module, demos: list, buffer: list, grid_size: tuple[int, int], set
     module.train()
     with _quiet_lightning():
         trainer.fit(module, train_dataloaders=loader)
+    check_stop()  # a stop asked before the fit's own handler was in place: the round is dropped, not saved
     tmp = round_checkpoint(run, round_).with_name(f".round-{round_:03d}.ckpt.tmp-{os.getpid()}")
     tmp.parent.mkdir(parents=True, exist_ok=True)
     trainer.save_checkpoint(tmp, weights_only=False)
@@ -432,10 +420,12 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
              batch_envs: int = 50, progress: bool = True, accelerator: str = "auto", log=print) -> dict:
     """Run (or resume) the rounds of a fine-tuning run in folder ``run``; returns its state."""
     from adaptformer.data.storage import is_complete, load_dataset, write_dataset
-    from adaptformer.training.checkpoint import load_module, resolve_checkpoint
+    from adaptformer.online.hindsight import relabel
+    from adaptformer.training.checkpoint import load_module, read_checkpoint, resolve_checkpoint
 
     settings.check()
     ckpt = resolve_checkpoint(ckpt)
+    raw = read_checkpoint(ckpt)
     start = load_module(ckpt)
     env_id = check_level(start, settings.env)
     eval_envs = [check_level(start, e) for e in (settings.eval_envs or [settings.env])]
@@ -444,11 +434,14 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
 
     planner_preset(settings.preset)  # an unknown preset: one line, before the run folder is made
     run = Path(run)
-    open_run(run, ckpt, settings, train_seed)
+    open_run(run, ckpt, settings, train_seed, describe_model(raw))
     state = read_state(run)
-    demos, grid_size = offline_episodes(ckpt)
-    should_eval = settings.eval_every > 0
-    if should_eval:
+    demos, grid_size = offline_episodes(ckpt, raw)
+    del raw
+    # round 0 (the offline model), every eval_every-th round and the last; none with eval_every 0
+    evaluated = [r for r in range(1, settings.rounds + 1)
+                 if settings.eval_every and (r % settings.eval_every == 0 or r == settings.rounds)]
+    if settings.eval_every:
         evaluate_round(ckpt, run, 0, settings, eval_envs, batch_envs, progress)
 
     buffer: list = []
@@ -466,7 +459,7 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
             stats = meta["rollouts"]
         else:
             results = collect(module, env_id, settings, r, batch_envs, progress)
-            kept = [k for k in (relabel_trace(res.trace) for res in results) if k is not None]
+            kept = [k for k in (relabel(res.trace) for res in results) if k is not None]
             stats = {"episodes": len(results), "successes": int(sum(res.success for res in results)),
                      "success_rate": float(np.mean([res.success for res in results])),
                      "mean_length": float(np.mean([res.length for res in results])),
@@ -490,19 +483,11 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
         log(f"round {r}/{settings.rounds}: online success {stats['success_rate']:.1%} over {stats['episodes']} "
             f"episodes ({stats['relabelled']} relabelled), {settings.steps} batches, "
             f"{done['seconds']:.0f} s -> {round_checkpoint(run, r)}")
-        if should_eval and (r % settings.eval_every == 0 or r == settings.rounds):
+        if r in evaluated:
             evaluate_round(round_checkpoint(run, r), run, r, settings, eval_envs, batch_envs, progress)
-    if should_eval:  # the evaluations a stop left undone (each is cached)
-        for r in range(1, settings.rounds + 1):
-            if r % settings.eval_every == 0 or r == settings.rounds:
-                evaluate_round(round_checkpoint(run, r), run, r, settings, eval_envs, batch_envs, progress)
+    for r in evaluated:  # the evaluations a stop left undone (each is cached)
+        evaluate_round(round_checkpoint(run, r), run, r, settings, eval_envs, batch_envs, progress)
     return state
-
-
-def relabel_trace(trace):
-    from adaptformer.online.hindsight import relabel
-
-    return relabel(trace)
 
 
 __all__ = ["FinetuneError", "FinetuneSettings", "MixedBatches", "finetune", "open_run", "read_state",

@@ -161,9 +161,12 @@ def figure(rows: list[dict], refs: list[dict], path: Path) -> None:
             se = np.array([0.0 if math.isnan(b) else 100 * b for _, b in ms])
             ax.plot(xs, m, marker="o", label=label)
             ax.fill_between(xs, m - se, m + se, alpha=0.2)
-        for i, (label, pts) in enumerate(sorted({r["label"]: [x for x in refs if x["env"] == env and x["label"] == r["label"]]
-                                                 for r in refs if r["env"] == env}.items())):
-            m, _ = _mean_se([p["success_mean"] for p in pts])
+        by_label: dict = {}
+        for x in refs:
+            if x["env"] == env:
+                by_label.setdefault(x["label"], []).append(x["success_mean"])
+        for i, (label, values) in enumerate(sorted(by_label.items())):
+            m, _ = _mean_se(values)
             ax.axhline(100 * m, ls="--", color=f"C{(i + 3) % 10}", label=f"{label}")
         ax.set_title(env, fontsize=9)
         ax.set_xlabel("online episodes")

@@ -106,19 +106,10 @@ class _Slot:
 
     def record(self, env_id):
         """The episode so far as an EpisodeRecord (its states, remaining goals and executed actions)."""
-        from adaptformer.envs.experts import EpisodeRecord
+        from adaptformer.envs.experts import record_from_states
 
-        s = self.states
-        return EpisodeRecord(
-            grid=np.stack([x["grid"] for x in s]).astype(np.uint8),
-            pos=np.stack([x["pos"] for x in s]).astype(np.int64),
-            direction=np.array([x["direction"] for x in s], dtype=np.int64),
-            carrying=np.array([x["carrying"] for x in s], dtype=np.int64),
-            goals=np.stack(self.goals).astype(np.int64),
-            actions=np.array(self.actions, dtype=np.int64),
-            rewards=np.array(self.rewards, dtype=np.float32),
-            mission=s[0]["mission"], env_id=env_id, seed=int(self.seed), success=bool(self.success),
-        )
+        return record_from_states(self.states, self.goals, self.actions, self.rewards, env_id, self.seed,
+                                  self.success)
 
 
 def oracle_goals(planner, env) -> np.ndarray:
