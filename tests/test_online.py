@@ -72,6 +72,26 @@ def test_a_goal_square_is_a_goal_the_agent_stands_on():
     assert r.goals[0, 0].tolist() == [2, 2]
 
 
+def test_a_failure_that_reached_one_of_its_goals_keeps_that_goal_and_ends_there():
+    # a two-goal mission: (5, 5) and (1, 3); the agent reaches (5, 5) at step 2 (its remaining goals
+    # drop to one), then wanders farther away and fails
+    pos = [[3, 5], [4, 5], [4, 5], [4, 4], [4, 3], [4, 2], [4, 1]]
+    ep = _episode(pos, [0, 0, 0, 3, 3, 3, 3])
+    goals = np.full((len(pos), G, 2), -1, np.int64)
+    goals[:2, :2] = [[5, 5], [1, 3]]
+    goals[2:, 0] = [1, 3]
+    ep = EpisodeRecord(**{**ep.__dict__, "goals": goals})
+    r = relabel(ep)
+    assert r.hindsight and r.success and len(r.actions) == 2
+    assert r.goals[:2, 0].tolist() == [[5, 5]] * 2 and (r.goals[:2, 1:] == -1).all()
+    assert (r.goals[2] == -1).all() and r.rewards.tolist() == [0.0, 1.0]
+    # "farthest" ignores the reached goal: the farthest cell from (3, 5) is (4, 1), first reached at step 6
+    far = relabel(ep, "farthest")
+    assert len(far.actions) == 6 and far.goals[0, 0].tolist() == [4, 0]
+    with pytest.raises(ValueError, match="relabelling must be one of goals, farthest"):
+        relabel(ep, "nearest")
+
+
 def test_an_agent_that_never_left_its_cell_reached_nothing():
     assert relabel(_episode([[1, 1], [1, 1], [1, 1]], [0, 1, 2], actions=[1, 1])) is None
 

@@ -34,12 +34,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from adaptformer.online.hindsight import RELABELLINGS
+
 RUN_FILE = "finetune.json"  # the run's settings and starting checkpoint (a folder holds one run)
 STATE_FILE = "state.json"  # the rounds finished so far, with their rollout statistics
 ENTROPY_READINGS = ("gaussian", "policy")
 # settings a resumed run may change: how many rounds, which maps evaluate, and how the work is done
 RESUMABLE = ("rounds", "eval_every", "eval_envs", "eval_episodes", "eval_starts", "eval_split")
 EVAL_SPLITS = ("test", "val")
+# the value a setting had in runs recorded before it existed (so those runs still resume)
+BEFORE_SETTING = {"relabel": "farthest"}
 
 
 class FinetuneError(ValueError):
@@ -88,6 +92,7 @@ class FinetuneSettings:
     entropy: str | None = None  # the entropy constraint's reading in the online phase (None: the checkpoint's)
     beta: float | None = None  # its bound (None: the checkpoint's)
     max_steps: int | None = None  # cap of an online episode (None: the level's own)
+    relabel: str = "goals"  # a failure keeps the mission goals it reached ("goals"), or the farthest cell
     preset: str = "paper"  # the rollouts' planner preset (configs/planners/); "paper": no planner plug-in
     planner: dict = field(default_factory=dict)  # planner overrides of the rollouts, on top of the preset
     eval_every: int = 0  # evaluate every N rounds (and round 0 and the last); 0: never
@@ -112,6 +117,8 @@ class FinetuneSettings:
             value = getattr(self, name)
             if value is not None and int(value) < 1:
                 raise FinetuneError(f"--{name.replace('_', '-')} must be >= 1, got {value}")
+        if self.relabel not in RELABELLINGS:
+            raise FinetuneError(f"--relabel must be one of {', '.join(RELABELLINGS)}, got {self.relabel!r}")
         if self.eval_split not in EVAL_SPLITS:
             raise FinetuneError(f"--eval-split must be one of {', '.join(EVAL_SPLITS)}, got {self.eval_split!r}")
         if self.eval_every < 0:
@@ -202,7 +209,7 @@ def open_run(run: Path, ckpt: Path, settings: FinetuneSettings, train_seed: int 
                             "pass another --out, or that --ckpt to resume it")
     mine, theirs = record["settings"], old.get("settings", {})
     for key in mine:
-        if key not in RESUMABLE and mine[key] != theirs.get(key):
+        if key not in RESUMABLE and mine[key] != theirs.get(key, BEFORE_SETTING.get(key)):
             raise FinetuneError(f"--out {run} holds a run with {key}={theirs.get(key)!r}, not {mine[key]!r}: "
                                 "pass another --out, or the same settings to resume it")
     if train_seed is not None and old.get("train_seed") not in (None, train_seed):
@@ -420,7 +427,7 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
              batch_envs: int = 50, progress: bool = True, accelerator: str = "auto", log=print) -> dict:
     """Run (or resume) the rounds of a fine-tuning run in folder ``run``; returns its state."""
     from adaptformer.data.storage import is_complete, load_dataset, write_dataset
-    from adaptformer.online.hindsight import relabel
+    from adaptformer.online.hindsight import reached_goals_step, relabel
     from adaptformer.training.checkpoint import load_module, read_checkpoint, resolve_checkpoint
 
     settings.check()
@@ -459,11 +466,13 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
             stats = meta["rollouts"]
         else:
             results = collect(module, env_id, settings, r, batch_envs, progress)
-            kept = [k for k in (relabel(res.trace) for res in results) if k is not None]
+            kept = [k for k in (relabel(res.trace, settings.relabel) for res in results) if k is not None]
             stats = {"episodes": len(results), "successes": int(sum(res.success for res in results)),
                      "success_rate": float(np.mean([res.success for res in results])),
                      "mean_length": float(np.mean([res.length for res in results])),
                      "relabelled": int(sum(k.hindsight for k in kept)), "kept": len(kept),
+                     "reached_goals": int(sum(not res.success and reached_goals_step(res.trace) > 0
+                                              for res in results)),
                      "seconds": time.perf_counter() - t0}
             episodes = []
             if kept:  # read back, so a resumed run trains on exactly what an unstopped one does
