@@ -55,8 +55,7 @@ OPTIONS = {  # name -> planner overrides, each beside today's planner
 }
 MODELS = {  # name -> ModelConfig overrides of the model options that add work to every pass
     "paper's model": {},
-    "value_iteration 20, vin": {"value_iteration": 20},
-    "value_iteration 20, shortest_path": {"value_iteration": 20, "value_iteration_kind": "shortest_path"},
+    "value_iteration 20 (configs/variants/value_map.yaml)": {"value_iteration": 20},
 }
 CPU_OPTIONS = [k for k in OPTIONS if k != "bf16"]  # a CPU without bf16 units runs bf16 slower
 LEAP = dict(horizon=5, iterations=10, n_samples=1, argmax=True, execute="horizon", plan_length="horizon",

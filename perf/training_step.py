@@ -20,10 +20,7 @@ import torch
 
 OPTIONS = {  # name -> model overrides
     "paper's model": {},
-    "shortest_path 20 + supervision + relative": {
-        "value_iteration": 20, "value_iteration_kind": "shortest_path", "value_supervision": 1.0,
-        "value_features": "relative"},
-    "vin 20": {"value_iteration": 20},
+    "value map 20 + supervision (configs/variants/value_map.yaml)": {"value_iteration": 20, "value_supervision": 1.0},
 }
 
 
@@ -34,7 +31,7 @@ def step_cpu_s(module, batches) -> float:
     for batch in batches:
         losses = module._masked_losses(batch, training=True)
         loss = losses["nll"] + module.hparams.state_loss_weight * losses["state_nll"]
-        for key in ("value_loss", "value_move_loss", "plan_nll", "plan_state_nll"):
+        for key in ("value_loss", "plan_nll", "plan_state_nll"):
             if key in losses:
                 loss = loss + losses[key]
         module.zero_grad(set_to_none=True)

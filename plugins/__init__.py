@@ -1,5 +1,7 @@
-"""Plug-ins of the Adaptformer trainer; importing this package registers all three."""
+"""Plug-ins of the Adaptformer trainer; importing this package registers all three. What a training
+step asks of a plug-in (its loss term, its own step): plugins/base.py."""
 
+from plugins.base import prefixed
 from plugins.registry import (
     PLUGINS,
     Plugin,
@@ -16,5 +18,5 @@ from plugins.goal_augmentation import GoalAugmentation
 
 __all__ = [
     "PLUGINS", "Plugin", "Registry", "UnknownPluginError", "build_plugins", "get_plugin",
-    "list_plugins", "register_plugin", "StateDiscriminator", "EntropyConstraint", "GoalAugmentation",
+    "list_plugins", "prefixed", "register_plugin", "StateDiscriminator", "EntropyConstraint", "GoalAugmentation",
 ]

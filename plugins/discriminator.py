@@ -7,6 +7,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from torch.func import functional_call
 
+from plugins.base import prefixed
 from plugins.registry import Plugin, register_plugin
 
 N_DIRECTIONS = 4
@@ -16,6 +17,8 @@ FAKES = ("masked", "plan")  # what a generated state sequence is (see __init__)
 @register_plugin("discriminator")
 class StateDiscriminator(Plugin):
     """State discriminator (GAN): keeps predicted state sequences in the demonstrations' distribution."""
+
+    step_order = 20  # after the entropy constraint, before goal augmentation (plugins.base)
 
     def __init__(self, grid_size: int = 10, horizon: int = 8, hidden: int = 256, lambda2: float = 0.1,
                  lr: float = 2e-4, non_saturating: bool = False, gumbel_tau: float = 1.0, fakes: str = "masked"):
@@ -43,6 +46,33 @@ class StateDiscriminator(Plugin):
 
     def configure_optimizer(self) -> torch.optim.Optimizer:
         return torch.optim.Adam(self.parameters(), lr=self.lr, betas=(0.5, 0.999))
+
+    @property
+    def needs_plan_pass(self) -> bool:
+        """The "plan" fakes are the planner's first pass: the core losses run it for them."""
+        return self.fakes == "plan"
+
+    # ---------------------------------------------------------------- training step (plugins.base)
+    def loss(self, module, batch, losses):
+        """The generator term lambda2 * log(1 - D(S_hat)) of this batch's fakes; the real and fake
+        sequences are kept in ``losses["discriminator"]`` for ``own_step``."""
+        real = self.encode_states(batch["pos"], batch["direction"], batch["valid"])  # (B, T, F)
+        if self.fakes == "plan":  # every state after s_0 from the planner's first pass
+            fake = self.encode_plan(losses["plan_out"], real)  # (B, T, F), differentiable
+        else:
+            fake = self.encode_predictions(losses["out"], losses["mask"], real)  # (B, T, F), differentiable
+        g_loss = self.generator_loss(fake)
+        losses["discriminator"] = (real, fake)
+        return g_loss, {"g_loss": g_loss.detach()}
+
+    def own_step(self, module, batch, losses):
+        """The discriminator's update on the sequences of ``loss``: BCE(D(S), 1) + BCE(D(S_hat), 0)."""
+        real, fake = losses["discriminator"]
+        opt = module.optimizer_of(self)
+        with module.toggled_optimizer(opt):
+            d_loss, d_logs = self.discriminator_loss(real, fake.detach())
+            module.optimizer_step(opt, d_loss, "train/d_loss")
+        return {"d_loss": d_loss.detach(), **prefixed(d_logs, "d_")}
 
     # ---------------------------------------------------------------- sequences
     def encode_states(self, pos: torch.Tensor, direction: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:

@@ -11,9 +11,11 @@ from plugins.registry import Plugin, register_plugin
 class EntropyConstraint(Plugin):
     """Entropy constraint: policy term -lambda1 * H, lambda1 <- max(0, lambda1 - lr * (H - beta))."""
 
+    step_order = 10  # its term first in the policy loss (then the discriminator's, then goal augmentation's)
+
     def __init__(self, beta: float = 1.0, lr: float = 0.01, init_lambda: float = 1.0, measure: str = "gaussian"):
         super().__init__()
-        from adaptformer.model.transformer import ENTROPY_MEASURES
+        from adaptformer.model.config import ENTROPY_MEASURES
 
         if init_lambda < 0:
             raise ValueError(f"entropy init_lambda must be >= 0, got {init_lambda}")
@@ -26,6 +28,24 @@ class EntropyConstraint(Plugin):
         self.lr = float(lr)  # dual step size alpha
         # a buffer, not a parameter: no optimizer touches it, and it is saved in checkpoints
         self.register_buffer("lambda1", torch.tensor(float(init_lambda)))
+
+    @property
+    def entropy_measure(self) -> str:
+        """The measure the core losses' entropy is computed with (``Plugin.entropy_measure``)."""
+        return self.measure
+
+    # ---------------------------------------------------------------- training step (plugins.base)
+    def loss(self, module, batch, losses):
+        """-lambda1 * H of the masked copies (``losses["entropy"]``), lambda1 before this step's dual step."""
+        return self.policy_term(losses["entropy"]), {}
+
+    def own_step(self, module, batch, losses):
+        """The dual step on lambda1, with the entropy averaged over processes (every rank keeps the same lambda1)."""
+        h = losses["entropy"].detach()
+        if module.trainer is not None and module.trainer.world_size > 1:
+            h = module.trainer.strategy.reduce(h, reduce_op="mean")
+        self.dual_step(h)
+        return {"lambda1": self.lambda1.detach().clone()}
 
     def policy_term(self, entropy_mean: torch.Tensor) -> torch.Tensor:
         """-lambda1 * H, added to the policy loss (lambda1 is a constant here)."""

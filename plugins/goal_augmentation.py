@@ -6,6 +6,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from plugins.base import prefixed
 from plugins.registry import Plugin, register_plugin
 
 # How the proposals are ordered (slot 0 is the goal the goal tokens, the relative-goal feature and the
@@ -19,6 +20,8 @@ ORDERS = ("clause", "next")
 @register_plugin("goal_augmentation")
 class GoalAugmentation(Plugin):
     """Goal augmentation: per-clause cell heat maps -> top-K goal proposals and a sub-goal waypoint."""
+
+    step_order = 30  # its term last in the policy loss (plugins.base)
 
     def __init__(self, d_model: int = 128, max_goals: int = 4, hidden: int = 128,
                  rel_threshold: float = 0.5, subgoal_weight: float = 1.0, order: str = "clause",
@@ -71,6 +74,19 @@ class GoalAugmentation(Plugin):
     @staticmethod
     def _cell_index(xy: torch.Tensor, H: int) -> torch.Tensor:
         return xy[..., 0] * H + xy[..., 1]  # cell index = x * H + y (grid is (W, H))
+
+    # ---------------------------------------------------------------- training step (plugins.base)
+    def loss(self, module, batch, losses):
+        """``training_loss`` on the batch's windows (``mission_goals``), its context encoded by the model."""
+        context = module.model.encode_context(batch)
+        ga_loss, ga_logs = self.training_loss(module.model, mission_goals(batch), context)
+        return ga_loss, {"ga_loss": ga_loss.detach(), **prefixed(ga_logs, "ga_")}
+
+    def validation_logs(self, module, batch):
+        """val/goal_recall: the share of the windows' goals among the proposals (none without goal labels)."""
+        proposals, _ = self.propose(module.model.encode_context(batch))
+        recall = self.recall(proposals, batch["goals"])
+        return {"goal_recall": recall} if recall == recall else {}  # nan when the batch has no goal labels
 
     def training_loss(self, model, batch: dict, context: dict | None = None):
         """Any-of NLL of the goal cells per clause + NLL of the sub-goal cell (+ with order "next",
@@ -184,3 +200,13 @@ class GoalAugmentation(Plugin):
         hit = (true_goals[:, :, None] == proposals[:, None]).all(-1).any(-1)  # (B, G)
         n = int(valid.sum())
         return float((hit & valid).sum()) / n if n else float("nan")
+
+
+def mission_goals(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The batch as goal augmentation learns from it: windows relabelled in hindsight (online
+    fine-tuning) keep their sub-goal but have no goal labels, since their goals are what the episode
+    reached, not what the mission names."""
+    if "hindsight" not in batch:
+        return batch
+    hide = batch["hindsight"][:, None, None]  # (B, 1, 1)
+    return {**batch, "goals": torch.where(hide, torch.full_like(batch["goals"], -1), batch["goals"])}

@@ -10,14 +10,10 @@ import fnmatch
 import inspect
 from collections.abc import Mapping
 
-import torch.nn as nn
+from plugins.base import Plugin
 
-
-class Plugin(nn.Module):
-    """Base class of every plug-in; `name` is set on registration, `description` is one line."""
-
-    name: str = ""
-    description: str = ""
+__all__ = ["PLUGINS", "Plugin", "Registry", "UnknownPluginError", "build_plugins", "get_plugin", "list_plugins",
+           "register_plugin"]
 
 
 class UnknownPluginError(KeyError, ValueError):

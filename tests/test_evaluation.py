@@ -99,7 +99,7 @@ def test_rollout_records_frames_and_optimum():
     torch.manual_seed(0)
     m = EnergyTransformer(ModelConfig(vocab_size=128, d_model=32, n_layers=1, n_heads=2, horizon=4,
                                       cnn_channels=8)).eval()
-    p = GibbsPlanner(m, PlannerConfig(horizon=4, iterations=1, n_samples=1), goal_source="none")
+    p = GibbsPlanner(m, PlannerConfig(horizon=4, iterations=1, n_samples=1, goal_source="none"))
     res = run_episodes(p, "GoToLocalS8N7", [(1_000_000, 0), (1_000_001, 0)], record=1, progress=False,
                        env_kwargs={"max_steps": 5})
     assert res[0].frames is not None and len(res[0].frames) == res[0].length + 1 and res[1].frames is None
@@ -196,3 +196,27 @@ def test_reports_and_gifs_get_the_mode_the_umask_gives_a_new_file(tmp_path):
         os.umask(old)
     for name in ("results.json", "a.gif"):
         assert (tmp_path / name).stat().st_mode & 0o777 == 0o644  # not mkstemp's 0600
+
+
+# ------------------------------------------------------------------ adaptformer test
+def test_the_test_command_builds_its_planner_in_the_planner_layer(tmp_path, monkeypatch, capsys):
+    """`adaptformer test` goes cli -> evaluation -> planner.build (the training layer's make_planner is
+    not called); a preset may be a file's path."""
+    from pathlib import Path
+
+    from adaptformer.evaluation.test_command import test_main
+    from adaptformer.training.module import AdaptformerModule
+
+    def refuse(self, **overrides):
+        raise AssertionError("adaptformer test called the training layer's make_planner")
+
+    monkeypatch.setattr(AdaptformerModule, "make_planner", refuse)
+    preset = tmp_path / "quick.yaml"
+    preset.write_text("iterations: 1\nn_samples: 1\nenergy: window\naccept: always\nplugins: {warm_start: {}}\n")
+    ckpt = Path(__file__).parent / "data" / "maze_tiny.pt"
+    test_main(["--ckpt", str(ckpt), "--env", "GoToObjMazeS4G2", "--episodes", "1", "--starts", "1", "--preset",
+               str(preset), "--planner", "iterations=2", "--no-progress", "--out", str(tmp_path / "out")])
+    meta = json.loads((tmp_path / "out" / "results.json").read_text())["meta"]
+    assert meta["preset"] == str(preset) and meta["planner"]["iterations"] == 2 and meta["planner"]["n_samples"] == 1
+    assert meta["planner"]["plugins"] == {"warm_start": {}} and meta["goal_source"] == "augmentation"
+    capsys.readouterr()

@@ -288,58 +288,21 @@ def test_energy_runs_only_planned_steps_and_equals_all_copies_bit_for_bit(weight
 
 
 # ---------------------------------------------------------------- value iteration (model.value_iteration)
-def test_value_iteration_can_compute_shortest_path_distances_through_walls():
-    """With the weights of an exact value iteration (reward -1 per free cell, a wall far below, 0 at
-    the target; q channels = stay and the 4 neighbours), K steps give v = -(BFS distance) on every
-    free cell within K of the target: the module can represent distances through the map's walls,
-    which is what it is for (and the W, H orientation of its convolutions is the grid's)."""
-    from adaptformer.envs.cells import cell_distances
-    from adaptformer.model.transformer import ValueIteration
-
-    W, H, K = 7, 6, 20
-    free = torch.ones(W, H, dtype=torch.bool)
-    free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False  # border walls
-    free[3, 1:4] = False  # a wall with a gap at (3, 4): paths around it
-    target = (1, 1)
-    vi = ValueIteration(ModelConfig(grid_size=8, cnn_channels=4, value_iteration=K), q_channels=5)
-    reward = torch.where(free, -1.0, -1000.0)
-    reward[target] = 0.0
-    class Fixed(torch.nn.Module):
-        def forward(self, x):
-            return reward.expand(x.shape[0], 1, W, H)
-
-    vi.reward = Fixed()  # the reward map, fixed
-    with torch.no_grad():
-        vi.q_r.weight.zero_()
-        vi.q_r.weight[:, 0, 1, 1] = 1.0  # every channel: r of the cell itself
-        vi.q_v.weight.zero_()
-        taps = [(1, 1), (2, 1), (0, 1), (1, 2), (1, 0)]  # stay, x+1, x-1, y+1, y-1 (dims are W, H)
-        for ch, (i, j) in enumerate(taps):
-            vi.q_v.weight[ch, 0, i, j] = 1.0
-        v = vi(torch.zeros(1, W, H, 4), torch.tensor([target]))[0]
-    dist = cell_distances(free, target)
-    assert max(dist.values()) <= K
-    for cell, d in dist.items():
-        assert v[cell].item() == pytest.approx(-d), cell
-    assert v[3, 2].item() < -500  # a wall cell
-    # no target: no values at all
-    assert vi(torch.zeros(1, W, H, 4), torch.tensor([[-1, -1]])).abs().max() == 0
-
-
 def test_shortest_path_values_are_minus_the_learned_path_cost_through_walls():
-    """value_iteration_kind "shortest_path": with cost 1 on free cells and 1000 on walls, K steps give
-    v = -(BFS distance) on every free cell within K moves (the test of the "vin" kind, without setting
-    any transition weight: the four moves are the module's structure); at initialisation every cell
-    costs about 0.1, so v is minus about a tenth of the grid distance; cells beyond K moves sit at -K."""
+    """The value map (model.value_iteration): with cost 1 on free cells and 1000 on walls, K steps give
+    v = -(BFS distance) on every free cell within K moves, without setting any transition weight (the
+    four moves are the module's structure), so the module can represent distances through the map's
+    walls, which is what it is for; at initialisation every cell costs about 0.1, so v is minus about
+    a tenth of the grid distance; cells beyond K moves sit at -K."""
     from adaptformer.envs.cells import cell_distances
-    from adaptformer.model.transformer import ShortestPathValues
+    from adaptformer.model.value_map import ShortestPathValues
 
     W, H, K = 7, 6, 20
     free = torch.ones(W, H, dtype=torch.bool)
     free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
     free[3, 1:4] = False  # a wall with a gap at (3, 4)
     target = (1, 1)
-    cfg = ModelConfig(grid_size=8, cnn_channels=4, value_iteration=K, value_iteration_kind="shortest_path")
+    cfg = ModelConfig(grid_size=8, cnn_channels=4, value_iteration=K)
     sp = ShortestPathValues(cfg)
     with torch.no_grad():
         v0 = sp(torch.zeros(1, W, H, 4), torch.tensor([target]))[0]
@@ -358,18 +321,19 @@ def test_shortest_path_values_are_minus_the_learned_path_cost_through_walls():
     for cell, d in dist.items():
         assert v[cell].item() == pytest.approx(-d, abs=1e-3), cell
     assert v[3, 2].item() == -K  # a wall: beyond any path the iterations find
-    short = ShortestPathValues(ModelConfig(grid_size=8, cnn_channels=4, value_iteration=3,
-                                           value_iteration_kind="shortest_path"))
+    short = ShortestPathValues(ModelConfig(grid_size=8, cnn_channels=4, value_iteration=3))
     short.cost = Fixed()
     with torch.no_grad():
         assert short(torch.zeros(1, W, H, 4), torch.tensor([target]))[0][5, 4].item() == -3  # 7 moves away
         assert sp(torch.zeros(1, W, H, 4), torch.tensor([[-1, -1]])).abs().max() == 0  # no target
-    with pytest.raises(ValueError, match="value_iteration_kind"):
-        ModelConfig(value_iteration_kind="bfs")
+    # the retired forms (docs/retired.md) are no model options any more
+    for key in ("value_iteration_kind", "value_features"):
+        with pytest.raises(ValueError, match=f"unknown model config key.*{key}"):
+            ModelConfig.from_dict({key: "vin" if key.endswith("kind") else "values"})
 
 
-def test_shortest_path_kind_trains_through_the_nll_and_the_state_token():
-    model, batch = tiny(value_iteration=6, value_iteration_kind="shortest_path").train(), make_batch()
+def test_the_value_map_trains_through_the_nll_and_the_state_token():
+    model, batch = tiny(value_iteration=6).train(), make_batch()
     expanded, mask = model.masked_copies(batch)
     nll = -(model.action_log_prob(model(expanded, mask), expanded["actions"]) * mask).sum()
     nll.backward()
@@ -378,12 +342,11 @@ def test_shortest_path_kind_trains_through_the_nll_and_the_state_token():
     assert any(g.abs().sum() > 0 for g in grads)
 
 
-@pytest.mark.parametrize("features", ["values", "relative"])
-def test_value_features_read_the_agents_cell_and_its_four_neighbours_in_its_frame(features):
-    """The state token's value features are v at (here, ahead, right, behind, left) of the pose, for
-    the first goal and then the sub-goal: read with a known value map and an identity projection.
-    "relative": v here, then each neighbour's v minus v here, times rtg_scale."""
-    model, batch = tiny(value_iteration=3, value_features=features), make_batch()
+def test_value_features_read_the_agents_cell_and_its_four_neighbours_in_its_frame():
+    """The state token's value features are, for the first goal and then the sub-goal, v here, then
+    each neighbour's (ahead, right, behind, left of the pose) v minus v here, times rtg_scale: read
+    with a known value map and an identity projection."""
+    model, batch = tiny(value_iteration=3), make_batch()
     W = H = 8
     vmap = (torch.arange(W)[:, None] * 10 + torch.arange(H)[None, :]).float()  # v(x, y) = 10 x + y
     model.value_iteration.forward = lambda emb, target: vmap.expand(target.shape[0], W, H) * (
@@ -397,12 +360,9 @@ def test_value_features_read_the_agents_cell_and_its_four_neighbours_in_its_fram
     batch["direction"][:, 0] = 0  # facing +x: right of it is +y (MiniGrid), left -y
     with torch.no_grad():
         feats = model._value_features(batch)[:, 0]  # (B, d)
-    want = torch.tensor([34.0, 44.0, 35.0, 24.0, 33.0])  # here, ahead, right, behind, left
-    if features == "relative":
-        want = torch.tensor([34.0, 100.0, 10.0, -100.0, -10.0])  # (v - 34) x rtg_scale 10
+    # v = 34 here; ahead, right, behind, left are 44, 35, 24, 33: (v - 34) x rtg_scale 10
+    want = torch.tensor([34.0, 100.0, 10.0, -100.0, -10.0])
     assert torch.equal(feats[0, :5], want) and torch.equal(feats[0, 5:10], 2 * want)
-    with pytest.raises(ValueError, match="value_features"):
-        ModelConfig(value_features="differences")
     assert feats.shape[-1] == d and not feats[:, 10:].any()
 
 
@@ -417,7 +377,7 @@ def test_value_iteration_is_off_by_default_and_trains_when_on():
     nll.backward()
     grads = {n: p.grad for n, p in model.named_parameters() if n.startswith(("value_iteration.", "value_proj."))}
     assert grads and all(g is not None and torch.isfinite(g).all() for g in grads.values())
-    assert any(g.abs().sum() > 0 for n, g in grads.items() if n.startswith("value_iteration.reward"))
+    assert any(g.abs().sum() > 0 for n, g in grads.items() if n.startswith("value_iteration.cost"))
     with pytest.raises(ValueError, match="value_iteration"):
         ModelConfig(value_iteration=-1)
     # without goal tokens there is no target: no module, so no parameter a distributed run leaves unused

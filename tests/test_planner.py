@@ -135,14 +135,13 @@ def test_map_and_mission_encoded_once_per_replan_with_the_same_plan(model, ga, m
     assert close(cached.energy, fresh.energy) and close(cached.energy_trace, fresh.energy_trace)
 
 
-@pytest.mark.parametrize("kind", ["vin", "shortest_path"])
-def test_value_maps_computed_once_per_replan_with_the_same_plan(ga, monkeypatch, kind):
+def test_value_maps_computed_once_per_replan_with_the_same_plan(ga, monkeypatch):
     """With value maps on, a replan computes them once per env once its goal tokens are set, not in
     each pass, and plans what computing them in every pass plans: the maps depend on the map and the
     goals alone, which a replan's passes never change."""
     torch.manual_seed(0)
     cfg = ModelConfig(vocab_size=MissionTokenizer().vocab_size, d_model=32, n_layers=1, n_heads=2, horizon=4,
-                      cnn_channels=8, value_iteration=3, value_iteration_kind=kind, value_features="relative")
+                      cnn_channels=8, value_iteration=3)
     vmodel = EnergyTransformer(cfg).eval()
     calls = []
     real = vmodel.value_maps

@@ -25,12 +25,8 @@ def memories():
 
 def plan_under(context, planner):
     """planner.plan with ``context`` in place of its torch.inference_mode."""
-    planner._cache_static = True
-    try:
-        with context:
-            return planner._plan(STATES, memories(), None)
-    finally:
-        planner._cache_static, planner._static = False, None
+    with context:
+        return planner._plan(STATES, memories(), None, cache_static=True)
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(energy="window", accept="always"), dict(argmax=True, n_samples=1)])

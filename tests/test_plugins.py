@@ -334,3 +334,111 @@ def test_plan_fakes_sample_every_state_after_the_first_from_the_planners_pass():
     assert model.x_head.weight.grad.abs().sum() > 0
     with pytest.raises(ValueError, match="fakes must be one of masked, plan, got 'rollout'"):
         StateDiscriminator(fakes="rollout")
+
+
+# ---------------------------------------------------------------- the training step's interface (plugins.base)
+def _probe_class(record: list):
+    """A training plug-in that uses every hook: a constant term (``weight``) in the policy loss, an
+    optimizer of its own driving its parameter to 3, a log, a validation log; ``record`` gets what it
+    saw at each hook."""
+
+    class Probe(Plugin):
+        step_order = 25  # after the discriminator (20), before goal augmentation (30)
+
+        def __init__(self, weight: float = 0.0, plan_pass: bool = False):
+            super().__init__()
+            self.weight = weight
+            self.needs_plan_pass = plan_pass
+            self.scale = torch.nn.Parameter(torch.ones(()))
+
+        def configure_optimizer(self):
+            return torch.optim.SGD(self.parameters(), lr=5.0)
+
+        def loss(self, module, batch, losses):
+            first = next(module.model.parameters())
+            record.append(("loss", "discriminator" in losses, first.detach().clone()))
+            return torch.tensor(self.weight), {"probe_weight": self.weight}
+
+        def own_step(self, module, batch, losses):
+            first = next(module.model.parameters())
+            record.append(("own_step", not torch.equal(first, record[-1][2]), float(self.scale.detach())))
+            opt = module.optimizer_of(self)
+            with module.toggled_optimizer(opt):
+                # SGD from 1: 3 in one step (a gradient of norm 0.4, within model.grad_clip)
+                module.optimizer_step(opt, 0.1 * (self.scale - 3.0) ** 2, "train/probe_loss")
+            return {"probe_scale": self.scale.detach().clone()}
+
+        def validation_logs(self, module, batch):
+            return {"probe_seen": float(batch["actions"].shape[0])}
+
+    Probe.name = "probe"
+    return Probe
+
+
+def test_a_training_plugin_adds_its_term_and_its_own_step_through_the_interface(data_root, monkeypatch):
+    """What training_step does with a plug-in: its loss term joins the policy loss (a constant w adds
+    exactly w to train/loss and nothing to the training), in step_order among the others; its own step
+    runs after the policy step, on the optimizer its configure_optimizer made (whose parameters the
+    policy optimizer leaves out); its logs are train/<key> and val/<key>."""
+    from conftest import TINY_PLUGINS, make_datamodule, make_module, make_trainer
+
+    def fit(weight):
+        record = []
+        monkeypatch.setitem(PLUGINS._classes, "probe", _probe_class(record))
+        dm = make_datamodule(data_root)
+        torch.manual_seed(0)
+        # the probe first in the spec: the step runs the plug-ins by step_order, not by the YAML's order
+        m = make_module(plugins={"probe": {"weight": weight}, **TINY_PLUGINS}, vocab_size=dm.vocab_size)
+        seen = []
+
+        class Rec(__import__("lightning.pytorch", fromlist=["Callback"]).Callback):
+            def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx):
+                seen.append({k: float(v) for k, v in trainer.callback_metrics.items()})
+
+        trainer = make_trainer(callbacks=[Rec()], limit_train_batches=2)
+        torch.manual_seed(1)
+        trainer.fit(m, datamodule=dm)
+        return m, record, seen, trainer.callback_metrics
+
+    m, record, seen, metrics = fit(0.0)
+    assert [p.name for p in m.training_plugins()] == ["entropy", "discriminator", "probe", "goal_augmentation"]
+    assert [r[0] for r in record] == ["loss", "own_step"] * 2
+    assert all(r[1] for r in record)  # the discriminator's term came before; the policy had stepped before own_step
+    assert record[1][2] == 1.0 and record[3][2] == pytest.approx(3.0) == float(m.plugin("probe").scale.detach())
+    policy = {id(p) for g in m.optimizers()[0].optimizer.param_groups for p in g["params"]}
+    assert id(m.plugin("probe").scale) not in policy and m.optimizer_of(m.plugin("probe")).optimizer.param_groups[
+        0]["params"][0] is m.plugin("probe").scale
+    assert seen[0]["train/probe_scale_step"] == pytest.approx(3.0) and seen[0]["train/probe_weight_step"] == 0.0
+    assert metrics["val/probe_seen"] > 0 and "train/g_loss_step" in seen[0] and "train/lambda1_step" in seen[0]
+    _, _, heavy, _ = fit(1000.0)
+    for a, b in zip(seen, heavy):  # the same training, train/loss higher by the constant term
+        assert a["train/nll_step"] == b["train/nll_step"] and a["train/d_loss_step"] == b["train/d_loss_step"]
+        assert b["train/loss_step"] - a["train/loss_step"] == pytest.approx(1000.0, abs=1e-3)
+
+
+def test_plugins_ask_for_the_plan_pass_and_name_the_entropy_measure(data_root, monkeypatch):
+    """needs_plan_pass: the core losses run the planner's first pass for a plug-in that reads it, even
+    with plan_loss_weight 0; entropy_measure: the measure of losses["entropy"] ("gaussian" without one)."""
+    from conftest import fixed_batch, make_datamodule, make_module
+
+    monkeypatch.setitem(PLUGINS._classes, "probe", _probe_class([]))
+    dm = make_datamodule(data_root)
+    batch = fixed_batch(dm)
+    plain = make_module(plugins={}, goal_source="none", plan_loss_weight=0.0, vocab_size=dm.vocab_size)
+    assert "plan_out" not in plain._masked_losses(batch, training=False)
+    asking = make_module(plugins={"probe": {"plan_pass": True}}, goal_source="none", plan_loss_weight=0.0,
+                         vocab_size=dm.vocab_size)
+    assert "plan_out" in asking._masked_losses(batch, training=False)
+    assert make_module(plugins={"discriminator": {"fakes": "plan"}}, goal_source="none",
+                       plan_loss_weight=0.0, vocab_size=dm.vocab_size).plugin("discriminator").needs_plan_pass
+    torch.manual_seed(0)
+    gauss = make_module(plugins={}, goal_source="none", vocab_size=dm.vocab_size)
+    torch.manual_seed(0)
+    policy = make_module(plugins={"entropy": {"measure": "policy"}}, goal_source="none", vocab_size=dm.vocab_size)
+    for m, measure in ((gauss, "gaussian"), (policy, "policy")):
+        torch.manual_seed(2)
+        losses = m._masked_losses(batch, training=False)
+        sel = losses["mask"] & losses["copies"]["valid"]
+        want = (m.model.action_entropy(losses["out"], measure) * sel).sum() / sel.sum()
+        assert torch.equal(losses["entropy"], want), measure
+    assert not torch.equal(gauss._masked_losses(batch, False)["entropy"], policy._masked_losses(batch, False)["entropy"])

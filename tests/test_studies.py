@@ -315,7 +315,7 @@ def test_probe_values_reads_the_model_s_own_maps(data_root, tmp_path, capsys):
     from conftest import make_datamodule, make_module, make_trainer
 
     dm = make_datamodule(data_root)
-    m = make_module(vocab_size=dm.vocab_size, value_iteration=4, value_iteration_kind="shortest_path")
+    m = make_module(vocab_size=dm.vocab_size, value_iteration=4)
     trainer = make_trainer(limit_train_batches=1, default_root_dir=str(tmp_path))
     trainer.fit(m, datamodule=dm)
     trainer.save_checkpoint(tmp_path / "maps.ckpt", weights_only=False)

@@ -434,13 +434,11 @@ def test_value_supervision_regresses_the_value_maps_onto_the_demonstrations_step
     # the real module: the loss trains the value iteration
     m = make_module(value_iteration=4, value_supervision=1.0, subgoal_dropout=0.0)
     m._masked_losses(batch, training=False)["value_loss"].backward()
-    assert m.model.value_iteration.reward[0].weight.grad.abs().sum() > 0
+    assert m.model.value_iteration.cost[0].weight.grad.abs().sum() > 0
     with pytest.raises(ValueError, match="value_iteration"):
         make_module(value_supervision=1.0)
     with pytest.raises(ValueError, match="value_supervision"):
         make_module(value_iteration=4, value_supervision=-1.0)
-    with pytest.raises(ValueError, match="value_move_supervision"):
-        make_module(value_move_supervision=1.0)
 
 
 def test_value_maps_computed_once_per_batch_for_every_loss_with_the_same_losses_and_gradients(data_root):
@@ -448,12 +446,11 @@ def test_value_maps_computed_once_per_batch_for_every_loss_with_the_same_losses_
     masked copies, the value losses and the plan pass; the losses and the gradients are what
     computing them in each gives (to rounding: the gradients sum through one node instead of three)."""
     batch = fixed_batch(make_datamodule(data_root))
-    names = ("nll", "state_nll", "value_loss", "value_move_loss", "plan_nll", "plan_state_nll")
+    names = ("nll", "state_nll", "value_loss", "plan_nll", "plan_state_nll")
 
     def run(share):
         torch.manual_seed(0)
-        m = make_module(value_iteration=4, value_iteration_kind="shortest_path", value_features="relative",
-                        value_supervision=1.0, value_move_supervision=1.0, subgoal_dropout=0.0)
+        m = make_module(value_iteration=4, value_supervision=1.0, subgoal_dropout=0.0)
         m.share_value_maps = share
         calls = []
         real = m.model.value_maps
@@ -471,42 +468,6 @@ def test_value_maps_computed_once_per_batch_for_every_loss_with_the_same_losses_
     assert g_shared.keys() == g_each.keys() and "value_iteration.cost.0.weight" in g_shared
     for k in g_each:
         assert torch.allclose(g_shared[k], g_each[k], rtol=1e-4, atol=1e-6), k
-
-
-def test_value_move_supervision_reads_the_value_map_as_a_policy_over_the_neighbouring_cells(data_root):
-    """model.value_move_supervision: at each demonstration step that moves to a neighbouring cell,
-    the cross-entropy of that cell among the four neighbours, logits v x rtg_scale; checked against a
-    loop over a known value map. Steps that turn in place add nothing."""
-    import torch.nn.functional as F
-
-    batch = fixed_batch(make_datamodule(data_root))
-    batch["subgoal"][0] = -1
-    torch.manual_seed(0)
-    m = make_module(value_iteration=4, value_move_supervision=1.0, subgoal_dropout=0.0)
-    assert "value_move_loss" not in make_module(value_iteration=4, value_supervision=1.0,
-                                                subgoal_dropout=0.0)._masked_losses(batch, False)
-    B, W, H = batch["grid"].shape[:3]
-    vmap = torch.randn(1, 2, W, H, generator=torch.Generator().manual_seed(0))
-    m.model.value_maps = lambda b: vmap.expand(b["grid"].shape[0], -1, -1, -1)
-    with torch.no_grad():
-        got = m._masked_losses(batch, training=False)["value_move_loss"]
-    total, n, turns = 0.0, 0, 0
-    for b in range(B):
-        for t in range(batch["valid"].shape[1] - 1):
-            if not (batch["valid"][b, t] and batch["valid"][b, t + 1]):
-                continue
-            (x, y), nxt = batch["pos"][b, t].tolist(), batch["pos"][b, t + 1].tolist()
-            nbs = [(x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)]
-            if list(nxt) == [x, y]:
-                turns += 1
-                continue
-            for k, on in ((0, batch["goal_togo"][b, t] >= 0 and batch["goals"][b, 0, 0] >= 0),
-                          (1, batch["subgoal"][b, 0] >= 0)):
-                if on:
-                    logits = torch.tensor([float(vmap[0, k, i, j]) * 10 if 0 <= i < W and 0 <= j < H else -math.inf
-                                           for i, j in nbs])
-                    total, n = total + float(F.cross_entropy(logits[None], torch.tensor([nbs.index(tuple(nxt))]))), n + 1
-    assert n > 0 and turns > 0 and float(got) == pytest.approx(total / n, rel=1e-5)
 
 
 def test_subgoal_dropout_is_the_default_and_draws_nothing_without_goal_tokens(data_root):
@@ -605,3 +566,95 @@ def test_ckpt_folder_of_several_runs_is_one_line_naming_them(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(CheckpointError, match="no .ckpt file under"):
         resolve_checkpoint(tmp_path / "empty")
+
+
+# ------------------------------------------------------------------ one definition per model option
+def test_model_options_have_one_default_and_reach_the_model_by_name():
+    """The module's arguments named as ModelConfig fields default to ModelConfig's defaults and reach
+    the model's config by name: a value given for any of them is the config's, none copied by hand."""
+    import dataclasses
+    import inspect
+
+    from adaptformer.model import ModelConfig
+    from adaptformer.training.module import AdaptformerModule
+
+    params = inspect.signature(AdaptformerModule.__init__).parameters
+    shared = [f for f in dataclasses.fields(ModelConfig) if f.name in params]
+    assert {f.name for f in shared} >= {"grid_size", "vocab_size", "horizon", "d_model", "n_layers", "n_heads",
+                                        "dropout", "policy_head", "max_goals", "value_iteration"}
+    for f in shared:
+        assert params[f.name].default == f.default, f.name
+    assert AdaptformerModule().config == ModelConfig()
+    given = {"grid_size": 9, "vocab_size": 40, "max_mission_len": 20, "max_clauses": 3, "horizon": 5,
+             "d_model": 48, "n_layers": 2, "n_heads": 3, "dropout": 0.1, "policy_head": "categorical",
+             "use_action_rtg_tokens": False, "use_goal_conditioning": False, "max_goals": 3, "value_iteration": 6}
+    assert set(given) == {f.name for f in shared}  # every shared option is checked here
+    m = AdaptformerModule(**given, plugins={}, goal_source="none")
+    assert m.config == ModelConfig(**given)
+    assert ModelConfig.from_hparams({**given, "lr": 1.0, "plugins": {}}) == ModelConfig(**given)
+
+
+# ------------------------------------------------------------------ the value map and its retired options
+def test_value_map_overlay_sets_the_measured_combination(cli_run, capsys):
+    """configs/variants/value_map.yaml sets value_iteration 20 and value_supervision 1 on top of a row
+    config; the module it builds has the shortest-path value map and its supervision loss."""
+    import yaml
+
+    from adaptformer.model.value_map import ShortestPathValues
+
+    overlay = REPO / "configs" / "variants" / "value_map.yaml"
+    assert yaml.safe_load(overlay.read_text()) == {"model": {"value_iteration": 20, "value_supervision": 1.0}}
+    assert "adaptformer fit --config configs/maze.yaml --config configs/variants/value_map.yaml" in overlay.read_text()
+    _, path = cli_run
+    code, out, err = _cli(["fit", "--config", str(path), "--config", str(overlay), "--print_config"], capsys)
+    assert code == 0, err
+    model = yaml.safe_load(out)["model"]
+    assert model["value_iteration"] == 20 and model["value_supervision"] == 1.0 and model["d_model"] == 32
+    maze = yaml.safe_load((REPO / "configs" / "maze.yaml").read_text())["model"]
+    m = make_module(**{**maze, **yaml.safe_load(overlay.read_text())["model"], "d_model": 32, "n_heads": 2})
+    assert isinstance(m.model.value_iteration, ShortestPathValues) and m.model.value_iteration.iterations == 20
+    assert m.hparams.value_supervision == 1.0 and m.model.value_proj.in_features == 10
+
+
+def _checkpoint_with(tmp_path, name, module, **hparams):
+    """``module``'s checkpoint as a fit writes it, its hyperparameters with ``hparams`` added."""
+    import lightning
+
+    path = tmp_path / f"{name}.ckpt"
+    torch.save({"state_dict": module.state_dict(), "hyper_parameters": {**dict(module.hparams), **hparams},
+                "adaptformer_schema_version": 1, "adaptformer_tokenizer": module.tokenizer.to_dict(),
+                "pytorch-lightning_version": lightning.__version__}, path)
+    return path
+
+
+def test_checkpoints_with_retired_value_map_options_load_or_name_the_commit(tmp_path):
+    """Checkpoints written before the value-map options were retired: an option that changed nothing
+    (its old default with the maps off, or the setting the code still computes) is dropped and the
+    checkpoint loads with its weights; one that was really used is one line naming the option and the
+    last commit that reads it, whichever way the checkpoint is loaded."""
+    from adaptformer.training.checkpoint import CheckpointError, load_module
+    from adaptformer.training.module import AdaptformerModule
+    from adaptformer.training.retired import LAST_COMMIT
+
+    old_defaults = {"value_iteration_kind": "vin", "value_features": "values", "value_move_supervision": 0.0}
+    plain = make_module()
+    m = load_module(_checkpoint_with(tmp_path, "plain", plain, **old_defaults))
+    assert "value_iteration_kind" not in m.hparams and m.model.value_iteration is None
+    torch.manual_seed(0)
+    maps = make_module(value_iteration=4, value_supervision=1.0)
+    kept = {"value_iteration_kind": "shortest_path", "value_features": "relative", "value_move_supervision": 0.0}
+    m = load_module(_checkpoint_with(tmp_path, "kept", maps, **kept))
+    assert all(torch.equal(v, m.state_dict()[k]) for k, v in maps.state_dict().items())
+    no_gc = make_module(value_iteration=4, use_goal_conditioning=False, goal_source="none",
+                        plugins={"discriminator": {}, "entropy": {}})
+    load_module(_checkpoint_with(tmp_path, "no_gc", no_gc, value_iteration_kind="vin", value_features="values"))
+    for option, value in (("value_iteration_kind", "vin"), ("value_features", "values"),
+                          ("value_move_supervision", 1.0)):
+        path = _checkpoint_with(tmp_path, option, maps, **{**kept, option: value})
+        with pytest.raises(CheckpointError) as err:
+            load_module(path)
+        line = str(err.value)
+        assert "\n" not in line and line.startswith(str(path)), line
+        assert f"model.{option}={value!r} is retired" in line and LAST_COMMIT in line and "docs/retired.md" in line
+        with pytest.raises(ValueError, match=f"model.{option}=.* is retired .*{LAST_COMMIT}"):
+            AdaptformerModule.load_from_checkpoint(path, map_location="cpu")

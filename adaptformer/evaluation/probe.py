@@ -52,13 +52,14 @@ def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan,
     from adaptformer import envs
     from adaptformer.evaluation.protocol import protocol_specs
     from adaptformer.evaluation import episode_key
+    from adaptformer.planner.build import build_planner
     from adaptformer.planner.config import parse_overrides
     from adaptformer.planner.rollout import oracle_goals
     from adaptformer.training.checkpoint import load_module, resolve_checkpoint
 
     torch.set_num_threads(1)
     module = load_module(resolve_checkpoint(ckpt))
-    planner = module.make_planner(**parse_overrides(planner_flags))
+    planner = build_planner(module, overrides=parse_overrides(planner_flags))
     if setup is not None:
         setup(planner)
     specs = protocol_specs(env_id, n_maps=maps, n_starts=1)[:maps]
@@ -259,8 +260,8 @@ def probe_actions(args) -> str:
     def setup(planner):  # record the first pass of every replan (all of its chains see the same input)
         inner = planner._propose
 
-        def propose(batch, mask, keys, chain, it, ban=None):
-            out = inner(batch, mask, keys, chain, it, ban)
+        def propose(batch, mask, rp, it):
+            out = inner(batch, mask, rp, it)
             if it == 0:
                 probs.append(step0_action_probs(out)[:1].cpu())
             return out

@@ -55,8 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="execute the first planned action or the whole horizon before replanning")
     p.add_argument("--preset", default=None, metavar="NAME",
                    help="a planner preset of configs/planners/ (paper: Algorithm 2 and no plug-in; extended: "
-                        "the planner plug-ins) over the checkpoint's planner; --planner and the flags above "
-                        "override it (default: the checkpoint's own planner)")
+                        "the planner plug-ins), or a preset file's path, over the checkpoint's planner; --planner "
+                        "and the flags above override it (default: the checkpoint's own planner)")
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
                    help="any PlannerConfig field, e.g. --planner iterations=2 or --planner "
                         "plugins.noop_explore={scope: local} (repeatable)")
@@ -155,7 +155,8 @@ def test_main(argv: list[str]) -> dict:
     from adaptformer.envs.registry import resolve_env
     from adaptformer.evaluation.protocol import VAL_SEED_BASE, evaluate, row_protocol
     from adaptformer.evaluation.report import code_version, markdown_table
-    from adaptformer.planner.config import apply_overrides, parse_overrides
+    from adaptformer.planner.build import OWN_PRESET, build_planner, load_preset
+    from adaptformer.planner.config import parse_overrides
     from adaptformer.training.checkpoint import load_module, resolve_checkpoint
 
     if args.threads:
@@ -168,16 +169,12 @@ def test_main(argv: list[str]) -> dict:
     for env_id in env_ids:
         check_env_fits(module, env_id)
 
-    preset = {}
-    if args.preset is not None:
-        from adaptformer.evaluation.benchmark.jobs import planner_preset
-
-        preset = planner_preset(args.preset)
-    overrides = apply_overrides(preset, {"seed": args.seed, **parse_overrides(args.planner)})
+    preset = load_preset(args.preset if args.preset is not None else OWN_PRESET)
+    overrides = {"seed": args.seed, **parse_overrides(args.planner)}
     for key, value in (("iterations", args.iterations), ("n_samples", args.samples), ("execute", args.execute)):
         if value is not None:
             overrides[key] = value
-    planner = module.make_planner(**overrides)
+    planner = build_planner(module, overrides=overrides, preset=preset)
 
     rank, world = 0, 1
     if args.devices * args.num_nodes > 1:  # every check above ran before any process is started

@@ -9,88 +9,19 @@ from dataclasses import dataclass, fields
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
-from torch.nn.utils.rnn import pack_padded_sequence
 
 from adaptformer import DIR_VEC, N_ACTIONS, PAD_ACTION
+from adaptformer.model.config import ENTROPY_MEASURES, N_DIRECTIONS, ModelConfig, check_compatible
+from adaptformer.model.encoders import GridEncoder, TextEncoder
 from adaptformer.model.passes import PassOptions, compiled_trunk, sdpa_layers
+from adaptformer.model.value_map import N_VALUE_FEATURES, ShortestPathValues, value_features, value_maps
+
+__all__ = ["ENTROPY_MEASURES", "EnergyTransformer", "GridEncoder", "ModelConfig", "ModelOutput",
+           "ShortestPathValues", "TextEncoder", "check_compatible", "take_rows"]
 
 # Keeps sigma^2 of the Gaussian logits in [e^-5, e^2]: a wider range lets the entropy bonus
 # (or the NLL) push log-variance to where the softmax saturates and gradients vanish.
 LOGVAR_MIN, LOGVAR_MAX = -5.0, 2.0
-N_DIRECTIONS = 4
-ENTROPY_MEASURES = ("gaussian", "policy")  # what the entropy constraint bounds (see action_entropy)
-VALUE_ITERATION_KINDS = ("vin", "shortest_path")  # how model.value_iteration computes its maps
-VALUE_FEATURES = ("values", "relative")  # what of the maps joins the state token
-
-
-@dataclass
-class ModelConfig:
-    grid_size: int = 10  # max(W, H) of the levels; x/y heads predict over this many cells
-    horizon: int = 8  # T, steps per window; sizes the time embedding
-    d_model: int = 128  # width of LEAP's public model (3 layers, 4 heads, 128)
-    n_layers: int = 3
-    n_heads: int = 4
-    dropout: float = 0.0  # off by default: 0.1 makes a CPU training step of the 3-layer encoder ~15% slower
-    vocab_size: int = 64  # set from the mission tokenizer's vocabulary
-    max_mission_len: int = 32  # longer missions are truncated
-    max_clauses: int = 4  # clauses beyond this are ignored by the clause encoder
-    max_goals: int = 4  # K goal tokens; more than training shows, so multi-goal missions fit
-    policy_head: str = "gaussian"  # "gaussian" (logits z ~ N(mu, sigma^2)) or "categorical"
-    n_logit_samples: int = 8  # reparameterised z samples averaged in the Gaussian training NLL
-    use_action_rtg_tokens: bool = True  # False: state tokens only (paper's "w/o action + RTG")
-    use_goal_conditioning: bool = True  # False: no goal / sub-goal tokens (LEAP without GC)
-    n_object_types: int = 11  # MiniGrid OBJECT_TO_IDX, agent = 10
-    n_colors: int = 6  # MiniGrid COLOR_TO_IDX
-    n_states: int = 4  # door states (open/closed/locked) and the agent's direction share channel 3
-    n_carry_types: int = 11  # carried object type index, 0 = nothing
-    rel_goal_clip: int = 7  # relative goal offsets clipped to [-clip, clip]; beyond, "far" suffices
-    rtg_scale: float = 10.0  # returns-to-go are ~-20..1; divide so the RTG token starts near unit scale
-    cnn_channels: int = 32  # map CNN width; small because a 10x10 symbolic grid needs little
-    # K > 0: a learned value iteration over the map toward the first goal and the sub-goal (K steps of
-    # a shared 3x3 convolution and a max, as a value iteration network) whose values at the agent's
-    # cell and its four neighbours join each state token; 0: off (the paper's model). K should be at
-    # least the longest path the plans must see through (about 2 x the grid side).
-    value_iteration: int = 0
-    # "vin": a value iteration network (learned reward, 3x3 transition convolutions, max over channels);
-    # "shortest_path": K Bellman-Ford steps over the four moves with a learned cost >= 0 per cell, the
-    # target at 0, so the map is minus a learned path cost from the start of training
-    value_iteration_kind: str = "vin"
-    # "values": v at the agent's cell and its four neighbours (here, ahead, right, behind, left);
-    # "relative": v here, and each neighbour's v minus v here times rtg_scale (about +-1 per step of
-    # the return-to-go), so which way is downhill is not a small difference on a large offset
-    value_features: str = "values"
-
-    def __post_init__(self):
-        if self.policy_head not in ("gaussian", "categorical"):
-            raise ValueError(f"policy_head must be 'gaussian' or 'categorical', got {self.policy_head!r}")
-        if self.d_model % self.n_heads:
-            raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
-        if self.value_iteration < 0:
-            raise ValueError(f"value_iteration is a number of iterations >= 0 (0: off), got {self.value_iteration}")
-        if self.value_features not in VALUE_FEATURES:
-            raise ValueError(f"unknown value_features {self.value_features!r}; valid: {', '.join(VALUE_FEATURES)}")
-        if self.value_iteration_kind not in VALUE_ITERATION_KINDS:
-            raise ValueError(f"unknown value_iteration_kind {self.value_iteration_kind!r}; "
-                             f"valid: {', '.join(VALUE_ITERATION_KINDS)}")
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "ModelConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"unknown model config key(s) {unknown}; known keys: {sorted(known)}")
-        return cls(**d)
-
-
-def check_compatible(config: ModelConfig, grid_shape) -> None:
-    """Raise a one-line ValueError when a grid is larger than the model's position vocabulary."""
-    W, H = int(grid_shape[0]), int(grid_shape[1])
-    g = config.grid_size
-    if max(W, H) > g:
-        raise ValueError(
-            f"model trained for {g}x{g} grids cannot plan on {W}x{H} grids; "
-            f"retrain with model.grid_size={max(W, H)} (or larger)"
-        )
 
 
 @dataclass
@@ -107,119 +38,6 @@ class ModelOutput:
 
 def _mlp(d_in: int, d_hidden: int, d_out: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(d_in, d_hidden), nn.GELU(), nn.Linear(d_hidden, d_out))
-
-
-class GridEncoder(nn.Module):
-    """Embeds the 3 symbolic channels, runs a small CNN: per-cell features and a pooled map token."""
-
-    def __init__(self, cfg: ModelConfig):
-        super().__init__()
-        c, d = cfg.cnn_channels, cfg.d_model
-        self.obj = nn.Embedding(cfg.n_object_types, c)
-        self.color = nn.Embedding(cfg.n_colors, c)
-        self.state = nn.Embedding(cfg.n_states, c)
-        self.conv = nn.Sequential(
-            nn.Conv2d(c, c, 3, padding=1), nn.GELU(), nn.Conv2d(c, c, 3, padding=1), nn.GELU()
-        )
-        self.cell_proj = nn.Linear(2 * c, d)  # local embedding + conv context per cell
-        self.map_proj = nn.Linear(2 * c, d)  # mean- and max-pooled conv features
-
-    def embed(self, grid: torch.Tensor) -> torch.Tensor:
-        """(B, W, H, 3) symbolic grid -> (B, W, H, c) per-cell embeddings (before the CNN)."""
-        return self.obj(grid[..., 0]) + self.color(grid[..., 1]) + self.state(grid[..., 2])
-
-    def forward(self, grid: torch.Tensor):
-        B, W, H, _ = grid.shape
-        e = self.embed(grid)  # (B, W, H, c)
-        h = self.conv(e.permute(0, 3, 1, 2))  # (B, c, W, H)
-        h = h.permute(0, 2, 3, 1)  # (B, W, H, c)
-        cells = self.cell_proj(torch.cat([e, h], -1)).reshape(B, W * H, -1)  # (B, W*H, d), cell = x*H + y
-        pooled = torch.cat([h.mean((1, 2)), h.amax((1, 2))], -1)  # (B, 2c)
-        return cells, self.map_proj(pooled)  # (B, W*H, d), (B, d)
-
-
-class ValueIteration(nn.Module):
-    """A learned value iteration toward a target cell (Tamar et al. 2016, value iteration networks).
-
-    A reward map r comes from the cell embeddings and the target's one-hot map; then K times
-    q = conv_r(r) + conv_v(v) (Q channels, 3x3) and v = max over the channels. Each step moves value
-    one cell further along the paths the learned reward lets through, so after K steps v ranks the
-    cells by how far the target is through the map, walls and obstacles included, which pooled or
-    local map features cannot tell a policy."""
-
-    def __init__(self, cfg: ModelConfig, q_channels: int = 8, hidden: int = 16):
-        super().__init__()
-        c = cfg.cnn_channels
-        self.iterations = int(cfg.value_iteration)
-        self.reward = nn.Sequential(nn.Conv2d(c + 1, hidden, 3, padding=1), nn.ReLU(), nn.Conv2d(hidden, 1, 1))
-        self.q_r = nn.Conv2d(1, q_channels, 3, padding=1, bias=False)
-        self.q_v = nn.Conv2d(1, q_channels, 3, padding=1, bias=False)
-
-    def forward(self, emb: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """emb (N, W, H, c) cell embeddings, target (N, 2) cells (-1: none) -> values (N, W, H)."""
-        N, W, H, _ = emb.shape
-        has = target[:, 0] >= 0  # (N,)
-        cell = target[:, 0].clamp(0, W - 1) * H + target[:, 1].clamp(0, H - 1)  # (N,)
-        goal = F.one_hot(cell, W * H).to(emb.dtype) * has[:, None].to(emb.dtype)  # (N, W*H)
-        x = torch.cat([emb.permute(0, 3, 1, 2), goal.reshape(N, 1, W, H)], 1)  # (N, c + 1, W, H)
-        r = self.reward(x)  # (N, 1, W, H)
-        qr = self.q_r(r)  # (N, Q, W, H), the same every iteration
-        v = torch.zeros_like(r)
-        for _ in range(self.iterations):
-            v = (qr + self.q_v(v)).amax(1, keepdim=True)  # (N, 1, W, H)
-        return v[:, 0] * has[:, None, None].to(v.dtype)  # no target: no values
-
-
-class ShortestPathValues(nn.Module):
-    """A learned shortest-path cost to a target cell: K Bellman-Ford steps over the four moves.
-
-    A cost c >= 0 per cell comes from the cell embeddings (softplus of a 1x1 MLP, about 0.1 at the
-    start: a tenth of a step, the scale of the return-to-go token); then K times
-    v(s) = max(v(s), max over the 4 neighbours n of v(n) - c(s)), with v = 0 at the target and -K
-    elsewhere before the first step. v is minus the cheapest path cost to the target through cells
-    within K moves, -K beyond. Only the costs are learned, so from the first batch the map ranks the
-    cells by a path length through the map (where walls cost as much as free cells, at first) and
-    training raises the cost of what blocks the way."""
-
-    def __init__(self, cfg: ModelConfig, hidden: int = 16):
-        super().__init__()
-        self.iterations = int(cfg.value_iteration)
-        self.cost = nn.Sequential(nn.Conv2d(cfg.cnn_channels, hidden, 1), nn.ReLU(), nn.Conv2d(hidden, 1, 1))
-        nn.init.constant_(self.cost[2].bias, -2.25)  # softplus(-2.25) = 0.1
-
-    def forward(self, emb: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """emb (N, W, H, c) cell embeddings, target (N, 2) cells (-1: none) -> values (N, W, H)."""
-        N, W, H, _ = emb.shape
-        has = target[:, 0] >= 0  # (N,)
-        cost = F.softplus(self.cost(emb.permute(0, 3, 1, 2)))[:, 0]  # (N, W, H)
-        cell = target[:, 0].clamp(0, W - 1) * H + target[:, 1].clamp(0, H - 1)  # (N,)
-        goal = F.one_hot(cell, W * H).bool().reshape(N, W, H)
-        far = -float(self.iterations)
-        v = torch.where(goal, 0.0, far).to(cost.dtype)  # (N, W, H)
-        for _ in range(self.iterations):
-            p = F.pad(v, (1, 1, 1, 1), value=far)  # (N, W + 2, H + 2)
-            best = torch.stack([p[:, 2:, 1:-1], p[:, :-2, 1:-1], p[:, 1:-1, 2:], p[:, 1:-1, :-2]]).amax(0)
-            v = torch.where(goal, 0.0, torch.maximum(v, best - cost))
-        return v * has[:, None, None].to(v.dtype)  # no target: no values
-
-
-class TextEncoder(nn.Module):
-    """A GRU over mission tokens, trained from scratch; returns the hidden state at the last token."""
-
-    def __init__(self, cfg: ModelConfig):
-        super().__init__()
-        self.max_len = cfg.max_mission_len
-        self.embed = nn.Embedding(cfg.vocab_size, cfg.d_model, padding_idx=0)
-        self.gru = nn.GRU(cfg.d_model, cfg.d_model, batch_first=True)
-
-    def forward(self, tokens: torch.Tensor):
-        tokens = tokens[:, : self.max_len]  # (N, L)
-        lengths = (tokens != 0).sum(1)  # (N,)
-        packed = pack_padded_sequence(
-            self.embed(tokens), lengths.clamp(min=1).cpu(), batch_first=True, enforce_sorted=False
-        )
-        _, h = self.gru(packed)  # (1, N, d)
-        return h[0], lengths > 0  # (N, d), (N,) False for an empty text
 
 
 class EnergyTransformer(nn.Module):
@@ -241,10 +59,10 @@ class EnergyTransformer(nn.Module):
         self.here_proj = nn.Linear(d, d)  # map features of the agent's own cell ...
         self.ahead_proj = nn.Linear(d, d)  # ... and of the cell in front of it
         # values toward the first goal and the sub-goal at 5 cells each; no goal tokens, nothing to aim at
-        kind = ValueIteration if cfg.value_iteration_kind == "vin" else ShortestPathValues
-        self.value_iteration = kind(cfg) if cfg.value_iteration > 0 and cfg.use_goal_conditioning else None
+        on = cfg.value_iteration > 0 and cfg.use_goal_conditioning
+        self.value_iteration = ShortestPathValues(cfg) if on else None
         if self.value_iteration is not None:
-            self.value_proj = nn.Linear(2 * 5, d)
+            self.value_proj = nn.Linear(N_VALUE_FEATURES, d)
         n_rel = 2 * cfg.rel_goal_clip + 2  # offsets -clip..clip, plus one "no goal" index
         self.rel_forward = nn.Embedding(n_rel, d)
         self.rel_right = nn.Embedding(n_rel, d)
@@ -332,31 +150,14 @@ class EnergyTransformer(nn.Module):
         return local
 
     def _value_features(self, batch, values=None) -> torch.Tensor:
-        """Learned values toward the first goal and the sub-goal at the agent's cell and the cells
-        ahead, right, behind and left of it, per step -> (B, T, d). ``values``: the batch's
-        ``value_maps`` (B, 2, W, H), when already computed."""
-        W, H = batch["grid"].shape[1:3]
-        pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
-        B = pos.shape[0]
-        v = (self.value_maps(batch) if values is None else values).reshape(B, 2, W * H)  # (B, 2, W*H)
-        at = [pos] + [pos + self.dir_vec[(direction + k) % N_DIRECTIONS] for k in range(N_DIRECTIONS)]
-        idx = torch.stack([c[..., 0].clamp(0, W - 1) * H + c[..., 1].clamp(0, H - 1) for c in at], -1)  # (B, T, 5)
-        T = idx.shape[1]
-        vals = v[:, :, None, :].expand(-1, -1, T, -1).gather(3, idx[:, None].expand(-1, 2, -1, -1))  # (B, 2, T, 5)
-        if self.config.value_features == "relative":
-            vals = torch.cat([vals[..., :1], (vals[..., 1:] - vals[..., :1]) * self.config.rtg_scale], -1)
-        return self.value_proj(vals.permute(0, 2, 1, 3).reshape(B, T, 10))  # (B, T, d)
+        """The value maps at the agent's cell and its four neighbours, per step -> (B, T, d)
+        (``model.value_map.value_features``); ``values``: the batch's ``value_maps``, when already computed."""
+        return value_features(self, batch, values)
 
     def value_maps(self, batch) -> torch.Tensor:
         """The learned value maps toward the first goal and the sub-goal -> (B, 2, W, H); zeros for a
-        missing target. Needs ``value_iteration`` on."""
-        if self.value_iteration is None:
-            raise ValueError("this model has no value maps: train it with model.value_iteration=K (K > 0)")
-        first, subgoal = self._first_goal(batch)
-        B, W, H = batch["grid"].shape[:3]
-        emb = self.grid_encoder.embed(batch["grid"])  # (B, W, H, c)
-        v = self.value_iteration(torch.cat([emb, emb]), torch.cat([first, subgoal]))  # (2B, W, H)
-        return v.reshape(2, B, W, H).transpose(0, 1)  # (B, 2, W, H)
+        missing target. Needs ``value_iteration`` on (``model.value_map.value_maps``)."""
+        return value_maps(self, batch)
 
     def encode_static(self, batch) -> tuple:
         """What depends on the map and the mission alone: (cells (B, W*H, d), map token (B, d), mission

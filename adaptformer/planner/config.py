@@ -10,10 +10,12 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from adaptformer.model.passes import ATTENTIONS, PRECISIONS
+from adaptformer.planner.energy import ACCEPT_RULES, ENERGY_KINDS
 from adaptformer.planner.goals import GOAL_SOURCES
+from adaptformer.planner.plugin import build_plugins
 
-ENERGIES = ("per_step", "window")
-ACCEPTS = ("lower", "always")
+ENERGIES = tuple(ENERGY_KINDS)  # ("per_step", "window")
+ACCEPTS = tuple(ACCEPT_RULES)  # ("lower", "always")
 
 
 @dataclass
@@ -25,7 +27,9 @@ class PlannerConfig:
     execute: str = "first"  # "first": execute a_0 and replan every step; "horizon": the plan open loop (LEAP)
     argmax: bool = False  # False: sample (the paper's stochastic policy); True: greedy (LEAP)
     temperature: float = 1.0  # of the sampled actions and states; 1 = the model's own distribution
-    goal_source: str = "augmentation"  # "augmentation" (no oracle), "oracle" (LEAP), "none" (LEAP w/o GC)
+    # "augmentation" (no oracle), "oracle" (LEAP), "none" (LEAP w/o GC); a trained module's planner takes
+    # its checkpoint's model.goal_source (planner.build), so set it here only to override that
+    goal_source: str = "augmentation"
     # goal_source "oracle": "remaining", the nearest of every remaining goal (LEAP's); "next", the nearest
     # of those the mission can take now (a "then" / "after you" clause's second side waits for its first)
     oracle_goals: str = "remaining"
@@ -52,7 +56,7 @@ class PlannerConfig:
     trim_padding: bool = False  # leave out of a replan's passes the goal / sub-goal tokens no env of it has
     compile: bool = False  # torch.compile the model's layers and heads (the first replans pay the compile)
     precision: str = "float32"  # "bfloat16": autocast (for GPUs; a CPU without bf16 units runs slower)
-    plugins: dict = field(default_factory=dict)  # planner plug-in name -> its arguments (plugins.planner)
+    plugins: dict = field(default_factory=dict)  # planner plug-in name -> its arguments (planner.plugin)
 
     def __post_init__(self):
         for name, value, valid in (("goal_source", self.goal_source, GOAL_SOURCES), ("energy", self.energy, ENERGIES),
@@ -105,13 +109,6 @@ def parse_overrides(items: list[str]) -> dict:
             raise ValueError(f"--planner {key}: {value!r} is not a YAML value (quote text, use {{}} for none)") from None
     PlannerConfig.from_dict(apply_overrides({}, out))  # bad values fail here, before any work
     return out
-
-
-def build_plugins(spec: dict) -> list:
-    """Planner plug-in instances of a spec {name: args}, in its order; one line for a bad name or argument."""
-    from plugins.planner import PLANNER_PLUGINS
-
-    return list(PLANNER_PLUGINS.build(spec).values())
 
 
 def apply_overrides(config: dict | None, overrides: dict | None) -> dict:

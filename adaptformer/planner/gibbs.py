@@ -13,8 +13,11 @@ One replan for N environments with S chains each works on B = N * S windows of T
 Two options go beyond that text (PlannerConfig ``energy`` and ``accept``): the energy as the
 pseudo-likelihood of the method section (one masked copy per planned step, T passes per chain)
 instead of the masked NLL of the pass given tau \\ I, and keeping a proposal only if it lowers the
-energy (an energy evaluation every iteration) instead of always taking it. Everything else beyond
-the paper is a planner plug-in (``plugins.planner``); goal tokens come from ``planner.goals``.
+energy (an energy evaluation every iteration) instead of always taking it: strategy objects of
+``planner.energy``, picked once per planner. Everything else beyond the paper is a planner plug-in
+(``planner.plugin``: the hooks, ``plugins.planner``: the shipped ones); goal tokens come from
+``planner.goals``. What one replan's passes share (its random-stream keys, the encoded map and
+mission, the model's pass options, the banned actions, lambda1) is a ``Replan``, made per replan.
 
 Randomness is counter-based (``adaptformer.streams``): a plan depends only on its own episode. No
 Lightning, no environment: callers pass ``extract_state`` dicts (and, for the oracle, remaining goals).
@@ -25,19 +28,35 @@ compile and precision say how the model runs each pass (``adaptformer.model.pass
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from adaptformer import N_ACTIONS
-from adaptformer.model.passes import using
-from adaptformer.planner.config import PlannerConfig, build_plugins
-from adaptformer.planner.energy import changed_chains, per_step_energy, window_energy
+from adaptformer.model.passes import PassOptions, using
+from adaptformer.planner.config import PlannerConfig
+from adaptformer.planner.energy import ACCEPT_RULES, ENERGY_KINDS, changed_chains, per_step_energy, window_energy
 from adaptformer.planner.goals import EpisodeMemory, goal_tokens, propose_goals
+from adaptformer.planner.plugin import build_plugins
 from adaptformer.planner.window import (MissionTokens, Plan, banned_actions, base_batch, chunked, current_state,
                                         pass_options, size_plans)
 from adaptformer.streams import P_ACT, P_DIR, P_EPS1, P_EPS2, P_MASK, P_X, P_Y, hash_uniform
+
+
+@dataclass
+class Replan:
+    """The state one replan's passes share, made by ``GibbsPlanner._plan`` and passed to its steps."""
+
+    keys: torch.Tensor  # (B, 3) long: seed, episode key, replan counter of each chain's env
+    chain: torch.Tensor  # (B,) long: each row's chain index s (rows b = n * S + s)
+    static: tuple | None  # the map and mission encoded once (model.encode_static), repeated per chain
+    passes: PassOptions | None  # the model's PassOptions of this replan (None for a model without them)
+    ban: torch.Tensor | None  # (B, A) bool: actions step 0 may not take (the plug-ins'), or None
+    lam: float  # lambda1 of the energy
+    measure: str  # the entropy the energy bounds (the entropy plug-in's measure)
+    energy_rows: int | torch.Tensor = 0  # per-step energy rows run (a tensor once counted: no read back per call)
 
 
 class GibbsPlanner:
@@ -58,11 +77,9 @@ class GibbsPlanner:
     cache_value_maps = True
 
     def __init__(self, model, config: PlannerConfig | dict | None = None, goal_augmentation=None,
-                 goal_source: str | None = None, lambda1=0.0, tokenizer=None, use_subgoal: bool = True):
+                 lambda1=0.0, tokenizer=None, use_subgoal: bool = True):
         if isinstance(config, dict) or config is None:
             config = PlannerConfig.from_dict(config)
-        if goal_source is not None and goal_source != config.goal_source:
-            config = PlannerConfig(**{**config.__dict__, "goal_source": goal_source})
         self.config, self.model, self.goal_augmentation = config, model, goal_augmentation
         self._lambda1, self.use_subgoal = lambda1, bool(use_subgoal)
         from adaptformer.data.tokenizer import MissionTokenizer
@@ -78,12 +95,12 @@ class GibbsPlanner:
         self.plugins = build_plugins(config.plugins)
         for p in self.plugins:
             p.setup(config)
-        self._cache_static, self._static = False, None  # plan(): the map and mission encoded once per replan
-        self._passes, self._energy_rows = None, 0  # per replan: the model's PassOptions, energy rows run
+        # the config's energy and accept rule (planner.energy), chosen once
+        self.energy_kind, self.accept_rule = ENERGY_KINDS[config.energy], ACCEPT_RULES[config.accept]
         self.stats = {"plan_s": 0.0, "forward_s": 0.0, "energy_s": 0.0, "context_s": 0.0,
                       "n_plans": 0, "n_forward_rows": 0, "n_energy_rows": 0, "n_energy_skipped": 0}
 
-    goal_source = property(lambda self: self.config.goal_source)
+    goal_source = property(lambda self: self.config.goal_source)  # read from the config alone
     lambda1 = property(lambda self: float(getattr(self._lambda1, "lambda1", self._lambda1)))
 
     def new_episode(self, key: int) -> EpisodeMemory:
@@ -127,19 +144,15 @@ class GibbsPlanner:
     @torch.inference_mode()
     def plan(self, states: list[dict], memories: list[EpisodeMemory], oracle_goals=None) -> Plan:
         """Plan a window for each of N envs (one replan each); advances each memory's replan counter."""
-        self._cache_static = True
-        try:
-            return self._plan(states, memories, oracle_goals)
-        finally:
-            self._cache_static, self._static = False, None
+        return self._plan(states, memories, oracle_goals, cache_static=True)
 
-    def _plan(self, states, memories, oracle_goals) -> Plan:
+    def _plan(self, states, memories, oracle_goals, cache_static: bool = False) -> Plan:
+        """One replan; cache_static: encode the map and mission once for all its passes (``plan``'s)."""
         t_start = self._now()
         cfg, T, S, N, dev = self.config, self.config.horizon, self.config.n_samples, len(states), self._device()
         base = base_batch(states, T, self.missions, dev)  # N rows
         # the map and mission of each env, encoded once: for the goal proposals and, repeated, every chain's pass
-        static = (self.model.encode_static(base) if self._cache_static and hasattr(self.model, "encode_static")
-                  else None)
+        static = self.model.encode_static(base) if cache_static and hasattr(self.model, "encode_static") else None
         goals, subgoal = self._goal_tokens(base, states, memories, oracle_goals, static)
         base["goals"], base["subgoal"] = torch.as_tensor(goals, device=dev), torch.as_tensor(subgoal, device=dev)
         if static is not None and self.cache_value_maps:
@@ -147,45 +160,36 @@ class GibbsPlanner:
         batch = {k: v.repeat_interleave(S, 0) for k, v in base.items()}  # chain rows b = n * S + s
         B = N * S
         keys = torch.tensor([[cfg.seed, m.key, m.replans] for m in memories], dtype=torch.long, device=dev)
-        keys, chain = keys.repeat_interleave(S, 0), torch.arange(S, device=dev).repeat(N)  # (B, 3), (B,)
         for m in memories:
             m.replans += 1
-        self._static = None if static is None else tuple(t.repeat_interleave(S, 0) for t in static)
-        self._passes, self._energy_rows = pass_options(self.model, cfg, batch), 0
         ban = banned_actions(self.plugins, states, memories, dev)  # (N, A) or None
-        ban_rows = None if ban is None else ban.repeat_interleave(S, 0)  # (B, A)
-        lam, window = self.lambda1, cfg.energy == "window"
+        rp = Replan(keys=keys.repeat_interleave(S, 0), chain=torch.arange(S, device=dev).repeat(N),  # (B, 3), (B,)
+                    static=None if static is None else tuple(t.repeat_interleave(S, 0) for t in static),
+                    passes=pass_options(self.model, cfg, batch),
+                    ban=None if ban is None else ban.repeat_interleave(S, 0),  # (B, A)
+                    lam=self.lambda1, measure=getattr(self._lambda1, "measure", "gaussian"))
+        energy_kind, accept = self.energy_kind, self.accept_rule
         # line 2: tau^0 = (s_0, [M], ..., [M]), every step sampled in one pass
-        out = self._propose(batch, torch.ones(B, T, dtype=torch.bool, device=dev), keys, chain, 0, ban_rows)
+        out = self._propose(batch, torch.ones(B, T, dtype=torch.bool, device=dev), rp, 0)
         if cfg.plan_length == "model":
             size_plans(batch, out.togo_logits)
         for n, (st, m) in enumerate(zip(states, memories)):
             for p in self.plugins:
                 p.seed_chains(batch, n, S, st, m, None if ban is None else ban[n])
-        scored = cfg.accept == "lower" or cfg.iterations == 0
-        energy = self._window_energy(out, batch, batch["valid"], lam) if window else (
-            self._energy(batch, lam) if scored else None)
+        scored = accept.scores_every_iteration or cfg.iterations == 0
+        energy = energy_kind.first(self, rp, out, batch, scored)
         trace = [energy] if scored else []
         for it in range(1, cfg.iterations + 1):  # lines 4-7
-            mask = self._random_mask(keys, chain, it, B, T, dev, batch["valid"]) & batch["valid"]  # (B, T)
+            mask = self._random_mask(rp.keys, rp.chain, it, B, T, dev, batch["valid"]) & batch["valid"]  # (B, T)
             prop = dict(batch, actions=batch["actions"].clone(), pos=batch["pos"].clone(),
                         direction=batch["direction"].clone())
-            out = self._propose(prop, mask, keys, chain, it, ban_rows)
-            if cfg.accept == "always":
-                batch, energy = prop, (self._window_energy(out, prop, mask, lam) if window else None)
-                continue
-            if window:  # both plans given the same tau \ I: the pass's own NLL at I
-                e_new, energy = self._window_energy(out, prop, mask, lam), self._window_energy(out, batch, mask, lam)
-            else:
-                e_new = self._score_changed(batch, prop, energy, lam)
-            better = e_new < energy  # (B,) keep the lower-energy trajectory
-            for k in ("actions", "pos", "direction"):
-                batch[k] = torch.where(better.view(B, *([1] * (batch[k].dim() - 1))), prop[k], batch[k])
-            energy = torch.where(better, e_new, energy)
-            trace.append(energy)
+            out = self._propose(prop, mask, rp, it)
+            batch, energy, traced = accept.update(energy_kind, self, rp, out, batch, prop, mask, energy)
+            if traced:
+                trace.append(energy)
         if energy is None:  # line 3 after the last update (Algorithm 2): needed only to pick among chains
-            energy = self._energy(batch, lam) if S > 1 else torch.full((B,), float("nan"), dtype=torch.float64,
-                                                                          device=dev)
+            energy = self.per_step_energy(batch, rp) if S > 1 else torch.full((B,), float("nan"), dtype=torch.float64,
+                                                                              device=dev)
         trace = trace or [energy]
         best = energy.view(N, S).nan_to_num(0.0).argmin(1)  # (N,) lowest index wins ties: deterministic
         rows = torch.arange(N, device=dev) * S + best  # (N,)
@@ -198,7 +202,7 @@ class GibbsPlanner:
             m.last_energy, m.plan = float(e[i]), (acts[i], pos[i], dirs[i], int(lens[i]))
         self.stats["plan_s"] += self._now() - t_start
         self.stats["n_plans"] += N
-        self.stats["n_energy_rows"] += int(self._energy_rows)
+        self.stats["n_energy_rows"] += int(rp.energy_rows)
         return plan
 
     # ------------------------------------------------------------------ internals
@@ -247,12 +251,12 @@ class GibbsPlanner:
             return logits.argmax(-1)
         return (logits.double() / self.config.temperature - torch.log(-torch.log(u))).argmax(-1)  # + Gumbel(0, 1)
 
-    def _propose(self, batch, mask, keys, chain, it, ban=None):
+    def _propose(self, batch, mask, rp: Replan, it: int):
         """One forward pass with `mask` steps masked; writes sampled actions/states at masked steps in place."""
         t0 = self._now()
-        with using(self.model, self._passes):
+        with using(self.model, rp.passes):
             out = chunked(lambda b, m, st: self.model(b, m, state_visible=current_state(m), static=st),
-                          batch, mask, self.config.max_rows, static=self._static)
+                          batch, mask, self.config.max_rows, static=rp.static)
         self.stats["forward_s"] += self._now() - t0
         self.stats["n_forward_rows"] += mask.shape[0]
         z = out.action_mean  # (B, T, 6)
@@ -262,15 +266,15 @@ class GibbsPlanner:
                                                   P_Y: (T, out.y_logits.shape[-1]), P_DIR: (T, out.dir_logits.shape[-1])}
         if gaussian:
             shapes = {P_EPS1: (T, D), P_EPS2: (T, D), **shapes}
-        u = self._draws(keys, chain, it, shapes) if shapes else {}
+        u = self._draws(rp.keys, rp.chain, it, shapes) if shapes else {}
         if gaussian:
             # Gaussian policy over logits: z ~ N(mu, sigma^2), then a ~ softmax(z) (model.sample_actions)
             eps = torch.sqrt(-2.0 * torch.log(u[P_EPS1])) * torch.cos(2 * np.pi * u[P_EPS2])  # (B, T, D) N(0, 1)
             z = z.double() + (0.5 * out.action_logvar.double()).exp() * eps
         z = z[..., :N_ACTIONS]
-        if ban is not None:  # step 0 never proposes an action a plug-in excluded here
+        if rp.ban is not None:  # step 0 never proposes an action a plug-in excluded here
             z = z.clone()
-            z[:, 0] = z[:, 0].masked_fill(ban, float("-inf"))
+            z[:, 0] = z[:, 0].masked_fill(rp.ban, float("-inf"))
         a = self._gumbel_pick(z, u.get(P_ACT))  # (B, T)
         x, y = self._gumbel_pick(out.x_logits, u.get(P_X)), self._gumbel_pick(out.y_logits, u.get(P_Y))
         d = self._gumbel_pick(out.dir_logits, u.get(P_DIR))  # (B, T)
@@ -281,27 +285,27 @@ class GibbsPlanner:
         batch["direction"] = torch.where(state_mask, d, batch["direction"])
         return out
 
-    def _window_energy(self, out, batch, mask, lam) -> torch.Tensor:
-        return window_energy(self.model, out, batch, mask, lam, getattr(self._lambda1, "measure", "gaussian"))
+    # the energies the strategies of planner.energy ask for, timed and counted
+    def window_energy(self, out, batch, mask, rp: Replan) -> torch.Tensor:
+        return window_energy(self.model, out, batch, mask, rp.lam, rp.measure)
 
-    def _score_changed(self, batch, prop, energy, lam) -> torch.Tensor:
+    def score_changed(self, batch, prop, energy, rp: Replan) -> torch.Tensor:
         """Per-step energy of the proposals (B,); a chain whose proposal resampled exactly what it had
         keeps its energy (scoring the same trajectory again gives the same number)."""
         changed = changed_chains(batch, prop)  # (B,)
         rows = changed.nonzero()[:, 0] if self.skip_unchanged else None  # (R,): one read back (their count)
         if rows is None or rows.numel() == changed.numel():
-            return self._energy(prop, lam)
+            return self.per_step_energy(prop, rp)
         e_new = energy.clone()
         if rows.numel():
-            e_new[rows] = self._energy(prop, lam, rows)
+            e_new[rows] = self.per_step_energy(prop, rp, rows)
         self.stats["n_energy_skipped"] += int(changed.numel() - rows.numel())
         return e_new
 
-    def _energy(self, batch, lam, rows=None) -> torch.Tensor:
+    def per_step_energy(self, batch, rp: Replan, rows=None) -> torch.Tensor:
         t0 = self._now()
-        with using(self.model, self._passes):
-            e = per_step_energy(self.model, batch, lam, getattr(self._lambda1, "measure", "gaussian"),
-                                self.config.max_rows, self._static, rows)
+        with using(self.model, rp.passes):
+            e = per_step_energy(self.model, batch, rp.lam, rp.measure, self.config.max_rows, rp.static, rows)
         self.stats["energy_s"] += self._now() - t0
-        self._energy_rows = self._energy_rows + (batch["valid"] if rows is None else batch["valid"][rows]).sum()
+        rp.energy_rows = rp.energy_rows + (batch["valid"] if rows is None else batch["valid"][rows]).sum()
         return e

@@ -10,6 +10,7 @@ import torch
 from adaptformer import shorten
 from adaptformer.training.interrupt import newest_last_checkpoint
 from adaptformer.training.module import AdaptformerModule, check_schema_version
+from adaptformer.training.retired import RetiredOptionError, drop_retired
 
 
 class CheckpointError(ValueError):
@@ -74,6 +75,10 @@ def load_module(path: str | os.PathLike, map_location: str = "cpu") -> Adaptform
         raise CheckpointError(f"{p}: {err}") from None
     # LightningCLI adds private keys (e.g. "_instantiator") to the saved hyperparameters: not init arguments
     hparams = {k: v for k, v in raw["hyper_parameters"].items() if not str(k).startswith("_")}
+    try:  # options retired since it was written: dropped where they changed nothing, else one line
+        hparams = drop_retired(hparams)
+    except RetiredOptionError as err:
+        raise CheckpointError(f"{p}: {err}") from None
     try:
         module = AdaptformerModule(**hparams)
     except (TypeError, ValueError) as err:

@@ -2,8 +2,9 @@
 
 One training step (Algorithm 1 of the paper), per batch of demonstration windows:
   1. policy (+ goal augmentation) step:  NLL(masked a_t) + state NLL - λ1·H(π) + λ2·log(1 - D(Ŝ)) + GA loss
-  2. discriminator step:                 BCE(D(S), 1) + BCE(D(Ŝ), 0)
-  3. dual step:                          λ1 <- max(0, λ1 - α(H(π) - β))
+  2. the plug-ins' own steps:            λ1 <- max(0, λ1 - α(H(π) - β));  BCE(D(S), 1) + BCE(D(Ŝ), 0)
+The core losses are training/losses.py; each plug-in adds its term and its own step through the hooks
+of plugins/base.py.
 
 Budget: Lightning counts every optimizer ``step()`` in ``trainer.global_step``. With the discriminator on,
 one batch makes two optimizer steps, so ``max_steps`` would mean half as many batches. Define the budget
@@ -16,11 +17,13 @@ from typing import Any
 
 import lightning.pytorch as pl
 import torch
-import torch.nn.functional as F
 
 from adaptformer.data.tokenizer import MissionTokenizer
 from adaptformer.model import EnergyTransformer, ModelConfig
+from adaptformer.training.losses import LOGGED, masked_losses, plan_losses, policy_loss, value_losses
+from adaptformer.training.retired import drop_retired
 from plugins import build_plugins
+from plugins.goal_augmentation import mission_goals as _mission_goals  # noqa: F401  (its former home)
 
 DEFAULT_PLUGINS: dict[str, Any] = {
     "goal_augmentation": {},
@@ -44,28 +47,27 @@ class AdaptformerModule(pl.LightningModule):
     # as the tests compare).
     share_value_maps = True
 
+    # The arguments named as ModelConfig fields are the model's options: their defaults are ModelConfig's
+    # and they reach the model by name (ModelConfig.from_hparams), so each is defined once.
     def __init__(
         self,
-        grid_size: int = 10,
-        vocab_size: int = 64,
-        max_mission_len: int = 32,
-        max_clauses: int = 4,
-        horizon: int = 8,
-        d_model: int = 128,
-        n_layers: int = 3,
-        n_heads: int = 4,
-        dropout: float = 0.0,
-        policy_head: str = "gaussian",
-        use_action_rtg_tokens: bool = True,
-        use_goal_conditioning: bool = True,
+        grid_size: int = ModelConfig.grid_size,
+        vocab_size: int = ModelConfig.vocab_size,
+        max_mission_len: int = ModelConfig.max_mission_len,
+        max_clauses: int = ModelConfig.max_clauses,
+        horizon: int = ModelConfig.horizon,
+        d_model: int = ModelConfig.d_model,
+        n_layers: int = ModelConfig.n_layers,
+        n_heads: int = ModelConfig.n_heads,
+        dropout: float = ModelConfig.dropout,
+        policy_head: str = ModelConfig.policy_head,
+        use_action_rtg_tokens: bool = ModelConfig.use_action_rtg_tokens,
+        use_goal_conditioning: bool = ModelConfig.use_goal_conditioning,
         use_subgoal: bool = True,
         subgoal_dropout: float = 0.5,
-        max_goals: int = 4,
-        value_iteration: int = 0,
-        value_iteration_kind: str = "vin",
-        value_features: str = "values",
+        max_goals: int = ModelConfig.max_goals,
+        value_iteration: int = ModelConfig.value_iteration,
         value_supervision: float = 0.0,
-        value_move_supervision: float = 0.0,
         plugins: dict[str, Any] | None = None,
         goal_source: str = "augmentation",
         masked_copies: int | None = None,
@@ -96,20 +98,14 @@ class AdaptformerModule(pl.LightningModule):
                 0 is the paper's method (the token always on); 0.5 measured 8 to 14 points higher on the
                 maze rows and KeyCorridor of Table 1 and level on the others.
             max_goals: K, the most goals conditioned on / proposed (more than seen in training).
-            value_iteration: K > 0 adds a learned value iteration of K steps toward the first goal and
-                the sub-goal to every state token (a deviation: the paper's model has none); 0 is off.
-            value_iteration_kind: "vin" (a value iteration network) or "shortest_path" (Bellman-Ford
-                steps over the four moves with a learned cost per cell).
-            value_features: "values" (v here and at the four neighbours) or "relative" (v here, and the
-                neighbours' v minus it, times rtg_scale) in the state token.
+            value_iteration: K > 0 adds a learned value map toward the first goal and the sub-goal, K
+                Bellman-Ford steps over the four moves with a learned cost per cell, to every state token
+                (v here and the neighbours' v minus it, times rtg_scale; a deviation: the paper's model has
+                none); 0 is off. configs/variants/value_map.yaml sets the measured K=20 with supervision.
             value_supervision: weight w > 0 of a regression of those value maps onto the demonstrations'
                 own steps to go (-k / rtg_scale at the agent's cell, k steps before the demonstration
                 reaches its next goal or its window's last step, the sub-goal); 0 (the default): the
                 maps learn from the action NLL alone. Needs value_iteration > 0 (a deviation).
-            value_move_supervision: weight w > 0 of a cross-entropy that reads the value maps as a policy
-                over the four neighbouring cells (logits v x rtg_scale) and predicts the cell each
-                demonstration step moves to (toward the first goal before it is reached, and toward the
-                sub-goal); 0 (the default): off. Needs value_iteration > 0 (a deviation).
             plugins: plug-in name -> init args, or false to switch it off. See `adaptformer plugins`.
             goal_source: where plans get goals: "augmentation" (Adaptformer), "oracle" (LEAP), "none".
             masked_copies: masked copies per window (None = all H, as Algorithm 1; fewer is faster).
@@ -126,35 +122,17 @@ class AdaptformerModule(pl.LightningModule):
             raise ValueError(f"goal_source must be 'augmentation', 'oracle' or 'none', not {goal_source!r}")
         if not 0.0 <= subgoal_dropout <= 1.0:
             raise ValueError(f"subgoal_dropout is a probability in [0, 1], not {subgoal_dropout!r}")
-        for name, w in (("value_supervision", value_supervision), ("value_move_supervision", value_move_supervision)):
-            if w < 0:
-                raise ValueError(f"{name} is a loss weight >= 0 (0: off), got {w!r}")
-            if w > 0 and not (value_iteration > 0 and use_goal_conditioning):
-                raise ValueError(f"model.{name} needs value maps: set model.value_iteration=K (K > 0) "
-                                 f"with goal conditioning on, or {name}=0")
+        if value_supervision < 0:
+            raise ValueError(f"value_supervision is a loss weight >= 0 (0: off), got {value_supervision!r}")
+        if value_supervision > 0 and not (value_iteration > 0 and use_goal_conditioning):
+            raise ValueError("model.value_supervision needs value maps: set model.value_iteration=K (K > 0) "
+                             "with goal conditioning on, or value_supervision=0")
         plugin_spec = dict(DEFAULT_PLUGINS if plugins is None else plugins)
         self.save_hyperparameters()
         self.automatic_optimization = False
-        self.config = ModelConfig(
-            grid_size=grid_size,
-            vocab_size=vocab_size,
-            max_mission_len=max_mission_len,
-            max_clauses=max_clauses,
-            horizon=horizon,
-            d_model=d_model,
-            n_layers=n_layers,
-            n_heads=n_heads,
-            dropout=dropout,
-            policy_head=policy_head,
-            use_action_rtg_tokens=use_action_rtg_tokens,
-            use_goal_conditioning=use_goal_conditioning,
-            max_goals=max_goals,
-            value_iteration=value_iteration,
-            value_iteration_kind=value_iteration_kind,
-            value_features=value_features,
-        )
+        self.config = ModelConfig.from_hparams(self.hparams)
         self.model = EnergyTransformer(self.config)
-        defaults = {"d_model": d_model, "grid_size": grid_size, "horizon": horizon, "max_goals": max_goals}
+        defaults = {k: getattr(self.config, k) for k in ("d_model", "grid_size", "horizon", "max_goals")}
         self.plugins = torch.nn.ModuleDict(build_plugins(plugin_spec, defaults))
         if goal_source == "augmentation" and "goal_augmentation" not in self.plugins and use_goal_conditioning:
             raise ValueError(
@@ -177,8 +155,17 @@ class AdaptformerModule(pl.LightningModule):
         return float(entropy.lambda1) if entropy is not None else 0.0
 
     # ------------------------------------------------------------------ optimizers
+    def training_plugins(self) -> list:
+        """The plug-ins in the order a training step runs them (``Plugin.step_order``, then name)."""
+        return sorted(self.plugins.values(), key=lambda p: (p.step_order, p.name))
+
     def configure_optimizers(self):
-        policy_params = [p for n, p in self.named_parameters() if not n.startswith("plugins.discriminator.")]
+        """The policy's AdamW (model and plug-ins), then each plug-in's own optimizer, whose parameters
+        leave the policy's (the discriminator's)."""
+        own = {name: p.configure_optimizer() for name, p in self.plugins.items()}
+        own = {name: opt for name, opt in own.items() if opt is not None}
+        mine = tuple(f"plugins.{name}." for name in own)
+        policy_params = [p for n, p in self.named_parameters() if not n.startswith(mine)]
         decay = [p for p in policy_params if p.dim() >= 2]
         no_decay = [p for p in policy_params if p.dim() < 2]
         policy_opt = torch.optim.AdamW(
@@ -186,10 +173,8 @@ class AdaptformerModule(pl.LightningModule):
             lr=self.hparams.lr,
             betas=(0.9, 0.95),
         )
-        disc = self.plugin("discriminator")
-        if disc is None:
-            return policy_opt
-        return [policy_opt, disc.configure_optimizer()]
+        self._plugin_optimizers = {name: i + 1 for i, name in enumerate(own)}  # index in self.optimizers()
+        return [policy_opt, *own.values()] if own else policy_opt
 
     def _optimizers(self):
         opts = self.optimizers()
@@ -197,138 +182,31 @@ class AdaptformerModule(pl.LightningModule):
             opts = [opts]
         return list(opts)
 
-    # ------------------------------------------------------------------ losses
+    def optimizer_of(self, plugin):
+        """The optimizer a plug-in's ``configure_optimizer`` made, as the trainer wraps it."""
+        return self._optimizers()[self._plugin_optimizers[plugin.name]]
+
+    def optimizer_step(self, opt, loss: torch.Tensor, name: str) -> None:
+        """One update of ``opt`` on ``loss`` (named ``name`` if it is not finite), its gradient clipped."""
+        self._check_finite(name, loss.detach())
+        opt.zero_grad()
+        self.manual_backward(loss)
+        if self.hparams.grad_clip > 0:
+            self.clip_gradients(opt, gradient_clip_val=self.hparams.grad_clip, gradient_clip_algorithm="norm")
+        opt.step()
+
+    # ------------------------------------------------------------------ losses (training/losses.py)
     def _masked_losses(self, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
-        """Losses of Algorithm 1 on the masked copies of a batch of windows."""
-        if not self.hparams.use_subgoal and "subgoal" in batch:
-            batch = {**batch, "subgoal": torch.full_like(batch["subgoal"], -1)}
-        elif (training and self.hparams.get("subgoal_dropout", 0.0) > 0 and "subgoal" in batch
-              and self.hparams.use_goal_conditioning):  # without goal tokens there is nothing to hide
-            sub = batch["subgoal"]
-            hide = torch.rand(sub.shape[0], device=sub.device) < self.hparams.subgoal_dropout  # (B,)
-            batch = {**batch, "subgoal": torch.where(hide[:, None], torch.full_like(sub, -1), sub)}
-        # with value maps on, computed once for the masked copies, the value losses and the plan pass
-        # (share_value_maps): one graph node, each loss's gradient flows through it
-        static = None
-        if self.share_value_maps and self.model.value_iteration is not None:
-            static = self.model.with_value_maps(self.model.encode_static(batch), batch)
-        copies, mask, out = self.model.masked_forward(batch, copies=self.hparams.masked_copies, static=static)
-        sel = mask & copies["valid"]  # (B*k, T) the steps whose tokens were masked
-        n = self._count(sel, training)
-        # the action loss skips a perturbed expert's random actions (batch["expert"] False there)
-        act_sel = sel & copies["expert"] if "expert" in copies else sel
-        nll = (self.model.action_nll(out, copies["actions"], training=training) * act_sel).sum() / self._count(
-            act_sel, training)
-        entropy_plugin = self.plugin("entropy")
-        measure = entropy_plugin.measure if entropy_plugin is not None else "gaussian"
-        entropy = (self.model.action_entropy(out, measure, training=training) * sel).sum() / n
-        state_nll = self._state_nll(out, copies, sel) / n
-        losses = {"nll": nll, "entropy": entropy, "state_nll": state_nll, "out": out, "copies": copies, "mask": mask}
-        if self.hparams.get("value_supervision", 0.0) > 0 or self.hparams.get("value_move_supervision", 0.0) > 0:
-            losses.update(self._value_losses(batch, training, self.model.static_value_maps(static)))
-        disc = self.plugin("discriminator")
-        if self.hparams.plan_loss_weight > 0 or (disc is not None and disc.fakes == "plan"):
-            losses.update(self._plan_losses(batch, training, static))  # (its pass also makes the "plan" fakes)
-        return losses
-
-    def _count(self, sel: torch.Tensor, training: bool) -> torch.Tensor:
-        """Number of selected steps that normalises a summed loss."""
-        n = sel.sum().clamp(min=1)
-        world = self.trainer.world_size if self._trainer is not None else 1
-        if training and world > 1:
-            # Normalise by the masked steps of the whole global batch (DDP averages the ranks' gradients),
-            # so W processes with batch B optimise the same loss as one process with batch W*B.
-            n = self.trainer.strategy.reduce(sel.sum().float(), reduce_op="sum").clamp(min=1) / world
-        return n
-
-    def _state_nll(self, out, batch: dict[str, torch.Tensor], sel: torch.Tensor) -> torch.Tensor:
-        """Summed NLL of the state heads (x, y, dir) and the steps-to-go head at the selected steps."""
-        togo = self.model.steps_to_go(batch["rtg"])  # (B, T)
-        return (
-            F.cross_entropy(out.x_logits[sel], batch["pos"][..., 0][sel], reduction="sum")
-            + F.cross_entropy(out.y_logits[sel], batch["pos"][..., 1][sel], reduction="sum")
-            + F.cross_entropy(out.dir_logits[sel], batch["direction"][sel], reduction="sum")
-            + F.cross_entropy(out.togo_logits[sel], togo[sel], reduction="sum")
-        )
+        """Losses of Algorithm 1 on the masked copies of a batch of windows (``losses.masked_losses``)."""
+        return masked_losses(self, batch, training)
 
     def _value_losses(self, batch: dict[str, torch.Tensor], training: bool, values=None) -> dict[str, torch.Tensor]:
-        """``value_loss``: the Huber loss of the value maps at the agent's cell against minus the steps
-        to go, / rtg_scale: toward the first goal, the steps until the demonstration reaches it
-        (``goal_togo``, where known); toward the sub-goal (the window's last valid position), the steps
-        until that last step. ``value_move_loss``: at the same steps, where the next step moves to
-        another cell, the cross-entropy of that cell among the four neighbours with logits v x rtg_scale.
-        ``values``: the batch's ``value_maps``, when already computed."""
-        v = self.model.value_maps(batch) if values is None else values  # (B, 2, W, H)
-        B, _, W, H = v.shape
-        pos, valid = batch["pos"], batch["valid"]  # (B, T, 2), (B, T)
-        T = valid.shape[1]
-        cell = pos[..., 0].clamp(0, W - 1) * H + pos[..., 1].clamp(0, H - 1)  # (B, T)
-        at = v.reshape(B, 2, W * H).gather(2, cell[:, None].expand(-1, 2, -1))  # (B, 2, T)
-        first, subgoal = self.model._first_goal(batch)
-        togo_first = batch.get("goal_togo")
-        if togo_first is None:
-            togo_first = torch.full(valid.shape, -1.0, device=valid.device)
-        sel_first = valid & (togo_first >= 0) & (first[:, 0] >= 0)[:, None]  # (B, T)
-        last = valid.long().sum(1, keepdim=True) - 1  # (B, 1) the window's last valid step
-        togo_sub = (last - torch.arange(T, device=valid.device)).float()  # (B, T)
-        sel_sub = valid & (subgoal[:, 0] >= 0)[:, None]  # (B, T)
-        scale = self.model.config.rtg_scale
-        err = (F.smooth_l1_loss(at[:, 0], -togo_first.float() / scale, reduction="none") * sel_first).sum() + (
-            F.smooth_l1_loss(at[:, 1], -togo_sub / scale, reduction="none") * sel_sub).sum()
-        out = {"value_loss": err / self._count(torch.cat([sel_first, sel_sub], 1), training)}
-        if self.hparams.get("value_move_supervision", 0.0) > 0:
-            steps = torch.tensor([[1, 0], [-1, 0], [0, 1], [0, -1]], device=pos.device)  # +x, -x, +y, -y
-            nb = pos[:, :-1, None, :] + steps  # (B, T-1, 4, 2) the neighbours of each step's cell
-            inside = (nb[..., 0] >= 0) & (nb[..., 0] < W) & (nb[..., 1] >= 0) & (nb[..., 1] < H)  # (B, T-1, 4)
-            idx = nb[..., 0].clamp(0, W - 1) * H + nb[..., 1].clamp(0, H - 1)  # (B, T-1, 4)
-            logits = v.reshape(B, 2, 1, W * H).expand(-1, -1, T - 1, -1).gather(
-                3, idx[:, None].expand(-1, 2, -1, -1)) * scale  # (B, 2, T-1, 4)
-            logits = logits.masked_fill(~inside[:, None], float("-inf"))
-            hit = (nb == pos[:, 1:, None, :]).all(-1)  # (B, T-1, 4) the cell the next step is in
-            moved = valid[:, :-1] & valid[:, 1:] & hit.any(-1)  # (B, T-1) a move to a neighbour
-            target = hit.float().argmax(-1)  # (B, T-1)
-            sel_m = torch.stack([moved & sel_first[:, :-1], moved & sel_sub[:, :-1]], 1)  # (B, 2, T-1)
-            ce = F.cross_entropy(logits[sel_m], target[:, None].expand(-1, 2, -1)[sel_m], reduction="sum")
-            out["value_move_loss"] = ce / self._count(sel_m, training)
-        return out
+        """The value maps' supervision loss (``losses.value_losses``)."""
+        return value_losses(self, batch, training, values)
 
     def _plan_losses(self, batch: dict[str, torch.Tensor], training: bool, static=None) -> dict[str, torch.Tensor]:
-        """NLL of the window as the planner first sees it: s_0 known, everything after it masked
-        (``static``: the batch's ``encode_static`` and value maps, when already computed).
-
-        Planning starts from tau^0 = (s_0, [M], ..., [M]); the one-step-masked copies of Algorithm 1
-        never show the model that input, so without this term its first proposals are poor.
-        """
-        valid = batch["valid"]  # (B, T)
-        first = torch.zeros_like(valid)
-        first[:, 0] = True
-        # every step is a masked token, padding included: the planner does not know where the mission
-        # ends, so the number of unpadded steps must not tell the model the return-to-go
-        everything = torch.ones_like(valid)
-        out = self.model({**batch, "valid": everything}, everything, state_visible=first, static=static)
-        targets = valid & batch["expert"] if "expert" in batch else valid  # (B, T) the actions taught
-        n_a = self._count(targets, training)
-        plan_nll = (self.model.action_nll(out, batch["actions"], training=training) * targets).sum() / n_a
-        future = valid & ~first  # (B, T) states the model has to predict
-        plan_state_nll = self._state_nll(out, batch, future) / self._count(future, training)
-        togo0 = self.model.steps_to_go(batch["rtg"][:, 0])  # (B,) R_0 is hidden at step 0 too
-        plan_state_nll = plan_state_nll + F.cross_entropy(out.togo_logits[:, 0], togo0)
-        with torch.no_grad():
-            hit0 = (out.action_mean[:, 0].argmax(-1) == batch["actions"][:, 0]).float()  # (B,)
-            t0 = targets[:, 0].float()
-            acc0 = (hit0 * t0).sum() / t0.sum().clamp(min=1)
-        return {"plan_nll": plan_nll, "plan_state_nll": plan_state_nll, "plan_acc0": acc0, "plan_out": out}
-
-    @staticmethod
-    def _prefixed(logs: dict[str, Any]) -> dict[str, Any]:
-        """Plug-in logs under "train/": "disc/d_real" -> "train/d_real", "ga/recall" -> "train/ga_recall"."""
-        short = {"disc": "d_", "ga": "ga_"}
-        renamed = {}
-        for key, value in logs.items():
-            group, _, name = key.rpartition("/")
-            prefix = short.get(group, f"{group}_" if group else "")
-            renamed[f"train/{name if name.startswith(prefix) else prefix + name}"] = value
-        return renamed
+        """NLL of the window as the planner first sees it (``losses.plan_losses``)."""
+        return plan_losses(self, batch, training, static)
 
     def _check_finite(self, name: str, value: torch.Tensor) -> None:
         if not torch.isfinite(value).all():
@@ -338,85 +216,23 @@ class AdaptformerModule(pl.LightningModule):
             )
 
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int):
-        opts = self._optimizers()
-        policy_opt = opts[0]
-        disc = self.plugin("discriminator")
-        ga = self.plugin("goal_augmentation")
-        entropy_plugin = self.plugin("entropy")
-        logs: dict[str, torch.Tensor] = {}
-
-        # 1. policy (+ goal augmentation) step
-        with self.toggled_optimizer(policy_opt):
+        plugins = self.training_plugins()
+        policy_opt = self._optimizers()[0]
+        with self.toggled_optimizer(policy_opt):  # 1. the policy step, with the plug-ins' terms
             losses = self._masked_losses(batch, training=True)
-            loss = losses["nll"] + self.hparams.state_loss_weight * losses["state_nll"]
-            if "plan_nll" in losses:
-                w = self.hparams.plan_loss_weight
-                loss = loss + w * (losses["plan_nll"] + self.hparams.state_loss_weight * losses["plan_state_nll"])
-            if "value_loss" in losses:
-                loss = loss + self.hparams.value_supervision * losses["value_loss"]
-            if "value_move_loss" in losses:
-                loss = loss + self.hparams.value_move_supervision * losses["value_move_loss"]
-            if entropy_plugin is not None:
-                loss = loss + entropy_plugin.policy_term(losses["entropy"])
-            fake = real = None
-            if disc is not None:
-                real = disc.encode_states(batch["pos"], batch["direction"], batch["valid"])  # (B, T, F)
-                if disc.fakes == "plan":  # every state after s_0 from the planner's first pass
-                    fake = disc.encode_plan(losses["plan_out"], real)  # (B, T, F), differentiable
-                else:
-                    fake = disc.encode_predictions(losses["out"], losses["mask"], real)  # (B, T, F), differentiable
-                g_loss = disc.generator_loss(fake)
-                loss = loss + g_loss
-                logs["train/g_loss"] = g_loss.detach()
-            if ga is not None:
-                context = self.model.encode_context(batch)
-                ga_loss, ga_logs = ga.training_loss(self.model, _mission_goals(batch), context)
-                loss = loss + ga_loss
-                logs["train/ga_loss"] = ga_loss.detach()
-                logs.update(self._prefixed(ga_logs))
-            self._check_finite("train/loss", loss.detach())
-            policy_opt.zero_grad()
-            self.manual_backward(loss)
-            if self.hparams.grad_clip > 0:
-                self.clip_gradients(policy_opt, gradient_clip_val=self.hparams.grad_clip, gradient_clip_algorithm="norm")
-            policy_opt.step()
-
-        # 2. discriminator step
-        if disc is not None:
-            disc_opt = opts[1]
-            with self.toggled_optimizer(disc_opt):
-                d_loss, d_logs = disc.discriminator_loss(real, fake.detach())
-                self._check_finite("train/d_loss", d_loss.detach())
-                disc_opt.zero_grad()
-                self.manual_backward(d_loss)
-                if self.hparams.grad_clip > 0:
-                    self.clip_gradients(disc_opt, gradient_clip_val=self.hparams.grad_clip, gradient_clip_algorithm="norm")
-                disc_opt.step()
-            logs["train/d_loss"] = d_loss.detach()
-            logs.update(self._prefixed(d_logs))
-
-        # 3. dual step on λ1 (with the entropy averaged over processes, so every rank keeps the same λ1)
-        if entropy_plugin is not None:
-            h = losses["entropy"].detach()
-            if self.trainer is not None and self.trainer.world_size > 1:
-                h = self.trainer.strategy.reduce(h, reduce_op="mean")
-            entropy_plugin.dual_step(h)
-            logs["train/lambda1"] = entropy_plugin.lambda1.detach().clone()
-
+            loss, logs = policy_loss(self.hparams, losses), {}
+            for plugin in plugins:
+                term, plugin_logs = plugin.loss(self, batch, losses)
+                loss = loss if term is None else loss + term
+                logs.update(plugin_logs)
+            self.optimizer_step(policy_opt, loss, "train/loss")
+        for plugin in plugins:  # 2. the plug-ins' own steps (the discriminator's, the dual step on λ1)
+            logs.update(plugin.own_step(self, batch, losses))
         self.batches_seen += 1
-        logs.update(
-            {
-                "train/loss": loss.detach(),
-                "train/nll": losses["nll"].detach(),
-                "train/state_nll": losses["state_nll"].detach(),
-                "train/entropy": losses["entropy"].detach(),
-                "train/batches": self.batches_seen.float(),
-            }
-        )
-        for key in ("plan_nll", "plan_state_nll", "plan_acc0", "value_loss", "value_move_loss"):
-            if key in losses:
-                logs[f"train/{key}"] = losses[key].detach()
-        self.log_dict(logs, prog_bar=False, on_step=True, on_epoch=True, batch_size=batch["actions"].shape[0])
+        logs.update({"loss": loss.detach(), "batches": self.batches_seen.float()})
+        logs.update({k: losses[k].detach() for k in ("nll", "state_nll", "entropy", *LOGGED["train"]) if k in losses})
+        self.log_dict({f"train/{k}": v for k, v in logs.items()}, prog_bar=False, on_step=True, on_epoch=True,
+                      batch_size=batch["actions"].shape[0])
         self.log("nll", losses["nll"].detach(), prog_bar=True, on_step=True, on_epoch=False, logger=False)
         return loss.detach()
 
@@ -426,16 +242,12 @@ class AdaptformerModule(pl.LightningModule):
         self.log("val/nll", losses["nll"], on_epoch=True, prog_bar=True, batch_size=b, sync_dist=True)
         self.log("val/state_nll", losses["state_nll"], on_epoch=True, batch_size=b, sync_dist=True)
         self.log("val/entropy", losses["entropy"], on_epoch=True, batch_size=b, sync_dist=True)
-        for key in ("plan_nll", "plan_acc0", "value_loss", "value_move_loss"):
+        for key in LOGGED["val"]:
             if key in losses:
                 self.log(f"val/{key}", losses[key], on_epoch=True, batch_size=b, sync_dist=True)
-        ga = self.plugin("goal_augmentation")
-        if ga is not None:
-            context = self.model.encode_context(batch)
-            proposals, _ = ga.propose(context)
-            recall = ga.recall(proposals, batch["goals"])
-            if recall == recall:  # nan when the batch has no goal labels
-                self.log("val/goal_recall", recall, on_epoch=True, batch_size=b, sync_dist=True)
+        for plugin in self.training_plugins():
+            for key, value in plugin.validation_logs(self, batch).items():
+                self.log(f"val/{key}", value, on_epoch=True, batch_size=b, sync_dist=True)
 
     # ------------------------------------------------------------------ checkpoints
     def on_fit_start(self) -> None:
@@ -453,6 +265,7 @@ class AdaptformerModule(pl.LightningModule):
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         check_schema_version(checkpoint)
+        drop_retired(checkpoint.get("hyper_parameters") or {})  # one line for a retired option it used
         if "adaptformer_tokenizer" in checkpoint:
             self.tokenizer = MissionTokenizer.from_dict(checkpoint["adaptformer_tokenizer"])
         self.train_env = checkpoint.get("adaptformer_train_env") or checkpoint.get(
@@ -469,29 +282,11 @@ class AdaptformerModule(pl.LightningModule):
 
     # ------------------------------------------------------------------ planning
     def make_planner(self, **overrides):
-        """The Gibbs planner over this module's model and plug-ins (used by validation and `test`)."""
-        from adaptformer.planner import GibbsPlanner, PlannerConfig, apply_overrides
+        """The Gibbs planner over this module's model, plug-ins and planner settings, with these overrides
+        (``adaptformer.planner.build.build_planner``, the builder of validation and `test`)."""
+        from adaptformer.planner.build import build_planner
 
-        cfg = apply_overrides({"horizon": self.config.horizon, **self.planner_config}, overrides)
-        return GibbsPlanner(
-            model=self.model,
-            config=PlannerConfig.from_dict(cfg),
-            goal_augmentation=self.plugin("goal_augmentation"),
-            goal_source=overrides.get("goal_source", self.goal_source) if self.config.use_goal_conditioning else "none",
-            lambda1=self.plugin("entropy") or 0.0,
-            tokenizer=self.tokenizer,
-            use_subgoal=self.hparams.get("use_subgoal", True),
-        )
-
-
-def _mission_goals(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """The batch as goal augmentation learns from it: windows relabelled in hindsight (online
-    fine-tuning) keep their sub-goal but have no goal labels, since their goals are what the episode
-    reached, not what the mission names."""
-    if "hindsight" not in batch:
-        return batch
-    hide = batch["hindsight"][:, None, None]  # (B, 1, 1)
-    return {**batch, "goals": torch.where(hide, torch.full_like(batch["goals"], -1), batch["goals"])}
+        return build_planner(self, overrides=overrides)
 
 
 def _rng_state() -> dict[str, Any]:

@@ -1,12 +1,11 @@
 """PlannerCallback: Gibbs rollouts on held-out maps during validation, logged as val/success.
 
-What it needs from the LightningModule (duck-typed):
-
-* preferably ``make_planner(**overrides) -> GibbsPlanner``;
-* otherwise the attributes ``model`` (EnergyTransformer), ``plugins`` (nn.ModuleDict by name:
-  ``goal_augmentation`` proposes goals, ``entropy`` holds the ``lambda1`` buffer), ``goal_source``
-  ("augmentation" | "oracle" | "none"), ``planner_config`` (dict of PlannerConfig fields) and,
-  optionally, ``tokenizer`` (a MissionTokenizer; the fixed default vocabulary otherwise).
+The planner comes from ``adaptformer.planner.build.build_planner``, the one builder of `adaptformer test`
+and ``AdaptformerModule.make_planner``, so validation plans as a test does. What it reads of the
+LightningModule (duck-typed): ``model`` (EnergyTransformer), ``plugins`` (nn.ModuleDict by name:
+``goal_augmentation`` proposes goals, ``entropy`` holds the ``lambda1`` buffer), ``planner_config``
+(dict of PlannerConfig fields), ``goal_source`` and ``use_subgoal`` (its hparams, or attributes of those
+names) and, optionally, ``tokenizer`` (a MissionTokenizer; the fixed default vocabulary otherwise).
 
 Maps are sharded across ranks (rank r takes maps r, r + world, ...); the means are torchmetrics
 ``MeanMetric`` (synced across processes) logged with ``sync_dist=True`` so ModelCheckpoint can
@@ -32,25 +31,13 @@ import lightning as L
 import torch
 from torchmetrics import MeanMetric
 
+from adaptformer.planner import build as planner_build
 from adaptformer.planner.rollout import run_episodes
 
 
 def build_planner(pl_module, **overrides):
-    """The module's planner: ``make_planner`` if it has one, else built from its attributes."""
-    if hasattr(pl_module, "make_planner"):
-        return pl_module.make_planner(**overrides)
-    from adaptformer.planner import GibbsPlanner, PlannerConfig, apply_overrides
-
-    plugins = getattr(pl_module, "plugins", {}) or {}
-    cfg = apply_overrides(getattr(pl_module, "planner_config", None), overrides)
-    return GibbsPlanner(
-        model=pl_module.model,
-        config=PlannerConfig.from_dict(cfg),
-        goal_augmentation=plugins["goal_augmentation"] if "goal_augmentation" in plugins else None,
-        goal_source=getattr(pl_module, "goal_source", None),
-        lambda1=plugins["entropy"] if "entropy" in plugins else 0.0,
-        tokenizer=getattr(pl_module, "tokenizer", None),
-    )
+    """The module's validation planner: ``planner.build.build_planner`` with these overrides."""
+    return planner_build.build_planner(pl_module, overrides=overrides)
 
 
 class PlannerCallback(L.Callback):

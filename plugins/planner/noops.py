@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 from adaptformer import FORWARD, N_ACTIONS, TURN_ACTIONS
 from adaptformer.envs.cells import ahead, local_situation, place, pose, same_state, situation, stand_on
+from adaptformer.planner.plugin import PlannerPlugin, register_planner_plugin
 from adaptformer.streams import P_EXPLORE, hash_uniform
-from plugins.planner.base import PlannerPlugin, register_planner_plugin
 
 SCOPES = ("situation", "local")
 

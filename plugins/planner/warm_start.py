@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from plugins.planner.base import PlannerPlugin, register_planner_plugin
+from adaptformer.planner.plugin import PlannerPlugin, register_planner_plugin
 
 
 @register_planner_plugin("warm_start")

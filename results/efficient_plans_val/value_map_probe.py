@@ -12,9 +12,9 @@ Two sources of the map:
     # can a value module learn distances from the demonstrations' steps to go at all? A fresh model
     # (configs/maze.yaml's sizes), only its cell embeddings and value module trained, on the loss of
     # model.value_supervision alone, for --fit-steps batches of the GoToObjMazeS4 demonstrations
-    python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind vin
-    python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind shortest_path
-    python results/efficient_plans_val/value_map_probe.py --fit-steps 400 --kind shortest_path --moves 1
+    python results/efficient_plans_val/value_map_probe.py --fit-steps 400
+    # (the value iteration network, --kind vin, and --moves, model.value_move_supervision, are retired:
+    # docs/retired.md; their runs read with the commit named there)
     # where the map is right, does the policy follow it? (a saved run of the same checkpoint)
     python results/efficient_plans_val/value_map_probe.py --ckpt CKPT --crosstab RESULTS [--episodes 40]
 """
@@ -111,7 +111,7 @@ def crosstab(model, results: str, episodes: int) -> dict:
     return tab
 
 
-def fit(kind: str, steps: int, lr: float, seed: int, K: int, moves: float):
+def fit(steps: int, lr: float, seed: int, K: int):
     """A fresh module with configs/maze.yaml's model, its value map fitted by the value_supervision loss alone."""
     from adaptformer.data.datamodule import AdaptformerDataModule
     from adaptformer.training.module import AdaptformerModule
@@ -121,8 +121,7 @@ def fit(kind: str, steps: int, lr: float, seed: int, K: int, moves: float):
     dm.setup("fit")
     torch.manual_seed(seed)
     module = AdaptformerModule(grid_size=dm.grid_size, vocab_size=dm.vocab_size, horizon=8, value_iteration=K,
-                               value_iteration_kind=kind, value_supervision=1.0, value_move_supervision=moves,
-                               plugins={},
+                               value_supervision=1.0, plugins={},
                                goal_source="oracle")
     model = module.model
     enc = model.grid_encoder
@@ -134,7 +133,7 @@ def fit(kind: str, steps: int, lr: float, seed: int, K: int, moves: float):
     for step in range(steps):
         batch = dm.train_set.batch(torch.randint(0, len(dm.train_set), (64,), generator=g))
         parts = module._value_losses(batch, training=False)
-        loss = parts["value_loss"] + moves * parts.get("value_move_loss", 0.0)
+        loss = parts["value_loss"]
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -148,11 +147,9 @@ def main() -> None:
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--ckpt", help="a checkpoint trained with model.value_iteration > 0")
     src.add_argument("--fit-steps", type=int, help="fit a fresh value module for this many batches instead")
-    ap.add_argument("--kind", default="vin", choices=["vin", "shortest_path"], help="with --fit-steps")
     ap.add_argument("--iterations", type=int, default=20, help="K, with --fit-steps")
     ap.add_argument("--lr", type=float, default=3e-3, help="Adam's, with --fit-steps")
     ap.add_argument("--seed", type=int, default=0, help="with --fit-steps")
-    ap.add_argument("--moves", type=float, default=0.0, help="with --fit-steps: model.value_move_supervision")
     ap.add_argument("--crosstab", metavar="RESULTS", help="with --ckpt: a saved run of it (adaptformer test --out): "
                     "the steps taken 9+ from the goal, by whether the map's descent is right there")
     ap.add_argument("--episodes", type=int, default=40, help="with --crosstab: successful episodes read")
@@ -168,9 +165,8 @@ def main() -> None:
             raise SystemExit(f"{args.ckpt}: trained without model.value_iteration; nothing to probe")
         what = args.ckpt
     else:
-        model = fit(args.kind, args.fit_steps, args.lr, args.seed, args.iterations, args.moves).eval()
-        what = (f"{args.kind} (K={args.iterations}) fitted for {args.fit_steps} batches, lr {args.lr}, seed {args.seed}, "
-                f"value_move_supervision {args.moves}")
+        model = fit(args.fit_steps, args.lr, args.seed, args.iterations).eval()
+        what = f"the value map (K={args.iterations}) fitted for {args.fit_steps} batches, lr {args.lr}, seed {args.seed}"
     if args.crosstab:
         if not args.ckpt:
             raise SystemExit("--crosstab reads a checkpoint's map: give --ckpt")

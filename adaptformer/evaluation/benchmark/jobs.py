@@ -9,6 +9,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from adaptformer.configs import config_dir, missing_hint, shown
+from adaptformer.planner.build import OWN_PRESET, PresetError, load_preset, preset_names
 
 # the shipped configs (adaptformer/configs.py: the checkout's configs/, or a wheel's copy), wherever
 # the command runs from; read at each use, so a test may point it at a copy
@@ -39,7 +40,7 @@ DEFAULT_DEMOS = (50, 100, 250, 500, 1000)
 TABLES = ("1", "2", "demos", "landscape")
 # the planner a row is evaluated with: "config", the checkpoint's own (its row config and method
 # overlay, as validation used in training), or a preset configs/planners/<name>.yaml applied on top
-OWN_PLANNER = "config"
+OWN_PLANNER = OWN_PRESET
 
 
 def planner_dir() -> Path:
@@ -113,30 +114,16 @@ class Job:
 
 
 def planner_presets() -> tuple[str, ...]:
-    return (OWN_PLANNER, *sorted(p.stem for p in planner_dir().glob("*.yaml")))
+    return preset_names(planner_dir())
 
 
 def planner_preset(name: str) -> dict:
-    """The planner overrides of preset ``name`` ({} for the checkpoint's own planner), checked."""
-    if name == OWN_PLANNER:
-        return {}
-    import yaml
-
-    from adaptformer.planner import PlannerConfig, apply_overrides
-
-    path = planner_dir() / f"{name}.yaml"
-    if not path.exists():
-        hint = "" if planner_dir().is_dir() else f"; {missing_hint(CONFIG_DIR)}"
-        raise BenchmarkError(f"unknown planner preset {name!r}; valid presets: {', '.join(planner_presets())} "
-                             f"(the files of {shown(planner_dir())}/){hint}")
+    """The planner overrides of preset ``name`` ({} for the checkpoint's own planner), checked
+    (``planner.build.load_preset`` of this module's CONFIG_DIR; names only: a row's key holds its name)."""
     try:
-        preset = yaml.safe_load(path.read_text()) or {}
-        if not isinstance(preset, dict):
-            raise ValueError("not a mapping of planner settings")
-        PlannerConfig.from_dict(apply_overrides({}, preset))
-    except (OSError, ValueError, yaml.YAMLError) as e:
-        raise BenchmarkError(f"{shown(path)}: {' '.join(str(e).split())}: fix the preset or restore it") from None
-    return preset
+        return load_preset(name, planner_dir(), paths=False)
+    except PresetError as e:
+        raise BenchmarkError(str(e)) from None
 
 
 def valid_methods(table: str) -> tuple[str, ...]:

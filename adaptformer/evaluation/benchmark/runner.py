@@ -31,9 +31,12 @@ def evaluate_checkpoint(ckpt: str, env: str, stochastic: float, settings: Settin
         _MODULES[ckpt] = load_module(ckpt)
     module = _MODULES[ckpt]
     check_env_fits(module, env)
+    from adaptformer.planner.build import build_planner
     from adaptformer.planner.config import parse_overrides as parse_planner_overrides
 
-    planner = module.make_planner(seed=0, **(preset or {}), **parse_planner_overrides(list(settings.planner)))
+    # the preset's fields and the run's --planner overrides, each set over the checkpoint's planner
+    planner = build_planner(module, overrides={"seed": 0, **(preset or {}),
+                                               **parse_planner_overrides(list(settings.planner))})
     summaries = evaluate(planner, [env], stochastic=stochastic, out_dir=out_dir, n_maps=settings.episodes,
                          n_starts=settings.starts, n_seeds=settings.seeds, batch_envs=settings.batch_envs,
                          progress=progress, meta={"checkpoint": ckpt, "train_env": module.train_env})

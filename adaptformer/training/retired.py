@@ -1,0 +1,58 @@
+"""Model options removed for measuring no gain (docs/retired.md), as checkpoints written before still
+carry them in their hyperparameters.
+
+A checkpoint whose retired option changed nothing (its old default where it was inert, or the one
+setting the code still computes) loads with the key dropped; one that really used a retired setting
+gets one line naming the option and the last commit that reads it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+# the last commit whose code reads the options below (`git checkout` it to load such a checkpoint)
+LAST_COMMIT = "44cd3a2"
+
+
+@dataclass(frozen=True)
+class Retired:
+    kept: object  # the one value whose computation the code keeps (the option's key is dropped)
+    needs_maps: bool  # the option only acted with value maps built (value_iteration > 0, goal tokens on)
+    what: str  # what the retired settings were
+    now: str  # what the code computes instead
+
+
+RETIRED_MODEL_OPTIONS = {
+    "value_iteration_kind": Retired(
+        "shortest_path", True, "the value maps as a value iteration network",
+        "value maps are the Bellman-Ford form only (as value_iteration_kind=shortest_path)"),
+    "value_features": Retired(
+        "relative", True, "the maps' raw values at five cells in the state token",
+        "the state token reads the neighbours' differences only (as value_features=relative)"),
+    "value_move_supervision": Retired(
+        0.0, False, "a cross-entropy of the demonstrations' moves over the value maps",
+        "that loss is gone (as value_move_supervision=0)"),
+}
+
+
+class RetiredOptionError(ValueError):
+    """A checkpoint that used a retired model option; the message is one line."""
+
+
+def drop_retired(hparams: Mapping) -> dict:
+    """``hparams`` without the retired model options that changed nothing; RetiredOptionError for one
+    that was used."""
+    maps = int(hparams.get("value_iteration", 0) or 0) > 0 and bool(hparams.get("use_goal_conditioning", True))
+    out = dict(hparams)
+    for name, option in RETIRED_MODEL_OPTIONS.items():
+        if name not in out:
+            continue
+        value = out.pop(name)
+        if value == option.kept or (option.needs_maps and not maps):
+            continue
+        raise RetiredOptionError(
+            f"model.{name}={value!r} is retired ({option.what}; no measured gain: docs/retired.md) and "
+            f"{option.now}: load it with adaptformer at commit {LAST_COMMIT}, the last that reads it "
+            f"(git checkout {LAST_COMMIT}), or retrain without it")
+    return out
