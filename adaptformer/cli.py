@@ -88,6 +88,9 @@ def _lightning_cli(argv: list[str]) -> None:
                 logger = self.trainer.logger  # continue_run's folder or a fixed version: its earlier rows kept
                 set_aside_metrics(getattr(logger, "log_dir", None) if logger is not None else None)
             self.trainer.callbacks.append(SaveOnInterrupt())  # SIGTERM / Ctrl-C: last.ckpt after the batch
+            from adaptformer.training.progress import add_epoch_lines
+
+            add_epoch_lines(self.trainer)  # stdout not a terminal, or no bar: one line per epoch instead
 
         def before_validate(self):
             self._resolve_last(self.subcommand)

@@ -260,7 +260,7 @@ def test_every_demos_worker_starts_with_ctrl_c_blocked():
 
     pool = _Pool(2, stall_timeout=60)
     try:
-        pool._start()
+        pool.start()
         for p, _ in pool.workers:
             status = dict(line.split(":", 1) for line in Path(f"/proc/{p.pid}/status").read_text().splitlines())
             assert int(status["SigBlk"], 16) & (1 << (signal.SIGINT - 1)), (p.pid, status["SigBlk"])

@@ -13,13 +13,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import multiprocessing as mp
 import os
 import signal
 import sys
 import threading
 import time
-import types
 import uuid
 from pathlib import Path
 from typing import Any, Sequence
@@ -35,16 +33,13 @@ from .storage import (
     write_dataset,
 )
 from .tokenizer import MissionTokenizer
+from .workers import WorkerError, WorkerPool
 
 EXPERTS = ("bot", "bfs", "random")
 
 
 class DemosError(ValueError):
     """Bad request for demonstrations (episodes < 1, unknown expert, unwritable output, ...)."""
-
-
-class WorkerError(RuntimeError):
-    """A worker process died or stopped answering."""
 
 
 class DemosTerminated(SystemExit):
@@ -78,177 +73,17 @@ def _one(job: tuple) -> Any:
         return expert_episode(env_id, seed, expert, max_steps=max_steps)
 
 
-def _worker_init() -> None:
-    """In each worker: Ctrl-C (SIGINT, sent to the whole terminal process group) and SIGTERM are the
-    parent's to handle, which stops the workers (no traceback from each); its stdout goes nowhere."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)
-    os.close(devnull)
+def _warm_up() -> None:
+    """In each worker before its first job: the expert's imports (gymnasium, MiniGrid, the levels)."""
+    import adaptformer.envs.experts  # noqa: F401
 
 
-class _WorkerProcess(mp.get_context("spawn").Process):
-    """A spawned worker (a fresh interpreter: no lock of the parent's threads, torch's or Lightning's,
-    is inherited in whatever state a fork would copy). It starts with SIGINT blocked (then ignored),
-    from its first instruction, and without the parent's main script: spawn would otherwise run the
-    caller's script again in each worker (a script without ``if __name__ == "__main__"`` would
-    generate demonstrations in every worker); the workers need nothing of it."""
-
-    def start(self):
-        main = sys.modules["__main__"]
-        # SIGINT blocked (not ignored) in this thread while the worker is made: the worker inherits
-        # the blocked mask through fork and exec, so it never sees Ctrl-C, while a Ctrl-C that arrives
-        # meanwhile stays pending here (or goes to another thread) and still stops the parent
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-        sys.modules["__main__"] = types.ModuleType("__main__")
-        try:
-            super().start()
-        finally:
-            sys.modules["__main__"] = main
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-def _serve(conn) -> None:
-    """A worker's loop: a job from the parent, ``_one`` of it back (or the exception it raised), until
-    the parent sends None or goes away."""
-    _worker_init()
-    while True:
-        try:
-            job = conn.recv()
-        except (EOFError, OSError):
-            return
-        if job is None:
-            return
-        try:
-            reply = ("ok", _one(job))
-        except Exception as e:  # the parent raises it, with its own type and message
-            reply = ("error", e)
-        try:
-            conn.send(reply)
-        except Exception as e:  # an exception that does not pickle: its text
-            conn.send(("error", RuntimeError(f"{type(e).__name__}: {e}")))
-
-
-WAIT_SLICE = 0.5  # seconds: how long the parent's wait for a worker lasts before it looks at signals
-
-
-class _Pool:
-    """``n`` spawned worker processes running ``_one``, one job each at a time over a pipe; results in
-    job order. No threads: Ctrl-C or SIGTERM in the parent stops it wherever it is, and ``close`` ends
-    the workers without waiting on any queue or pool thread."""
+class _Pool(WorkerPool):
+    """The demonstration workers: ``n`` spawned processes running ``_one``, started and warmed up
+    before the first seed is handed out."""
 
     def __init__(self, n: int, stall_timeout: float):
-        self.context = mp.get_context("spawn")
-        self.n, self.window = n, 2 * n  # jobs dispatched and not yet consumed, at most
-        self.stall_timeout = stall_timeout
-        self.workers: list[tuple[mp.Process, Any]] = []  # (process, the parent's end of its pipe)
-        self.busy: dict = {}  # the parent's end of a worker's pipe -> sequence number of its job
-
-    def _start(self) -> None:
-        from multiprocessing import resource_tracker
-
-        # the tracker first: launching it unblocks SIGINT (its own SIG_BLOCK / SIG_UNBLOCK), which would
-        # undo the block _WorkerProcess.start holds while the first worker is made
-        resource_tracker.ensure_running()
-        for _ in range(self.n):
-            parent, child = self.context.Pipe()
-            p = _WorkerProcess(target=_serve, args=(child,), daemon=True)
-            self.workers.append((p, parent))
-            p.start()
-            child.close()
-
-    def imap(self, jobs):
-        """Results of ``jobs`` (read lazily), in order; an exception raised by a job is raised here,
-        a worker that died, or no result for ``stall_timeout`` seconds, is a ``WorkerError``."""
-        from multiprocessing.connection import wait
-
-        if not self.workers:
-            self._start()
-        jobs = iter(jobs)
-        idle = [conn for _, conn in self.workers]
-        busy = self.busy
-        done: dict = {}  # sequence number -> ("ok", value) | ("error", exception)
-        sent = consumed = 0
-        exhausted = False
-        while True:
-            while idle and not exhausted and sent - consumed < self.window:
-                job = next(jobs, None)
-                if job is None:
-                    exhausted = True
-                    break
-                conn = idle.pop()
-                conn.send(job)
-                busy[conn], sent = sent, sent + 1
-            if consumed in done:
-                status, value = done.pop(consumed)
-                consumed += 1
-                if status == "error":
-                    raise value
-                yield value
-                continue
-            if not busy:
-                return
-            sentinels = {p.sentinel: p for p, _ in self.workers}
-            ready = self._wait(wait, [*busy, *sentinels])
-            for r in ready:
-                if r in busy:
-                    try:
-                        done[busy[r]] = r.recv()
-                    except (EOFError, OSError):
-                        continue  # its process died: its sentinel says so (below, or the next wait)
-                    del busy[r]
-                    idle.append(r)
-            dead = [sentinels[r] for r in ready if r in sentinels]
-            if dead:
-                for p in dead:
-                    p.join(5)
-                raise WorkerError(f"a demonstration worker process died (exit code {self._exit_code(dead)}); "
-                                  f"rerun with --workers 1 to see the error")
-
-    def _wait(self, wait, conns) -> list:
-        """The ready ones of conns, waiting in slices of at most WAIT_SLICE seconds: a Ctrl-C or SIGTERM
-        the kernel hands to another thread of this process (tqdm's monitor, say) does not wake this
-        one's wait, and Python runs the handler only when the wait returns. No answer for
-        ``stall_timeout`` seconds is a ``WorkerError``."""
-        t0 = time.monotonic()
-        while True:
-            left = self.stall_timeout - (time.monotonic() - t0)
-            if left <= 0:
-                raise WorkerError(f"no demonstration worker answered for {self.stall_timeout:.0f} s; "
-                                  f"rerun with --workers 1")
-            ready = wait(conns, timeout=min(WAIT_SLICE, left))
-            if ready:
-                return ready
-
-    @staticmethod
-    def _exit_code(dead) -> int | str:
-        codes = [p.exitcode for p in dead if p.exitcode is not None]
-        return codes[0] if codes else "unknown"
-
-    def close(self, now: bool) -> None:
-        """Stop the workers: the idle ones asked to end, the others (an episode nobody will read) and,
-        with ``now`` (an error, Ctrl-C, SIGTERM), all of them killed at once."""
-        for p, conn in self.workers:
-            asked = False
-            if not now and conn not in self.busy:
-                try:
-                    conn.send(None)
-                    asked = True
-                except (OSError, ValueError):
-                    pass
-            if not asked and p.pid is not None:
-                p.kill()
-        for p, conn in self.workers:
-            if p.pid is None:  # interrupted before it started
-                conn.close()
-                continue
-            p.join(10)
-            if p.is_alive():  # did not end when asked: ended here
-                p.kill()
-                p.join(10)
-            conn.close()
-        self.workers, self.busy = [], {}
+        super().__init__(n, stall_timeout, _one, _warm_up)
 
 
 def collect_episodes(
@@ -285,6 +120,7 @@ def collect_episodes(
                 # outright, the parent would leave them running)
                 old_term = signal.signal(signal.SIGTERM, _terminate)
             pool = _Pool(workers, stall_timeout)
+            pool.start()  # every worker up and warmed up before the first seed is handed out
             results = pool.imap(jobs)
         else:
             results = map(_one, jobs)
@@ -303,10 +139,12 @@ def collect_episodes(
         finished = True
     finally:
         bar.close()
-        if pool is not None:
-            pool.close(now=not finished)
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
+        try:
+            if pool is not None:
+                pool.close(now=not finished)  # a SIGTERM meanwhile is raised when the workers are gone
+        finally:
+            if old_term is not None:
+                signal.signal(signal.SIGTERM, old_term)
     return kept, tried
 
 
@@ -514,6 +352,6 @@ def demos_main(argv: Sequence[str] | None = None) -> int:
 
 
 __all__ = [
-    "EXPERTS", "DemosError", "collect_episodes", "generate_demos", "ensure_dataset",
+    "EXPERTS", "DemosError", "WorkerError", "collect_episodes", "generate_demos", "ensure_dataset",
     "demos_main", "build_parser", "generate_hint", "data_root",
 ]

@@ -59,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true",
                    help="print the planned trainings and evaluations, what is cached and the expected wall time "
                         "with --jobs; run nothing")
+    p.add_argument("--calibrate", action="store_true",
+                   help="with --dry-run: time a few batches of the reference training of configs/benchmark.yaml's "
+                        "minutes_basis on this machine and scale the expected minutes by it (about a minute)")
     p.add_argument("--no-progress", action="store_true", help="no inner progress bars (phase lines only)")
     g = p.add_argument_group("--table landscape")
     g.add_argument("--ckpt", default=None, help="checkpoint to draw (default: train/reuse the row's Adaptformer)")
@@ -86,6 +89,8 @@ def benchmark_main(argv: list[str]) -> list[dict]:
 
 def _benchmark_main(argv: list[str]) -> list[dict]:
     args = build_parser().parse_args(argv)
+    if args.calibrate and not args.dry_run:
+        raise BenchmarkError("--calibrate scales the estimate of --dry-run: add --dry-run")
     settings = _settings(args)
     command = ("adaptformer benchmark " + shlex.join(argv)).strip() if argv else "adaptformer benchmark"
     if args.table == "landscape":

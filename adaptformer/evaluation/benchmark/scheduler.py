@@ -146,7 +146,12 @@ def _found(args, work: Path, job: Job, settings: Settings, digest: str):
 def dry_run(args, jobs: list[Job], settings: Settings, minutes: dict) -> None:
     """Print what a run would train and evaluate, what of it is cached, and the expected wall time
     with --jobs lanes (moves and writes nothing)."""
+    from adaptformer.evaluation.benchmark.estimate import calibrate, estimate_note, read_basis
+
     work, lanes = Path(args.work), max(1, args.jobs)
+    basis = read_basis()
+    calibration = calibrate(basis, lanes) if getattr(args, "calibrate", False) else None
+    scale = calibration.factor if calibration is not None else 1.0
     groups = longest_first(training_groups(jobs), minutes) if lanes > 1 else training_groups(jobs)
     n_train = n_eval = 0
     costs = []
@@ -157,7 +162,7 @@ def dry_run(args, jobs: list[Job], settings: Settings, minutes: dict) -> None:
         rdir = run_dir(work, spec, settings)
         trains, plan = training_plan(rdir, spec, args.force) if todo else (False, " (not needed: its rows are cached)")
         n_train, n_eval = n_train + trains, n_eval + todo
-        cost = expected_minutes(spec, minutes) * (1.0 if trains else 0.25 * todo / max(1, len(group)))
+        cost = scale * expected_minutes(spec, minutes) * (1.0 if trains else 0.25 * todo / max(1, len(group)))
         costs.append(cost)
         print(f"train {shown(spec.row_config)} + {shown(spec.overlay)}"
               f"{f' (demos {spec.demos})' if spec.demos else ''}"
@@ -168,5 +173,5 @@ def dry_run(args, jobs: list[Job], settings: Settings, minutes: dict) -> None:
             print(f"  evaluate {j.key} -> {row_paths(work, j)[0]}{note}")
     wall = packed_wall_minutes(costs, lanes)
     print(f"{len(groups)} trainings ({n_train} to run), {len(jobs)} evaluations ({n_eval} to run); "
-          f"expected wall time ~{wall / 60:.1f} h with --jobs {lanes} on a 2-core CPU "
-          f"(configs/benchmark.yaml minutes); outputs under {args.out}")
+          f"expected wall time ~{wall / 60:.1f} h with --jobs {lanes} {estimate_note(basis, calibration)}; "
+          f"outputs under {args.out}")
