@@ -123,7 +123,7 @@ def test_online_maps_are_disjoint_from_validation_test_and_demonstration_seeds()
     from adaptformer.envs import ENV_INFO, ONLINE_SEED_BASE
     from adaptformer.envs.registry import VAL_SEED_BASE
     from adaptformer.evaluation.protocol import protocol_specs
-    from adaptformer.online.finetune import FinetuneError, FinetuneSettings
+    from adaptformer.online.runfiles import FinetuneError, FinetuneSettings
 
     big = FinetuneSettings(env="GoToObjMazeS4G2Close", rounds=20, episodes=100)
     big.check()

@@ -7,7 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from adaptformer.online.finetune import ENTROPY_READINGS, EVAL_SPLITS, FinetuneSettings, finetune
+from adaptformer.online.finetune import finetune
+from adaptformer.online.runfiles import ENTROPY_READINGS, EVAL_SPLITS, FinetuneSettings
 from adaptformer.online.hindsight import RELABELLINGS
 
 

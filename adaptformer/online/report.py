@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptformer.online.finetune import RUN_FILE, FinetuneError, FinetuneSettings
+from adaptformer.online.runfiles import BEFORE_SETTING, RUN_FILE, FinetuneError, FinetuneSettings
 
 METHOD_OF_SOURCE = {"augmentation": "adaptformer", "oracle": "leap", "none": "leap_no_gc"}
 KEYS = ("success_mean", "success_std", "spl", "length_over_optimal", "mean_length_success", "mean_optimal_success",
@@ -31,9 +31,11 @@ def variant_label(settings: dict) -> str:
     parts = []
     if settings.get("preset", "paper") != "paper":
         parts.append(f"rollouts: {settings['preset']} preset")
-    for key in ("entropy", "beta", "temperature", "online_fraction", "lr", "steps", "episodes", "max_steps", "buffer"):
-        if key in settings and settings[key] != d[key]:
-            parts.append(f"{key}={settings[key]}")
+    for key in ("entropy", "beta", "temperature", "online_fraction", "lr", "steps", "episodes", "max_steps", "buffer",
+                "relabel"):
+        value = settings.get(key, BEFORE_SETTING.get(key, d[key]))
+        if value != d[key]:
+            parts.append(f"{key}={value}")
     if settings.get("planner"):
         parts.append("planner " + ",".join(f"{k}={v}" for k, v in sorted(settings["planner"].items())))
     return "online" + (f" ({'; '.join(parts)})" if parts else "")
