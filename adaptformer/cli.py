@@ -60,9 +60,147 @@ def _check_ckpt_path(argv: list[str]) -> None:
         read_checkpoint(value)
 
 
+def _ckpt_hparams_without_retired(path: str) -> dict | None:
+    """The hyperparameters of checkpoint ``path`` less the retired model options (training/retired.py)
+    that changed nothing there, where it has any; None where it has none (LightningCLI reads it as it
+    is). One line (CLIError) for a retired option the checkpoint really used."""
+    from adaptformer.training.checkpoint import read_checkpoint
+    from adaptformer.training.retired import RETIRED_MODEL_OPTIONS, RetiredOptionError, drop_retired
+
+    hparams = dict(read_checkpoint(path).get("hyper_parameters") or {})
+    if not any(name in hparams for name in RETIRED_MODEL_OPTIONS):
+        return None
+    try:
+        hparams = drop_retired(hparams)
+    except RetiredOptionError as err:
+        raise CLIError(f"{path}: {err}") from None
+    hparams.pop("_instantiator", None)
+    return hparams
+
+
+def _retired_sources(argv: list[str]) -> dict[str, list[tuple[str, object]]]:
+    """retired model option -> [(where, value)] for each time argv sets it: ``--model.X V``,
+    ``--model.X=V``, ``--model '{X: V}'``, or the ``model`` section of a ``--config`` file or text.
+    A value not known (a file that does not read) is left out; this only words an error."""
+    import yaml
+
+    from adaptformer.training.retired import RETIRED_MODEL_OPTIONS
+
+    found: dict[str, list[tuple[str, object]]] = {}
+
+    def section(model, where: str) -> None:
+        if isinstance(model, dict):
+            for name in RETIRED_MODEL_OPTIONS:
+                if name in model:
+                    found.setdefault(name, []).append((where, model[name]))
+
+    def load(text: str):
+        try:
+            return yaml.safe_load(text)
+        except yaml.YAMLError:
+            return None
+
+    for i, arg in enumerate(argv):
+        key, eq, value = arg.partition("=")
+        if not eq:
+            value = argv[i + 1] if i + 1 < len(argv) else ""
+        if key == "--model":
+            section(load(value), "the command line")
+        elif key.startswith("--model.") and key[len("--model."):] in RETIRED_MODEL_OPTIONS:
+            found.setdefault(key[len("--model."):], []).append(("the command line", load(value)))
+    for _, _, value in _config_values(argv):
+        if _inline_config(value):
+            cfg, where = load(value), "the --config text"
+        else:
+            try:
+                cfg, where = load(Path(value).read_text()), value
+            except OSError:
+                continue
+        if isinstance(cfg, dict):
+            section(cfg.get("model"), where)
+    return found
+
+
+def _retired_option_line(text: str, argv: list[str]) -> str | None:
+    """The one line for a jsonargparse error about a retired model option (an unrecognized
+    ``--model.X``, or "Group 'model' does not accept option 'X'" from a config such as an old run's
+    config.yaml): which options are retired (docs/retired.md), what the code computes instead, and the
+    last commit that reads them; None for an error about anything else."""
+    import re
+
+    from adaptformer.training.retired import LAST_COMMIT, RETIRED_MODEL_OPTIONS
+
+    named = [n for n in RETIRED_MODEL_OPTIONS if re.search(rf"\b{n}\b", text)]
+    if not named:
+        return None
+    sources = _retired_sources(argv)
+    names = [n for n in RETIRED_MODEL_OPTIONS if n in named or n in sources]
+    shown = []
+    for name in names:
+        values = {repr(v) for _, v in sources.get(name, []) if v is not None}
+        shown.append(f"model.{name}" + (f"={values.pop()}" if len(values) == 1 else ""))
+    where = list(dict.fromkeys(w for n in names for w, _ in sources.get(n, [])))
+    it = "it" if len(names) == 1 else "them"
+    if len(names) == 1:
+        option = RETIRED_MODEL_OPTIONS[names[0]]
+        said = f"{shown[0]} is retired ({option.what}; no measured gain: docs/retired.md) and {option.now}"
+    else:
+        now = "; ".join(RETIRED_MODEL_OPTIONS[n].now for n in names)
+        said = f"{', '.join(shown[:-1])} and {shown[-1]} are retired (no measured gain: docs/retired.md): {now}"
+    place = f" from {' and '.join(where)}" if where else ""
+    return (f"{said}: remove {it}{place}, or use adaptformer at commit {LAST_COMMIT}, the last that reads {it} "
+            f"(git checkout {LAST_COMMIT})")
+
+
+CONFIG_FLAGS = ("--config", "-c")  # LightningCLI's config-file option and its short form
+
+
+def _config_values(argv: list[str]):
+    """(index, prefix, value) of every ``--config X`` / ``--config=X`` / ``-c X`` in argv: argv[index]
+    is ``prefix + value``, the prefix ``--config=`` for the joined form and empty otherwise."""
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg in CONFIG_FLAGS and i + 1 < len(argv):
+            yield i + 1, "", argv[i + 1]
+            i += 2
+            continue
+        if arg.startswith("--config="):
+            yield i, "--config=", arg.split("=", 1)[1]
+        i += 1
+
+
+def _inline_config(value: str) -> bool:
+    """A --config value that is a config's text itself (jsonargparse reads such a string as YAML)."""
+    text = value.strip()
+    return text.startswith(("{", "[")) or "\n" in value or ": " in value
+
+
+def _resolve_configs(argv: list[str]) -> list[str]:
+    """argv with each ``--config`` value that is no existing path and names a shipped fit config
+    (``maze``, ``maze.yaml``, ``methods/leap``: configs.fit_config) replaced by that file's path, so
+    the shipped configs work from any folder; a value that is neither is one line (CLIError). An
+    existing path, or a config's text, is left as it is."""
+    from adaptformer.configs import fit_config, unknown_fit_config
+
+    out = list(argv)
+    for index, prefix, value in _config_values(argv):
+        if not value or value == "-" or Path(value).exists() or _inline_config(value):
+            continue
+        path = fit_config(value)
+        if path is None:
+            raise CLIError(unknown_fit_config(value))
+        out[index] = f"{prefix}{path}"
+    return out
+
+
 def _lightning_cli(argv: list[str]) -> None:
     from lightning.pytorch.cli import LightningCLI
 
+    own = argv == sys.argv[1:]  # run from the command line (not main([...]) from Python)
+    argv = _resolve_configs(argv)
+    if own:  # the shipped configs' paths in sys.argv too: DDP's other processes rerun sys.argv
+        sys.argv[1:] = argv
     _check_ckpt_path(argv)
 
     for name in ("lightning.pytorch", "lightning.pytorch.utilities.rank_zero"):
@@ -77,6 +215,17 @@ def _lightning_cli(argv: list[str]) -> None:
             for name in ("grid_size", "vocab_size", "max_mission_len", "max_clauses"):
                 parser.link_arguments(f"data.{name}", f"model.{name}", apply_on="instantiate")
             parser.link_arguments("data.horizon", "model.horizon")
+
+        def _parse_ckpt_path(self):
+            """LightningCLI reads a --ckpt_path checkpoint's hyperparameters into the config; one written
+            before a model option was retired still carries it: dropped where it changed nothing (as
+            load_module does), one line where the checkpoint used it."""
+            sub = self.config.get("subcommand")
+            path = self.config[sub].get("ckpt_path") if sub else None
+            hparams = _ckpt_hparams_without_retired(path) if path and Path(path).is_file() else None
+            if hparams is None:
+                return super()._parse_ckpt_path()
+            self.config = self.parser.parse_object({sub: {"model": hparams}}, self.config)
 
         def before_fit(self):
             from adaptformer.training.interrupt import SaveOnInterrupt
@@ -134,7 +283,7 @@ def _lightning_cli(argv: list[str]) -> None:
     AdaptformerCLI(
         AdaptformerModule,
         AdaptformerDataModule,
-        args=None if argv == sys.argv[1:] else argv,  # LightningCLI warns when given its own argv
+        args=None if own else argv,  # LightningCLI warns when given its own argv
         seed_everything_default=0,
         save_config_kwargs={"overwrite": True},
         parser_kwargs={"default_env": False, "exit_on_error": False},
@@ -261,6 +410,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         raise SystemExit(1)
     except argparse.ArgumentError as err:
         message = " ".join(str(err).split())
+        retired = _retired_option_line(message, rest) if command in ("fit", "validate") else None
+        if retired:
+            print(f"adaptformer: error: {retired}", file=sys.stderr)
+            raise SystemExit(2)
         print(f"adaptformer: error: {message}; run `adaptformer {command} --help` for the accepted options",
               file=sys.stderr)
         raise SystemExit(2)

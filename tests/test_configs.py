@@ -68,6 +68,8 @@ def test_a_wheels_copy_is_preferred_and_a_missing_folder_is_one_line(tmp_path, m
     shutil.copytree(REPO / "configs", shipped)
     monkeypatch.setattr(configs, "SHIPPED", shipped)
     assert configs.config_dir() == shipped and configs.config_path("planners", "paper.yaml").is_file()
+    assert configs.fit_config("maze") == shipped / "maze.yaml"  # `fit --config maze`: the wheel's copy
+    assert configs.fit_config("methods/leap.yaml") == shipped / "methods" / "leap.yaml"
     monkeypatch.setattr(configs, "SHIPPED", tmp_path / "none")
     monkeypatch.setattr(configs, "CHECKOUT", tmp_path / "gone")
     monkeypatch.setattr(bm.jobs, "CONFIG_DIR", configs.config_dir())

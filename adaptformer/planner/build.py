@@ -8,9 +8,10 @@ entry inside it):
 
 * the base: the model's trained ``horizon`` and ``settings``, by default a module's own planner
   settings (``model.planner``, its ``planner_config``);
-* ``overrides`` applied over the base; with a ``preset`` (a name, ``config`` for none, a path or a
-  dict: load_preset) the overrides go into the preset first and the preset's fields then replace the
-  base's, as `adaptformer test --preset` and `finetune --preset` compose them.
+* a ``preset`` (a name, ``config`` for none, a path or a dict: load_preset) applied over the base
+  (its fields replace the base's), then ``overrides`` over that, as `adaptformer test --preset` and
+  `finetune --preset` compose them: a dotted override (``plugins.warm_start``) sets one entry of the
+  preset's field where the preset has that field, else of the base's.
 
 ``goal_source`` has one owner, the checkpoint's hyperparameters (``model.goal_source``): a module's
 planner takes it from there, ``goal_source`` in a preset or the overrides replaces it, one in
@@ -108,11 +109,11 @@ def planner_settings(source, settings: dict | None = None, overrides: dict | Non
     is_module = model is not source
     if settings is None:
         settings = getattr(source, "planner_config", None) if is_module else None
-    top = dict(overrides or {})
-    if preset is not None:
-        top = apply_overrides(preset if isinstance(preset, dict) else load_preset(preset), top)
-    cfg = apply_overrides({"horizon": model.config.horizon, **(settings or {})}, top)
-    if "goal_source" not in top and is_module and _hparam(source, "goal_source") is not None:
+    preset = {} if preset is None else preset if isinstance(preset, dict) else load_preset(preset)
+    overrides = dict(overrides or {})
+    base = {"horizon": model.config.horizon, **(settings or {})}
+    cfg = apply_overrides(apply_overrides(base, preset), overrides)
+    if "goal_source" not in preset and "goal_source" not in overrides and is_module and _hparam(source, "goal_source") is not None:
         cfg["goal_source"] = _hparam(source, "goal_source")
     if not getattr(model.config, "use_goal_conditioning", True):
         cfg["goal_source"] = "none"
