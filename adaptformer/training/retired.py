@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 # the last commit whose code reads the options below (`git checkout` it to load such a checkpoint)
-LAST_COMMIT = "44cd3a2"
+LAST_COMMIT = "f4c006f"
 
 
 @dataclass(frozen=True)
