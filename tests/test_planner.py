@@ -568,3 +568,50 @@ def test_size_plans_sets_each_chains_length_and_return_to_go_from_the_steps_to_g
     size_plans(batch, togo)
     assert batch["rtg"].tolist() == [[-3, -2, -1, 0], [-1, 0, 1, 1]]
     assert batch["valid"].tolist() == [[True] * 4, [True, True, True, False]]
+
+
+# ------------------------------------------------------------------ reach memory and the oracle's pick
+def test_without_the_reach_memory_every_replan_conditions_on_the_proposals_as_given(model):
+    """reach_memory: false: facing or standing on a proposal marks nothing reached, so the next replan
+    conditions on the same goals and sub-goal the goal augmentation proposes (the default drops them)."""
+    ga = FixedProposals([[3, 2], [5, 5]], [3, 2])
+    facing = fake_state(2, 2, 0)
+    facing["grid"][3, 2] = (5, 1, 0)  # a key at (3, 2), faced
+    on = fake_state(3, 2, 0)  # standing on the sub-goal
+    with_memory, without = make_planner(model, ga), make_planner(model, ga, reach_memory=False)
+    kept = with_memory.new_episode(0)
+    with_memory.plan([facing], [kept])
+    assert kept.reached == {(3, 2)}
+    mem = without.new_episode(0)
+    for st in (fake_state(1, 2, 0), facing, on, fake_state(1, 2, 2)):
+        without.act([st], [mem])  # act() observes before planning where the memory is on
+        plan = without.plan([st], [mem])
+        assert plan.goals[0].tolist() == [[3, 2], [5, 5], [-1, -1], [-1, -1]]
+        assert plan.subgoal[0].tolist() == [3, 2]
+        assert mem.reached == set() and mem.faced == {} and mem.arrived == set()
+
+
+def test_the_oracle_goal_is_picked_per_replan_or_kept_per_episode(model):
+    """oracle_pick: replan takes the nearest goal (Manhattan) at every replan; episode takes the
+    nearest by Euclidean distance at the first replan and keeps it while the oracle lists it, then the
+    nearest remaining one from where the agent is."""
+    goals = np.array([[4, 1], [3, 3]])  # from (1, 1): Manhattan 3 and 4, Euclidean 3 and 2.83
+    per_replan = make_planner(model, goal_source="oracle", n_samples=1)
+    per_episode = make_planner(model, goal_source="oracle", n_samples=1, oracle_pick="episode")
+    m_r, m_e = per_replan.new_episode(0), per_episode.new_episode(0)
+    start = fake_state(1, 1, 0)
+
+    def slot0(p, m, st, listed):
+        return p.plan([st], [m], [listed]).goals[0, 0].tolist()
+
+    assert slot0(per_replan, m_r, start, goals) == [4, 1]
+    assert slot0(per_episode, m_e, start, goals) == [3, 3] and m_e.oracle_goal == (3, 3)
+    near_other = fake_state(4, 2, 0)  # now (4, 1) is the nearer one either way
+    assert slot0(per_replan, m_r, near_other, goals) == [4, 1]
+    assert slot0(per_episode, m_e, near_other, goals) == [3, 3]  # kept: still listed
+    assert slot0(per_episode, m_e, near_other, goals[::-1]) == [3, 3]  # whatever the oracle's order
+    assert slot0(per_episode, m_e, fake_state(3, 3, 0), np.array([[4, 1], [6, 6]])) == [4, 1]  # reached: next
+    assert m_e.oracle_goal == (4, 1)
+    assert slot0(per_episode, m_e, start, np.zeros((0, 2), dtype=np.int64)) == [-1, -1]  # the mission done
+    assert m_e.oracle_goal is None
+    assert per_episode.new_episode(1).oracle_goal is None  # a new episode picks again

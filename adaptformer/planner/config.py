@@ -1,5 +1,6 @@
-"""Planner settings: Algorithm 2's own (horizon, K, |I|, S, ...), the two options beyond its text
-(``energy``, ``accept``), how the model runs its passes (``attention``, ``trim_padding``, ``compile``,
+"""Planner settings: Algorithm 2's own (horizon, K, |I|, S, ...), the options beyond its text
+(``energy``, ``accept``, ``plan_length``, ``reach_memory``, ``oracle_pick``; docs/deviations.md lists each
+with the paper's value), how the model runs its passes (``attention``, ``trim_padding``, ``compile``,
 ``precision``: speed only) and the planner plug-ins by name (``plugins``)."""
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import numpy as np
 
 from adaptformer.model.passes import ATTENTIONS, PRECISIONS
 from adaptformer.planner.energy import ACCEPT_RULES, ENERGY_KINDS
-from adaptformer.planner.goals import GOAL_SOURCES
+from adaptformer.planner.goals import GOAL_SOURCES, ORACLE_PICKS
 from adaptformer.planner.plugin import build_plugins
 
 ENERGIES = tuple(ENERGY_KINDS)  # ("per_step", "window")
@@ -33,6 +34,14 @@ class PlannerConfig:
     # goal_source "oracle": "remaining", the nearest of every remaining goal (LEAP's); "next", the nearest
     # of those the mission can take now (a "then" / "after you" clause's second side waits for its first)
     oracle_goals: str = "remaining"
+    # goal_source "oracle": "replan", the nearest goal (Manhattan) picked again at every replan; "episode",
+    # LEAP's code: the nearest (Euclidean) picked at the episode's first replan and kept until the oracle no
+    # longer lists it, then the nearest remaining one from where the agent is (planner.goals.kept_oracle_goal)
+    oracle_pick: str = "replan"
+    # goal_source "augmentation": True, proposals the agent reached are remembered per episode and never
+    # conditioned on again (the reach rules of planner.goals.EpisodeMemory.observe); False, no such memory:
+    # every replan conditions on the proposals as the goal augmentation gives them (Algorithm 2 has none)
+    reach_memory: bool = True
     n_goals: int = 4  # K of goal_augmentation.propose: more than training shows, so multi-goal missions fit
     # "per_step": E as the method section's pseudo-likelihood, one masked copy per planned step (T passes
     # per chain); "window": Algorithm 2's line 3, the NLL at I of the very pass that proposed (no pass more)
@@ -63,11 +72,12 @@ class PlannerConfig:
                                    ("accept", self.accept, ACCEPTS), ("execute", self.execute, ("first", "horizon")),
                                    ("plan_length", self.plan_length, ("model", "horizon")),
                                    ("oracle_goals", self.oracle_goals, ("remaining", "next")),
+                                   ("oracle_pick", self.oracle_pick, ORACLE_PICKS),
                                    ("attention", self.attention, ATTENTIONS),
                                    ("precision", self.precision, PRECISIONS)):
             if value not in valid:
                 raise ValueError(f"planner {name} must be one of {valid}, got {value!r}")
-        for name in ("argmax", "timing", "trim_padding", "compile"):
+        for name in ("argmax", "timing", "trim_padding", "compile", "reach_memory"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"planner {name} must be true or false, got {getattr(self, name)!r}")
         if self.horizon < 1 or self.n_samples < 1 or self.iterations < 0 or self.n_mask < 1:

@@ -15,7 +15,8 @@ pseudo-likelihood of the method section (one masked copy per planned step, T pas
 instead of the masked NLL of the pass given tau \\ I, and keeping a proposal only if it lowers the
 energy (an energy evaluation every iteration) instead of always taking it: strategy objects of
 ``planner.energy``, picked once per planner. Everything else beyond the paper is a planner plug-in
-(``planner.plugin``: the hooks, ``plugins.planner``: the shipped ones); goal tokens come from
+(``planner.plugin``: the hooks, ``plugins.planner``: the shipped ones) or a switch of its own
+(``plan_length``, ``reach_memory``, ``oracle_pick``: docs/deviations.md); goal tokens come from
 ``planner.goals``. What one replan's passes share (its random-stream keys, the encoded map and
 mission, the model's pass options, the banned actions, lambda1) is a ``Replan``, made per replan.
 
@@ -116,7 +117,8 @@ class GibbsPlanner:
         oracle_goals: list of (G, 2) arrays, read only for goal_source "oracle"."""
         chosen = {}  # env index -> a plug-in's action instead of the plan's
         for i, (st, m) in enumerate(zip(states, memories)):
-            m.observe(st)
+            if self.config.reach_memory:  # the reach rules of planner.goals; off: no memory of reached proposals
+                m.observe(st)
             for p in self.plugins:
                 a = p.observe(st, m)
                 if a is not None and i not in chosen:
@@ -224,7 +226,8 @@ class GibbsPlanner:
             proposals = propose_goals(self.model, self.goal_augmentation, base, self.max_goals, self.config.n_goals,
                                       self.use_subgoal, static)
             self.stats["context_s"] += self._now() - t0
-        return goal_tokens(self.config.goal_source, states, memories, self.max_goals, proposals, oracle_goals)
+        return goal_tokens(self.config.goal_source, states, memories, self.max_goals, proposals, oracle_goals,
+                           reach_memory=self.config.reach_memory, oracle_pick=self.config.oracle_pick)
 
     def _random_mask(self, keys, chain, it, B, T, dev, valid=None) -> torch.Tensor:
         """n_mask distinct random steps per chain -> (B, T) bool."""

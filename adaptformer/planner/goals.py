@@ -3,7 +3,10 @@
 Sources: "augmentation" (the goal-augmentation plug-in's proposals: Adaptformer, no oracle), "oracle"
 (the environment's nearest remaining goal: LEAP) and "none" (no goal tokens: LEAP without goal
 conditioning). Proposals the agent has reached are remembered per episode and never conditioned on
-again, or the planner would stall at the first goal. The reach rule is here, in ``observe``.
+again, or the planner would stall at the first goal. The reach rule is here, in ``observe``; the planner's
+``reach_memory: false`` switches that memory off (every replan conditions on the proposals as given).
+The oracle's goal is picked again at every replan (``oracle_pick: replan``) or, as LEAP's code does,
+kept once picked (``oracle_pick: episode``, :func:`kept_oracle_goal`).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import numpy as np
 from adaptformer.envs.cells import ahead, cell, front, stand_on
 
 GOAL_SOURCES = ("augmentation", "oracle", "none")
+ORACLE_PICKS = ("replan", "episode")  # when the oracle's goal is picked: every replan, or kept per episode
 _OBJECT_VERBS = ("pick up", "open", "put ")
 
 
@@ -32,6 +36,7 @@ class EpisodeMemory:
     last_energy: float = float("nan")  # energy of the executed plan of the last replan
     faced: dict = field(default_factory=dict)  # missions that act on objects: faced goal -> its cell then
     arrived: set = field(default_factory=set)  # sub-goals stood on and not yet left (missions acting on objects)
+    oracle_goal: tuple | None = None  # oracle_pick "episode": the oracle goal picked, kept while the oracle lists it
     # the last replan's plan (actions (T,), pos (T, 2), direction (T,), length) while its actions are
     # executed; None once a plug-in executed another action instead
     plan: tuple | None = None
@@ -118,6 +123,33 @@ def nearest_goal(goals: np.ndarray, pos, max_goals: int) -> np.ndarray:
     return out
 
 
+def kept_oracle_goal(goals: np.ndarray, pos, kept: tuple | None, max_goals: int):
+    """``oracle_pick: episode``, the oracle goal of LEAP's code -> (goals (max_goals, 2) -1 padded with the
+    goal in slot 0, the goal kept): ``kept`` while ``goals`` (the oracle's remaining goals) still lists it,
+    otherwise the nearest of them by Euclidean distance from ``pos`` (the first listed on a tie, as LEAP's
+    strict comparison), None when there is none.
+
+    LEAP's code picks the goal once, at the episode's start, and its levels have one goal, so there it is
+    also the goal until the episode ends. For a mission of several goals "once per episode" reads as once
+    per goal: the goal stays picked until the oracle no longer lists it (that goal, or the clause it
+    belongs to, done; another object matching the same clause reached counts too), and only then is the
+    nearest remaining goal picked, from where the agent is at that replan. A goal the mission does not
+    count yet (a "then" clause's second side, with ``oracle_goals: remaining``) stays listed, so it stays
+    picked."""
+    out = np.full((max_goals, 2), -1, dtype=np.int64)
+    goals = np.asarray(goals, dtype=np.int64).reshape(-1, 2)
+    goals = goals[goals[:, 0] >= 0]
+    listed = [(int(g[0]), int(g[1])) for g in goals]
+    if kept is None or tuple(kept) not in listed:
+        kept = None
+        if listed:
+            d2 = ((goals - np.asarray(pos, dtype=np.int64)[None]) ** 2).sum(1)  # (G,) squared: the same order
+            kept = listed[int(np.argmin(d2))]
+    if kept is not None:
+        out[0] = kept
+    return out, (None if kept is None else tuple(kept))
+
+
 def propose_goals(model, goal_augmentation, base: dict, max_goals: int, n_goals: int, use_subgoal: bool = True,
                   static=None):
     """The augmentation's proposals for N windows -> (goals (N, K, 2), subgoal (N, 2)) numpy arrays; the
@@ -135,11 +167,16 @@ def propose_goals(model, goal_augmentation, base: dict, max_goals: int, n_goals:
     return goals, sub
 
 
-def goal_tokens(source: str, states, memories, max_goals: int, proposals=None, oracle_goals=None):
+def goal_tokens(source: str, states, memories, max_goals: int, proposals=None, oracle_goals=None,
+                reach_memory: bool = True, oracle_pick: str = "replan"):
     """Goal and sub-goal tokens of N envs -> (goals (N, G, 2), subgoal (N, 2)) int64, -1 padded.
 
     proposals: (goals (N, K, 2), subgoal (N, 2)) numpy arrays of the augmentation source; oracle_goals:
-    the environments' remaining goals of the oracle source."""
+    the environments' remaining goals of the oracle source. reach_memory (augmentation): False conditions
+    on the proposals as given (no cell is marked reached, none is dropped). oracle_pick (oracle): "replan",
+    the nearest goal (Manhattan) at every replan; "episode", the goal kept by :func:`kept_oracle_goal`."""
+    if oracle_pick not in ORACLE_PICKS:
+        raise ValueError(f"oracle_pick must be one of {ORACLE_PICKS}, got {oracle_pick!r}")
     N = len(states)
     goals = np.full((N, max_goals, 2), -1, dtype=np.int64)
     subgoal = np.full((N, 2), -1, dtype=np.int64)
@@ -148,13 +185,18 @@ def goal_tokens(source: str, states, memories, max_goals: int, proposals=None, o
         for i, m in enumerate(memories):
             # a proposal the agent is on / facing right now counts as reached before conditioning
             m.goals, m.subgoal = prop_goals[i], prop_sub[i]
-            m.observe(states[i])
-            goals[i], subgoal[i] = drop_reached(prop_goals[i], prop_sub[i], m.reached, max_goals)
+            if reach_memory:
+                m.observe(states[i])
+            goals[i], subgoal[i] = drop_reached(prop_goals[i], prop_sub[i], m.reached if reach_memory else set(),
+                                                max_goals)
     elif source == "oracle":
         if oracle_goals is None:
             raise ValueError("goal_source 'oracle' needs oracle_goals (remaining_goals of each env)")
-        for i, st in enumerate(states):
-            goals[i] = nearest_goal(oracle_goals[i], st["pos"], max_goals)
+        for i, (st, m) in enumerate(zip(states, memories)):
+            if oracle_pick == "episode":
+                goals[i], m.oracle_goal = kept_oracle_goal(oracle_goals[i], st["pos"], m.oracle_goal, max_goals)
+            else:
+                goals[i] = nearest_goal(oracle_goals[i], st["pos"], max_goals)
     for i, m in enumerate(memories):
         m.goals, m.subgoal = goals[i], subgoal[i]
     return goals, subgoal

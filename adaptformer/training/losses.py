@@ -14,7 +14,9 @@ import torch.nn.functional as F
 def masked_losses(module, batch: dict[str, torch.Tensor], training: bool) -> dict[str, torch.Tensor]:
     """Losses of Algorithm 1 on the masked copies of a batch of windows: ``nll``, ``entropy``,
     ``state_nll`` and the pass's ``out``, ``copies``, ``mask``; with value supervision ``value_loss``;
-    with the planner's first pass (``plan_loss_weight`` > 0, or a plug-in that reads it) ``plan_*``."""
+    with the planner's first pass (``plan_loss_weight`` > 0, or a plug-in that reads it) ``plan_*``.
+    The steps-to-go head's NLL is part of ``state_nll`` (and ``plan_state_nll``) unless the module's
+    ``togo_loss_weight`` is set: then it is ``togo_nll`` (and ``plan_togo_nll``), weighted on its own."""
     hp, model = module.hparams, module.model
     if not hp.use_subgoal and "subgoal" in batch:
         batch = {**batch, "subgoal": torch.full_like(batch["subgoal"], -1)}
@@ -38,8 +40,11 @@ def masked_losses(module, batch: dict[str, torch.Tensor], training: bool) -> dic
     plugins = list(module.plugins.values())
     measure = next((p.entropy_measure for p in plugins if p.entropy_measure), "gaussian")
     entropy = (model.action_entropy(out, measure, training=training) * sel).sum() / n
-    state = state_nll(model, out, copies, sel) / n
+    split = _togo_apart(hp)
+    state = state_nll(model, out, copies, sel, togo=not split) / n
     losses = {"nll": nll, "entropy": entropy, "state_nll": state, "out": out, "copies": copies, "mask": mask}
+    if split:
+        losses["togo_nll"] = togo_nll(model, out, copies, sel) / n
     if hp.get("value_supervision", 0.0) > 0:
         losses.update(value_losses(module, batch, training, model.static_value_maps(static)))
     if hp.plan_loss_weight > 0 or any(p.needs_plan_pass for p in plugins):
@@ -49,19 +54,30 @@ def masked_losses(module, batch: dict[str, torch.Tensor], training: bool) -> dic
 
 def policy_loss(hparams, losses: dict[str, torch.Tensor]) -> torch.Tensor:
     """The policy step's loss before the plug-ins' terms: the masked NLLs, the plan pass's, the value
-    supervision, each with its weight."""
+    supervision, each with its weight (the steps-to-go NLL with ``togo_loss_weight`` where it is set,
+    else inside the state NLL, with ``state_loss_weight``)."""
     loss = losses["nll"] + hparams.state_loss_weight * losses["state_nll"]
+    if "togo_nll" in losses:
+        loss = loss + hparams.togo_loss_weight * losses["togo_nll"]
     if "plan_nll" in losses:
         w = hparams.plan_loss_weight
-        loss = loss + w * (losses["plan_nll"] + hparams.state_loss_weight * losses["plan_state_nll"])
+        plan = losses["plan_nll"] + hparams.state_loss_weight * losses["plan_state_nll"]
+        if "plan_togo_nll" in losses:
+            plan = plan + hparams.togo_loss_weight * losses["plan_togo_nll"]
+        loss = loss + w * plan
     if "value_loss" in losses:
         loss = loss + hparams.value_supervision * losses["value_loss"]
     return loss
 
 
 # the losses logged as train/<name> and val/<name> when a batch has them
-LOGGED = {"train": ("plan_nll", "plan_state_nll", "plan_acc0", "value_loss"),
-          "val": ("plan_nll", "plan_acc0", "value_loss")}
+LOGGED = {"train": ("plan_nll", "plan_state_nll", "plan_acc0", "value_loss", "togo_nll", "plan_togo_nll"),
+          "val": ("plan_nll", "plan_acc0", "value_loss", "togo_nll")}
+
+
+def _togo_apart(hparams) -> bool:
+    """Whether the steps-to-go NLL has a weight of its own (``togo_loss_weight`` set, not None)."""
+    return hparams.get("togo_loss_weight") is not None
 
 
 def count(module, sel: torch.Tensor, training: bool) -> torch.Tensor:
@@ -75,15 +91,20 @@ def count(module, sel: torch.Tensor, training: bool) -> torch.Tensor:
     return n
 
 
-def state_nll(model, out, batch: dict[str, torch.Tensor], sel: torch.Tensor) -> torch.Tensor:
-    """Summed NLL of the state heads (x, y, dir) and the steps-to-go head at the selected steps."""
-    togo = model.steps_to_go(batch["rtg"])  # (B, T)
-    return (
+def state_nll(model, out, batch: dict[str, torch.Tensor], sel: torch.Tensor, togo: bool = True) -> torch.Tensor:
+    """Summed NLL of the state heads (x, y, dir) and (``togo``) the steps-to-go head at the selected steps."""
+    nll = (
         F.cross_entropy(out.x_logits[sel], batch["pos"][..., 0][sel], reduction="sum")
         + F.cross_entropy(out.y_logits[sel], batch["pos"][..., 1][sel], reduction="sum")
         + F.cross_entropy(out.dir_logits[sel], batch["direction"][sel], reduction="sum")
-        + F.cross_entropy(out.togo_logits[sel], togo[sel], reduction="sum")
     )
+    return nll + togo_nll(model, out, batch, sel) if togo else nll
+
+
+def togo_nll(model, out, batch: dict[str, torch.Tensor], sel: torch.Tensor) -> torch.Tensor:
+    """Summed NLL of the steps-to-go head (k = 1 - R_t, clipped) at the selected steps."""
+    togo = model.steps_to_go(batch["rtg"])  # (B, T)
+    return F.cross_entropy(out.togo_logits[sel], togo[sel], reduction="sum")
 
 
 def value_losses(module, batch: dict[str, torch.Tensor], training: bool, values=None) -> dict[str, torch.Tensor]:
@@ -131,11 +152,18 @@ def plan_losses(module, batch: dict[str, torch.Tensor], training: bool, static=N
     n_a = count(module, targets, training)
     plan_nll = (model.action_nll(out, batch["actions"], training=training) * targets).sum() / n_a
     future = valid & ~first  # (B, T) states the model has to predict
-    plan_state_nll = state_nll(model, out, batch, future) / count(module, future, training)
+    split = _togo_apart(module.hparams)
+    n_future = count(module, future, training)
+    plan_state_nll = state_nll(model, out, batch, future, togo=not split) / n_future
     togo0 = model.steps_to_go(batch["rtg"][:, 0])  # (B,) R_0 is hidden at step 0 too
-    plan_state_nll = plan_state_nll + F.cross_entropy(out.togo_logits[:, 0], togo0)
+    togo0_nll = F.cross_entropy(out.togo_logits[:, 0], togo0)
+    extra = {}
+    if split:
+        extra["plan_togo_nll"] = togo_nll(model, out, batch, future) / n_future + togo0_nll
+    else:
+        plan_state_nll = plan_state_nll + togo0_nll
     with torch.no_grad():
         hit0 = (out.action_mean[:, 0].argmax(-1) == batch["actions"][:, 0]).float()  # (B,)
         t0 = targets[:, 0].float()
         acc0 = (hit0 * t0).sum() / t0.sum().clamp(min=1)
-    return {"plan_nll": plan_nll, "plan_state_nll": plan_state_nll, "plan_acc0": acc0, "plan_out": out}
+    return {"plan_nll": plan_nll, "plan_state_nll": plan_state_nll, "plan_acc0": acc0, "plan_out": out, **extra}

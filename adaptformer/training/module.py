@@ -73,10 +73,12 @@ class AdaptformerModule(pl.LightningModule):
         masked_copies: int | None = None,
         state_loss_weight: float = 1.0,
         plan_loss_weight: float = 1.0,
+        togo_loss_weight: float | None = None,
         lr: float = 6e-4,
         weight_decay: float = 0.1,
         grad_clip: float = 1.0,
         planner: dict[str, Any] | None = None,
+        planner_overrides: dict[str, Any] | None = None,
     ):
         """
         Args:
@@ -112,16 +114,26 @@ class AdaptformerModule(pl.LightningModule):
             state_loss_weight: weight of the state-head NLL at masked steps (the planner samples states).
             plan_loss_weight: weight of the NLL of windows with s_0 known and the rest masked, the planner's
                 first input (0 trains on Algorithm 1's one-step masks alone).
+            togo_loss_weight: weight of the steps-to-go head's NLL (the head ``planner.plan_length: model``
+                reads); None (the default): it is part of the state NLL and takes state_loss_weight (and
+                plan_loss_weight in the plan pass); 0 trains the head on nothing.
             lr: AdamW learning rate of the policy (and goal augmentation).
             weight_decay: AdamW weight decay of the policy.
             grad_clip: gradient-norm clip for both optimizers (0 disables).
             planner: planner settings used by validation rollouts and `adaptformer test`.
+            planner_overrides: planner settings applied over ``planner`` key by key (a dotted key sets one
+                entry inside a setting), so that a config overlay changes some planner settings and keeps
+                the row's and the method's others: a later config replaces ``planner`` whole
+                (configs/profiles/paper.yaml).
         """
         super().__init__()
         if goal_source not in ("augmentation", "oracle", "none"):
             raise ValueError(f"goal_source must be 'augmentation', 'oracle' or 'none', not {goal_source!r}")
         if not 0.0 <= subgoal_dropout <= 1.0:
             raise ValueError(f"subgoal_dropout is a probability in [0, 1], not {subgoal_dropout!r}")
+        if togo_loss_weight is not None and not togo_loss_weight >= 0:
+            raise ValueError(f"togo_loss_weight is a loss weight >= 0, or null to take state_loss_weight; "
+                             f"got {togo_loss_weight!r}")
         if value_supervision < 0:
             raise ValueError(f"value_supervision is a loss weight >= 0 (0: off), got {value_supervision!r}")
         if value_supervision > 0 and not (value_iteration > 0 and use_goal_conditioning):
@@ -141,6 +153,8 @@ class AdaptformerModule(pl.LightningModule):
             )
         self.goal_source = goal_source
         self.planner_config = dict(planner or {})
+        if planner_overrides:
+            self.planner_config = _with_planner_overrides(self.planner_config, planner_overrides)
         self.register_buffer("batches_seen", torch.zeros((), dtype=torch.long))
         self.tokenizer = MissionTokenizer()  # replaced by the dataset's vocabulary at fit / load time
         self.train_env: str | None = None  # the level of the demonstrations, set at fit time
@@ -287,6 +301,20 @@ class AdaptformerModule(pl.LightningModule):
         from adaptformer.planner.build import build_planner
 
         return build_planner(self, overrides=overrides)
+
+
+def _with_planner_overrides(planner: dict, overrides: dict) -> dict:
+    """``planner`` with ``overrides`` applied (``planner.config.apply_overrides``); a key that is no
+    planner setting or a bad value fails here, in one line."""
+    from adaptformer.planner.config import PlannerConfig, apply_overrides
+
+    if not isinstance(overrides, dict):
+        raise ValueError(f"model.planner_overrides is a mapping of planner settings, got {overrides!r}")
+    try:
+        PlannerConfig.from_dict(apply_overrides({}, overrides))
+    except ValueError as e:
+        raise ValueError(f"model.planner_overrides: {e}") from None
+    return apply_overrides(planner, overrides)
 
 
 def _rng_state() -> dict[str, Any]:
