@@ -81,12 +81,13 @@ def test_a_failure_that_reached_one_of_its_goals_keeps_that_goal_and_ends_there(
     goals[:2, :2] = [[5, 5], [1, 3]]
     goals[2:, 0] = [1, 3]
     ep = EpisodeRecord(**{**ep.__dict__, "goals": goals})
-    r = relabel(ep)
+    r = relabel(ep, "goals")
     assert r.hindsight and r.success and len(r.actions) == 2
     assert r.goals[:2, 0].tolist() == [[5, 5]] * 2 and (r.goals[:2, 1:] == -1).all()
     assert (r.goals[2] == -1).all() and r.rewards.tolist() == [0.0, 1.0]
-    # "farthest" ignores the reached goal: the farthest cell from (3, 5) is (4, 1), first reached at step 6
-    far = relabel(ep, "farthest")
+    # "farthest" (the default) ignores the reached goal: the farthest cell from (3, 5) is (4, 1), first
+    # reached at step 6
+    far = relabel(ep)
     assert len(far.actions) == 6 and far.goals[0, 0].tolist() == [4, 0]
     with pytest.raises(ValueError, match="relabelling must be one of goals, farthest"):
         relabel(ep, "nearest")

@@ -44,8 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--beta", type=float, default=None, help="the entropy bound in the online phase (default: the checkpoint's)")
     p.add_argument("--max-steps", type=int, default=None, help="cap of an online episode (default: the level's own)")
     p.add_argument("--relabel", choices=RELABELLINGS, default=d.relabel,
-                   help="hindsight relabelling of a failed episode: goals (the default) keeps the mission goals it "
-                        "reached, where it reached any, else the farthest cell; farthest: always the farthest cell")
+                   help="hindsight relabelling of a failed episode: farthest (the default) its farthest cell; goals: "
+                        "the mission goals it reached, where it reached any, else the farthest cell")
     p.add_argument("--preset", default=d.preset,
                    help="planner preset of the rollouts (configs/planners/; default paper: no planner plug-in; "
                         "extended adds the MiniGrid rules, a labelled variant)")

@@ -1,8 +1,9 @@
 """Hindsight relabelling of the online phase's own episodes (`adaptformer finetune`).
 
-Two relabellings of a failure (``--relabel``): ``goals`` (the default) keeps the goals of its mission
-that it did reach, where it reached any (one of the two objects of a G2Close mission), and falls back
-to ``farthest`` otherwise; ``farthest`` always relabels to the farthest cell, as below.
+Two relabellings of a failure (``--relabel``): ``farthest`` (the default) relabels it to the farthest
+cell, as below; ``goals`` keeps the goals of its mission that it did reach, where it reached any (one of
+the two objects of a G2Close mission), and falls back to ``farthest`` otherwise (on validation maps
+it measured no difference after 4 rounds: docs/online.md).
 
 A rollout that completed its mission is kept as it ran: its returns-to-go come from the steps it
 actually took (``data.windows.episode_rtg``), so a shorter success teaches a higher return. A rollout
@@ -71,7 +72,7 @@ def _reached_goals(ep: EpisodeRecord, k: int) -> np.ndarray:
     return out
 
 
-def relabel(ep: EpisodeRecord, how: str = "goals") -> EpisodeRecord | None:
+def relabel(ep: EpisodeRecord, how: str = "farthest") -> EpisodeRecord | None:
     """The episode as the replay buffer keeps it: itself when it succeeded; when it failed, the
     hindsight episode described in the module docstring, or None when the agent never left its cell
     (there is nothing it reached)."""

@@ -19,7 +19,7 @@ ENTROPY_READINGS = ("gaussian", "policy")
 RESUMABLE = ("rounds", "eval_every", "eval_envs", "eval_episodes", "eval_starts", "eval_split")
 EVAL_SPLITS = ("test", "val")
 # the value a setting had in runs recorded before it existed (so those runs still resume)
-BEFORE_SETTING = {"relabel": "farthest"}
+BEFORE_SETTING = {"relabel": "farthest"}  # (its default too)
 
 
 class FinetuneError(ValueError):
@@ -41,7 +41,7 @@ class FinetuneSettings:
     entropy: str | None = None  # the entropy constraint's reading in the online phase (None: the checkpoint's)
     beta: float | None = None  # its bound (None: the checkpoint's)
     max_steps: int | None = None  # cap of an online episode (None: the level's own)
-    relabel: str = "goals"  # a failure keeps the mission goals it reached ("goals"), or the farthest cell
+    relabel: str = "farthest"  # a failure relabelled to its farthest cell, or ("goals") to the mission goals it reached
     preset: str = "paper"  # the rollouts' planner preset (configs/planners/); "paper": no planner plug-in
     planner: dict = field(default_factory=dict)  # planner overrides of the rollouts, on top of the preset
     eval_every: int = 0  # evaluate every N rounds (and round 0 and the last); 0: never
