@@ -821,3 +821,208 @@ def test_a_fresh_work_folder_resumes_from_the_rows_written_to_out(fake, capsys):
     calls["eval"].clear()
     _run(tmp, *args[:-1], "4")  # other settings: the written row does not serve
     assert len(calls["eval"]) == 2
+
+
+# ------------------------------------------------------------------ --profile
+PAPER_PROFILE = REPO / "configs" / "profiles" / "paper.yaml"
+
+
+def test_profile_dry_run_names_it_and_plans_the_extra_config(fake, capsys):
+    """--profile profiles/paper: the dry run names the profile and plans each training with the profile's
+    --config after the method overlay, in a run folder of its own; every spelling of the shipped
+    profile is the same plan."""
+    calls, tmp = fake
+    args = ("--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    plain = _dry(tmp, capsys, *args)
+    assert plain[0].startswith("train configs/maze.yaml + configs/methods/leap.yaml [")
+    assert plain[0].split(" -> ")[1] == str(tmp / "work" / "train" / "maze__leap")
+    lines = _dry(tmp, capsys, *args, "--profile", "profiles/paper")
+    assert len(lines) == 4 and lines[0].startswith("profile profiles/paper: ")
+    assert "--config configs/profiles/paper.yaml after its method overlay" in lines[0]
+    assert lines[1].startswith("train configs/maze.yaml + configs/methods/leap.yaml + configs/profiles/paper.yaml [")
+    tagged = bm.run_dir(tmp / "work", bm.TrainSpec("maze", "leap", profile=PAPER_PROFILE),
+                        bm.Settings(profile=PAPER_PROFILE))
+    assert lines[1].split(" -> ")[1] == str(tagged) != str(tmp / "work" / "train" / "maze__leap")
+    assert lines[2].startswith("  evaluate GoToObjMazeS4G1__leap__det -> ")
+    for spelling in ("paper", "configs/profiles/paper.yaml", str(PAPER_PROFILE), "./configs/profiles/paper.yaml"):
+        assert _dry(tmp, capsys, *args, "--profile", spelling) == lines
+    assert bm.resolve_profile("paper") == PAPER_PROFILE.resolve()
+    assert bm.profile_label(bm.resolve_profile("configs/profiles/paper.yaml")) == "profiles/paper"
+    parsed = bm.build_parser().parse_args([*args, "--profile", "paper"])
+    jobs = bm.plan_jobs("1", parsed.rows, parsed.methods, planners=["config"], seeds=[0],
+                        profile=bm.resolve_profile("paper"))
+    assert [j.train.configs[-1] for j in jobs] == [PAPER_PROFILE.resolve()]
+    assert calls == {"train": [], "eval": [], "presets": []}
+
+
+def test_profiled_trainings_get_the_profile_after_the_overlay_and_record_it(fake, capsys):
+    """A profiled run trains and evaluates apart from the unprofiled one (neither reuses the other's
+    training or row, and rerunning either is cached); its rows record the profile, the markdown's
+    settings line names it, and each row's command and each --jobs child pass it on."""
+    calls, tmp = fake
+    args = ("--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    _run(tmp, *args)
+    _run(tmp, *args, "--profile", "profiles/paper")
+    assert (len(calls["train"]), len(calls["eval"])) == (2, 2)  # the cached unprofiled run is not reused
+    _run(tmp, *args, "--profile", "paper")
+    assert (len(calls["train"]), len(calls["eval"])) == (2, 2)  # the profiled one is
+    row = json.loads((tmp / "out" / "table1.json").read_text())["rows"][0]
+    assert row["profile"] == "configs/profiles/paper.yaml" and row["settings"]["profile"] == "profiles/paper"
+    assert row["configs"] == bm.TrainSpec("maze", "leap", profile=PAPER_PROFILE).digest()
+    assert row["command"].endswith("--train-seeds 0 --profile profiles/paper --work " + str(tmp / "work")
+                                   + " --out " + str(tmp / "out"))
+    assert "Settings: epochs of the config, profile profiles/paper." in (tmp / "out" / "table1.md").read_text()
+    capsys.readouterr()
+    _run(tmp, *args)  # the unprofiled row comes back from where the profiled run set it aside
+    out = capsys.readouterr().out
+    assert (len(calls["train"]), len(calls["eval"])) == (2, 2) and "cached GoToObjMazeS4G1__leap__det" in out
+    row = json.loads((tmp / "out" / "table1.json").read_text())["rows"][0]
+    assert row["profile"] is None and "profile" not in row["settings"]
+    assert row["configs"] == bm.TrainSpec("maze", "leap").digest()
+    assert "profile" not in (tmp / "out" / "table1.md").read_text().split("Settings:")[1].splitlines()[0]
+    # a profiled run into the unprofiled run's --out names the row it replaces
+    _run(tmp, *args, "--profile", "paper")
+    assert "trained with profile none (this run: profiles/paper)" in capsys.readouterr().out
+    configs = json.loads(next((tmp / "work" / "train").glob("maze__leap__*/configs.json")).read_text())
+    assert configs["profile"] == "configs/profiles/paper.yaml"
+    # --jobs: each child gets the profile and plans the same trainings
+    parsed = bm.build_parser().parse_args([*args, "--planners", "config", "--profile", "paper", "--jobs", "2"])
+    settings = bm.main._settings(parsed)
+    jobs = bm.plan_jobs("1", parsed.rows, parsed.methods, planners=["config"], seeds=[0], profile=settings.profile)
+    (spec, group), = bm.training_groups(jobs)
+    child = bm.build_parser().parse_args(bm.group_argv(parsed, settings, spec, group))
+    assert child.profile == ["profiles/paper"]
+    child_settings = bm.main._settings(child)
+    assert child_settings.eval_settings() == settings.eval_settings()
+    assert child_settings.train_tag() == settings.train_tag()
+    assert bm.plan_jobs(child.table, child.rows, child.methods, child.demos, child.planners, child.train_seeds,
+                        profile=child_settings.profile) == group
+
+
+def test_fit_gets_the_profile_after_the_method_overlay(monkeypatch, tmp_path):
+    """The fit subprocess of a profiled training is given the row config, the method overlay, the profile
+    and the run folder's overlay, in that order (the command is recorded); without one, the first two."""
+    monkeypatch.chdir(REPO)
+    seen = {}
+
+    class Proc:
+        stdout = __import__("io").BytesIO(b"")
+
+        def __init__(self, cmd, **kw):
+            seen["cmd"] = cmd
+            ck = tmp_path / "run" / "checkpoints"
+            ck.mkdir(parents=True, exist_ok=True)
+            (ck / "last.ckpt").write_text("x")
+
+        def wait(self):
+            return 0
+
+    monkeypatch.setattr(bm.training.subprocess, "Popen", Proc)
+
+    def configs(cmd):
+        return [cmd[i + 1] for i, a in enumerate(cmd) if a == "--config"]
+
+    spec = bm.TrainSpec("maze", "leap", profile=bm.resolve_profile("profiles/paper"))
+    info = bm.train(spec, tmp_path / "run", bm.Settings(profile=spec.profile), progress=False)
+    overlay = str(tmp_path / "run" / "overlay.yaml")
+    assert configs(seen["cmd"]) == ["configs/maze.yaml", "configs/methods/leap.yaml", "configs/profiles/paper.yaml",
+                                    overlay]
+    assert "--config configs/methods/leap.yaml --config configs/profiles/paper.yaml --config" in info["fit_command"]
+    bm.train(bm.TrainSpec("maze", "leap"), tmp_path / "run", bm.Settings(), progress=False)
+    assert configs(seen["cmd"]) == ["configs/maze.yaml", "configs/methods/leap.yaml", overlay]
+
+
+def test_cache_keys_without_profile_are_unchanged_and_a_profile_changes_them(tmp_path):
+    """The keys of a training and its rows without --profile are those made before the option existed
+    (so existing caches keep working): the configs digest hashes the row config and the overlay alone,
+    the run folder, the settings tag and the row's settings are as before. A profile changes the
+    digest (its text), the run folder and the row's settings; an edit of its text changes the digest."""
+    import hashlib
+
+    spec = bm.TrainSpec("maze", "leap")
+    h = hashlib.sha1()
+    for path in (REPO / "configs" / "maze.yaml", REPO / "configs" / "methods" / "leap.yaml"):
+        h.update(path.read_bytes() + b"\0")
+    assert spec.digest() == h.hexdigest()[:8] == bm.TrainSpec("maze", "leap", profile=None).digest()
+    assert spec.configs == (spec.row_config, spec.overlay)
+    profiled = bm.TrainSpec("maze", "leap", profile=bm.resolve_profile("profiles/paper"))
+    h.update(PAPER_PROFILE.read_bytes() + b"\0")
+    assert profiled.digest() == h.hexdigest()[:8] != spec.digest()
+    copy = tmp_path / "paper.yaml"
+    copy.write_text(PAPER_PROFILE.read_text().replace("value_iteration: 0 ", "value_iteration: 20"))
+    assert bm.TrainSpec("maze", "leap", profile=bm.resolve_profile(str(copy))).digest() not in (
+        spec.digest(), profiled.digest())
+
+    job = bm.Job("1", "GoToObjMazeS4G1", "leap", False, spec)
+    plain = bm.Settings()
+    assert plain.train_tag() == "" and bm.run_dir(tmp_path, spec, plain) == tmp_path / "train" / "maze__leap"
+    want = bm.jobs.job_settings(plain, job)
+    assert want == {"episodes": None, "starts": None, "seeds": None, "epochs": None, "overrides": [], "val_maps": None}
+    assert bm.settings_tag(want) == "505b8ae7"
+    assert bm.Settings(epochs=10, overrides=("model.subgoal_dropout=0.5",)).train_tag() == "686d2636"
+    assert job.key == "GoToObjMazeS4G1__leap__det"
+
+    with_profile = bm.Settings(profile=profiled.profile)
+    assert with_profile.train_tag() not in ("", plain.train_tag())
+    assert bm.run_dir(tmp_path, profiled, with_profile) != bm.run_dir(tmp_path, spec, plain)
+    assert bm.Settings(epochs=10, overrides=("model.subgoal_dropout=0.5",), profile=profiled.profile).train_tag() \
+        != "686d2636"
+    mine = bm.jobs.job_settings(with_profile, bm.Job("1", "GoToObjMazeS4G1", "leap", False, profiled))
+    assert mine == {**want, "profile": "profiles/paper"} and bm.settings_tag(mine) != bm.settings_tag(want)
+
+
+@pytest.mark.parametrize("value, says", [
+    ("papr", "did you mean paper?"),
+    ("profiles/nope", "no shipped profile of that name"),
+    ("maze", "is a row config, not a config overlay"),
+    ("configs/maze.yaml", "is a row config, not a config overlay"),
+    ("configs/planners/paper.yaml", "is no fit config, not a config overlay"),
+    ("NOT_A_MAPPING", "holds no mapping of config keys"),
+    ("BROKEN_YAML", "cannot read"),
+])
+def test_a_bad_profile_is_one_line(monkeypatch, capsys, tmp_path, value, says):
+    from adaptformer.cli import main
+
+    monkeypatch.chdir(REPO)
+    (tmp_path / "list.yaml").write_text("- a\n- b\n")
+    (tmp_path / "broken.yaml").write_text("model: {d_model: [\n")
+    files = {"NOT_A_MAPPING": str(tmp_path / "list.yaml"), "BROKEN_YAML": str(tmp_path / "broken.yaml")}
+    value = files.get(value, value)
+    with pytest.raises(SystemExit) as exc:
+        main(["benchmark", "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--profile", value, "--dry-run",
+              "--work", str(tmp_path / "work")])
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1 and f"--profile {value}: " in err and says in err, err
+    if "shipped profile" in says or "config overlay" in says:
+        assert "profiles/paper" in err
+    assert captured.out == "" and not (tmp_path / "work").exists()
+
+
+def test_one_profile_only(monkeypatch, capsys):
+    from adaptformer.cli import main
+
+    monkeypatch.chdir(REPO)
+    with pytest.raises(SystemExit) as exc:
+        main(["benchmark", "--profile", "paper", "--profile", "profiles/paper", "--dry-run"])
+    err = capsys.readouterr().err.strip()
+    assert exc.value.code == 2 and len(err.splitlines()) == 1 and "--profile takes one profile" in err
+
+
+@pytest.mark.slow
+def test_end_to_end_tiny_benchmark_with_the_paper_profile(tmp_path):
+    """The real CLI with --profile profiles/paper: the fit accepts the profile after the method overlay
+    (its planner_overrides included), the row records it, a rerun is served from cache."""
+    env = {**os.environ, "ADAPTFORMER_DATA": str(tmp_path / "data")}
+    cmd = [sys.executable, "-m", "adaptformer.cli", "benchmark", "--table", "1", "--rows", "GoToObjMazeS4G1",
+           "--methods", "leap", "--profile", "profiles/paper", *_tiny(tmp_path)]
+    proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    rows = json.loads((tmp_path / "out" / "table1.json").read_text())["rows"]
+    assert [(r["env"], r["method"], r["profile"]) for r in rows] == [("GoToObjMazeS4G1", "leap",
+                                                                      "configs/profiles/paper.yaml")]
+    fit_log = next((tmp_path / "work" / "train").glob("maze__leap__*/fit.log")).read_text()
+    assert "--config configs/methods/leap.yaml --config configs/profiles/paper.yaml --config" in fit_log
+    again = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0 and "cached GoToObjMazeS4G1__leap__det" in again.stdout

@@ -7,7 +7,8 @@ process), ``scheduler`` (``--jobs N``, longest first, and ``--dry-run``'s plan a
 ``tables`` (markdown and JSON), ``landscape`` (Figure 4) and ``main`` (the command line).
 
 For each selected (row, method) the planner is trained with the real CLI (`adaptformer fit` in a
-subprocess, row config + method/ablation overlay + a generated overlay that fixes the run folder)
+subprocess, row config + method/ablation overlay [+ the --profile overlay] + a generated overlay that
+fixes the run folder)
 and its checkpoint evaluated on the row's test env with the protocol API (`evaluate`). One training
 per (training config, method, demonstrations, settings) is shared by every row of that config
 (maze.yaml serves GoToObjMazeS4G2, G2Close and G1, deterministic and stochastic).
@@ -24,9 +25,10 @@ Work folder (``--work``, default runs/benchmark)::
 
 A row file is written atomically as soon as its evaluation ends; a rerun skips the rows whose file
 exists with the same settings, and skips training when train.json exists (an interrupted fit
-resumes from its last.ckpt). Both are tied to the text of the row config and the overlay they were
-made from (``configs.json`` in the run folder, ``configs`` in a row): after an edit of either, the run
-folder is moved to ``train/<same>@<old digest>/``, its rows are set aside, and both are made again.
+resumes from its last.ckpt). Both are tied to the text of the row config and the overlay (and the
+``--profile`` overlay, where one is given) they were made from (``configs.json`` in the run folder,
+``configs`` in a row): after an edit of any of them, the run folder is moved to
+``train/<same>@<old digest>/``, its rows are set aside, and both are made again.
 Evaluating a row with other settings (``--episodes``, ``--planner``, ...) sets the row evaluated
 before aside instead of overwriting it; the tables merge each row's most recent evaluation, and
 asking for the earlier settings again brings that one back. ``--force`` redoes both.
@@ -39,6 +41,7 @@ from adaptformer.evaluation.benchmark.jobs import (ABLATIONS, CONFIG_DIR, DEMOS_
                                                    STOCHASTIC_P, STOCHASTIC_ROWS, TABLE1_ROWS, TABLE2_ROWS, TABLES, VARIANTS,
                                                    BenchmarkError, Job, Settings, TrainSpec, config_demos,
                                                    parse_overrides, plan_jobs, planner_preset, planner_presets,
+                                                   profile_label, resolve_profile,
                                                    default_methods, table_defaults, valid_methods, valid_rows)
 from adaptformer.evaluation.benchmark.main import benchmark_main, build_parser
 from adaptformer.evaluation.benchmark.runner import entry_command, evaluate_checkpoint, make_entry, run_jobs

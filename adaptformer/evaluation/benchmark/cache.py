@@ -128,12 +128,14 @@ def written_row(out, job: Job, want: dict, configs: str, seed: int) -> dict | No
 def _shown(key: str, value) -> str:
     if key == "overrides":
         return " ".join(value) or "none"
+    if key == "profile":
+        return value or "none"
     return "the config's" if value is None else str(value)
 
 
 def replaced_rows(table: str, jobs: list[Job], settings: dict, out, seed_of) -> list[str]:
     """The rows of the table written under out that this run's rows replace with a differently
-    trained model (other --override, --epochs or --val-maps, as they reach the fit: an override equal to
+    trained model (other --override, --epochs, --val-maps or --profile, as they reach the fit: an override equal to
     the configs' value or --epochs equal to the config's count is no difference; the merged table keeps one row per row,
     method, planner and training seed), each described in a few words; [] when none. seed_of(job):
     the training seed of a job's training."""

@@ -8,7 +8,7 @@ import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from adaptformer.configs import config_dir, missing_hint, shown
+from adaptformer.configs import config_dir, fit_config, fit_config_names, missing_hint, shown
 from adaptformer.planner.build import OWN_PRESET, PresetError, load_preset, preset_names
 
 # the shipped configs (adaptformer/configs.py: the checkout's configs/, or a wheel's copy), wherever
@@ -68,6 +68,7 @@ class TrainSpec:
     method: str  # method or ablation name
     demos: int | None = None  # data.episodes override (Figure 3)
     seed: int | None = None  # seed_everything override (None: the row config's own, the plain training)
+    profile: Path | None = None  # --profile: a config overlay given after the method overlay (resolve_profile)
 
     @property
     def overlay(self) -> Path:
@@ -83,11 +84,18 @@ class TrainSpec:
 
         return yaml.safe_load(self.row_config.read_text()) or {}
 
+    @property
+    def configs(self) -> tuple[Path, ...]:
+        """The config files of the fit, in the order it is given them: the row config, the method
+        overlay and, with --profile, the profile (the run folder's generated overlay comes after)."""
+        return (self.row_config, self.overlay) + ((self.profile,) if self.profile is not None else ())
+
     def digest(self) -> str:
-        """Short hash of the text of the row config and the overlay: a training, or a row evaluated
-        from one, made from other text is stale."""
+        """Short hash of the text of the row config, the overlay and the profile (where there is one; a
+        training without one hashes the first two alone): a training, or a row evaluated from one,
+        made from other text is stale."""
         h = hashlib.sha1()
-        for path in (self.row_config, self.overlay):
+        for path in self.configs:
             try:
                 h.update(path.read_bytes() + b"\0")
             except OSError as e:
@@ -124,6 +132,71 @@ def planner_preset(name: str) -> dict:
         return load_preset(name, planner_dir(), paths=False)
     except PresetError as e:
         raise BenchmarkError(str(e)) from None
+
+
+def profile_label(path: Path) -> str:
+    """How a profile is named in a row's settings, its command and its training's tag: a shipped one
+    by its name under the configs folder (``profiles/paper``, wherever the command runs from), another
+    file by its path as shown (relative to the current folder where it is below it)."""
+    return _shipped_name(path) or shown(path)
+
+
+def _shipped_name(path: Path) -> str | None:
+    """The name of a file below the configs folder (``profiles/paper``), None for one elsewhere."""
+    try:
+        name = Path(path).resolve().relative_to(Path(CONFIG_DIR).resolve())
+    except (ValueError, OSError):
+        return None
+    return name.with_suffix("").as_posix()
+
+
+def shipped_profiles() -> list[str]:
+    """The shipped overlays of configs/profiles/ by name (``profiles/paper``, ...)."""
+    return [name for name in fit_config_names(CONFIG_DIR)[1] if name.startswith("profiles/")]
+
+
+def resolve_profile(value: str) -> Path:
+    """The file that a ``--profile`` value names: an existing path as given, else a name of
+    configs/profiles/ (``paper``), else a shipped overlay named as ``adaptformer fit --config`` names it
+    (``profiles/paper``, ``configs/profiles/paper.yaml``). It must hold a mapping of config keys; a
+    shipped file that is no overlay (a row config, a planner preset, configs/benchmark.yaml) is no
+    profile. Anything else is a BenchmarkError in one line."""
+    import yaml
+
+    folder = Path(CONFIG_DIR)
+    path = Path(value)
+    if not path.is_file():
+        if not folder.is_dir():
+            raise BenchmarkError(f"--profile {value}: no such file, and {missing_hint(folder)}")
+        found = fit_config(f"profiles/{value}", folder) if "/" not in value else None
+        path = found or fit_config(value, folder) or path
+    shipped = ", ".join(shipped_profiles()) or "none"
+    if not path.is_file():
+        import difflib
+
+        names = shipped_profiles()
+        close = difflib.get_close_matches(value.removeprefix("configs/").removesuffix(".yaml"),
+                                          names + [n.removeprefix("profiles/") for n in names], n=1, cutoff=0.6)
+        guess = f"did you mean {close[0]}? " if close else ""
+        raise BenchmarkError(f"--profile {value}: no such file, and no shipped profile of that name; {guess}"
+                             f"shipped profiles: {shipped} (also as NAME or configs/profiles/NAME.yaml); "
+                             f"or pass a path to a YAML overlay")
+    label = _shipped_name(path)
+    if label is not None and folder.is_dir():  # a shipped file: it must be an overlay
+        rows, overlays = fit_config_names(folder)
+        if label not in overlays:
+            kind = "a row config" if label in rows else "no fit config"
+            raise BenchmarkError(f"--profile {value}: the shipped {label}.yaml is {kind}, not a config overlay; "
+                                 f"shipped profiles: {shipped}; or pass a path to a YAML overlay")
+    try:
+        text = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        problem = " ".join(str(e).split()) or type(e).__name__
+        raise BenchmarkError(f"--profile {value}: cannot read {shown(path)} as YAML ({problem[:200]})") from None
+    if not isinstance(text, dict) or not text:
+        raise BenchmarkError(f"--profile {value}: {shown(path)} holds no mapping of config keys "
+                             f"(a profile is an overlay, e.g. model: {{subgoal_dropout: 0.0}})")
+    return path.resolve()
 
 
 def valid_methods(table: str) -> tuple[str, ...]:
@@ -196,10 +269,12 @@ def expected_minutes(spec: TrainSpec, minutes: dict) -> float:
     return float(known.get(method, longest))
 
 
-def plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS, planners=None, seeds=None) -> list[Job]:
+def plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS, planners=None, seeds=None,
+              profile: Path | None = None) -> list[Job]:
     """The (row, method, stochastic, planner, training seed) entries of a table, in table order.
     planners / seeds None: the table's own (configs/benchmark.yaml); a seed equal to the row config's
-    seed_everything is that config's plain training."""
+    seed_everything is that config's plain training. profile: the --profile file every training is
+    given after its method overlay (resolve_profile), or None."""
     defaults = table_defaults(table) if planners is None or seeds is None else {}
     planners = list(dict.fromkeys(planners if planners is not None else defaults["planners"]))
     seeds = list(dict.fromkeys(seeds if seeds is not None else defaults["train_seeds"]))
@@ -210,7 +285,7 @@ def plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS, planners
     for name in planners:
         for seed in seeds:
             for j in base:
-                spec = replace(j.train, seed=None if seed == config_seed(j.train) else int(seed))
+                spec = replace(j.train, seed=None if seed == config_seed(j.train) else int(seed), profile=profile)
                 jobs.append(Job(j.table, j.env, j.method, j.stochastic, spec, name))
     return jobs
 
@@ -244,7 +319,7 @@ def _plan_jobs(table: str, rows=None, methods=None, demos=DEFAULT_DEMOS) -> list
 # ------------------------------------------------------------------ settings
 # The settings of a run that change the trained weights: they make the training's tag (its folder)
 # and, read from a written row's "settings", tell two trainings of the same row apart.
-TRAINING_SETTINGS = ("epochs", "overrides", "val_maps")
+TRAINING_SETTINGS = ("epochs", "overrides", "val_maps", "profile")
 
 
 def training_settings(settings: dict | None) -> dict:
@@ -262,12 +337,16 @@ def _merged(base: dict, over: dict) -> dict:
 
 def effective_training(settings: dict | None, spec: TrainSpec) -> dict:
     """training_settings as they reach the fit of spec: epochs None is the row config's max_epochs, and an
-    override that sets what the row config and the method overlay already set is dropped (so
-    ``--override model.subgoal_dropout=0.5`` against an overlay that says 0.5 trains the same model)."""
+    override that sets what the row config, the method overlay and the profile (where settings name
+    one) already set is dropped (so ``--override model.subgoal_dropout=0.5`` against an overlay that
+    says 0.5 trains the same model)."""
     import yaml
 
     mine = training_settings(settings)
     config = _merged(spec.load_row_config(), yaml.safe_load(spec.overlay.read_text()) or {})
+    profile = _profile_file(mine["profile"], spec)
+    if profile is not None:
+        config = _merged(config, yaml.safe_load(profile.read_text()) or {})
     if mine["epochs"] is None:
         mine["epochs"] = (config.get("trainer") or {}).get("max_epochs")
     kept = []
@@ -285,6 +364,19 @@ def effective_training(settings: dict | None, spec: TrainSpec) -> dict:
     return mine
 
 
+def _profile_file(label: str | None, spec: TrainSpec) -> Path | None:
+    """The file of a profile named label in a row's settings: spec's own where it has that name, else
+    the file the name resolves to now; None where there is none (or it cannot be read)."""
+    if not label:
+        return None
+    if spec.profile is not None and profile_label(spec.profile) == label:
+        return spec.profile
+    try:
+        return resolve_profile(label)
+    except BenchmarkError:
+        return None
+
+
 @dataclass
 class Settings:
     episodes: int | None = None  # maps (trajectory) / initialisations per seed (instruction)
@@ -295,6 +387,7 @@ class Settings:
     batch_envs: int = 50
     val_maps: int | None = None  # PlannerCallback n_maps (validation rollouts that pick the best checkpoint)
     planner: tuple[str, ...] = ()  # "plugins.warm_start={}": PlannerConfig overrides at evaluation (not training)
+    profile: Path | None = None  # --profile: the overlay every training gets after its method overlay
 
     def train_tag(self) -> str:
         """Short hash of what changes the trained weights beyond the configs ('' for the defaults)."""
@@ -311,6 +404,8 @@ class Settings:
                "overrides": list(self.overrides), "val_maps": self.val_maps}
         if self.planner:  # absent when unused, so rows cached before the option existed stay valid
             out["planner"] = list(self.planner)
+        if self.profile is not None:  # likewise
+            out["profile"] = profile_label(self.profile)
         return out
 
 

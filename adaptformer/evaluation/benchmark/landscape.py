@@ -201,16 +201,16 @@ def landscape_main(args, settings, command: str) -> list[dict]:
     if args.ckpt:
         ckpt = args.ckpt
     else:
-        spec = jobs.TrainSpec(jobs.ROW_CONFIG[env_id], "adaptformer")
+        spec = jobs.TrainSpec(jobs.ROW_CONFIG[env_id], "adaptformer", profile=settings.profile)
         rdir = training.run_dir(Path(args.work), spec, settings)
         if args.dry_run:  # moves nothing: a run made from other configs is only reported
-            print(f"train {shown(spec.row_config)} + {shown(spec.overlay)} -> {rdir}"
+            print(f"train {' + '.join(shown(p) for p in spec.configs)} -> {rdir}"
                   f"{training.training_plan(rdir, spec, args.force)[1]}")
             print(f"draw {env_id} -> {Path(args.out) / 'energy_landscape.png'}")
             return []
         info = None if args.force else training.reusable_training(rdir, spec)
         if info is None:
-            print(f"[benchmark] training {shown(spec.row_config)} + {shown(spec.overlay)} -> {rdir}", flush=True)
+            print(f"[benchmark] training {' + '.join(shown(p) for p in spec.configs)} -> {rdir}", flush=True)
             training.record_configs(rdir, spec)
             info = training.train(spec, rdir, settings, progress=not args.no_progress)
         ckpt = info["checkpoint"]

@@ -11,7 +11,7 @@ from pathlib import Path
 from adaptformer.evaluation.benchmark.cache import OUTPUT_JSON, replaced_rows, with_cached_rows
 from adaptformer.evaluation.benchmark.jobs import (ABLATIONS, DEMOS_METHODS, DEFAULT_DEMOS, DESCRIPTION, METHODS,
                                                    TABLE1_ROWS, TABLE2_ROWS, TABLES, VARIANTS, BenchmarkError, Settings,
-                                                   parse_overrides, plan_jobs, table_defaults)
+                                                   parse_overrides, plan_jobs, resolve_profile, table_defaults)
 from adaptformer.evaluation.benchmark.runner import run_jobs, train_seed
 from adaptformer.evaluation.benchmark.scheduler import dry_run, run_parallel, training_groups
 from adaptformer.evaluation.benchmark.tables import write_outputs
@@ -41,6 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
                    help="planner setting at evaluation, e.g. iterations=2 or plugins.warm_start={} (repeatable; "
                         "trainings are reused)")
+    p.add_argument("--profile", action="append", default=[], metavar="NAME_OR_PATH",
+                   help="a config overlay every training gets after its method overlay, e.g. profiles/paper "
+                        "(configs/profiles/paper.yaml: the paper's method only) or a path to a YAML file; its text "
+                        "is part of each training's cache key (trainings and rows without it are kept apart)")
     p.add_argument("--planners", nargs="+", default=None, metavar="NAME",
                    help="evaluate each row with each of these planners, as separate rows: config (the "
                         "checkpoint's own) or a preset of configs/planners/ (paper: Algorithm 2 and no plug-in; "
@@ -97,7 +101,8 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
         from adaptformer.evaluation.benchmark.landscape import landscape_main
 
         return landscape_main(args, settings, command)
-    jobs = plan_jobs(args.table, args.rows, args.methods, args.demos, args.planners, args.train_seeds)
+    jobs = plan_jobs(args.table, args.rows, args.methods, args.demos, args.planners, args.train_seeds,
+                     profile=settings.profile)
     # reads the table there: an unreadable one fails now, not after the runs
     replaced = replaced_rows(args.table, jobs, settings.eval_settings(), Path(args.out), train_seed)
     if replaced:  # said before any work, so a variant meant to sit beside its baseline can be stopped
@@ -135,9 +140,13 @@ def _settings(args: argparse.Namespace) -> Settings:
         v = getattr(args, flag)
         if v is not None and v < 1:
             raise BenchmarkError(f"--{flag.replace('_', '-')} must be >= 1, got {v}")
+    if len(args.profile) > 1:
+        raise BenchmarkError(f"--profile takes one profile, got {len(args.profile)} ({' '.join(args.profile)}): "
+                             "put their keys in one YAML file and pass its path")
     settings = Settings(episodes=args.episodes, starts=args.starts, seeds=args.seeds, epochs=args.epochs,
                         overrides=tuple(parse_overrides(args.override)), batch_envs=args.batch_envs,
-                        val_maps=args.val_maps, planner=tuple(args.planner))
+                        val_maps=args.val_maps, planner=tuple(args.planner),
+                        profile=resolve_profile(args.profile[0]) if args.profile else None)
     if settings.planner:
         from adaptformer.planner.config import parse_overrides as parse_planner_overrides
 

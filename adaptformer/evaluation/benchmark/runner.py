@@ -13,7 +13,8 @@ from adaptformer.evaluation import paper
 from adaptformer.evaluation.benchmark import training
 from adaptformer.evaluation.benchmark.cache import cached_row, drop_aside, row_paths, set_aside, written_row
 from adaptformer.evaluation.benchmark.jobs import (OWN_PLANNER, STOCHASTIC_P, Job, Settings, TrainSpec,
-                                                   config_seed, job_settings, planner_preset, protocol_used)
+                                                   config_seed, job_settings, planner_preset, profile_label,
+                                                   protocol_used)
 from adaptformer.evaluation.report import atomic_write_text, json_default
 
 _MODULES: dict[str, object] = {}
@@ -66,6 +67,8 @@ def settings_args(settings: Settings, work=None, out=None) -> list[str]:
         args += ["--override", o]
     for o in settings.planner:
         args += ["--planner", o]
+    if settings.profile is not None:
+        args += ["--profile", profile_label(settings.profile)]
     if settings.batch_envs != 50:
         args += ["--batch-envs", str(settings.batch_envs)]
     if work is not None and str(work) != "runs/benchmark":
@@ -140,7 +143,8 @@ def _training(spec: TrainSpec, work: Path, settings: Settings, force: bool, prog
     if force and rdir.exists():
         training.clear_run(rdir)
     training.record_configs(rdir, spec)
-    what = f"{spec.config}.yaml + {shown(spec.overlay)}" + (f" ({spec.demos} demos)" if spec.demos else "") + (
+    what = " + ".join([f"{spec.config}.yaml"] + [shown(p) for p in spec.configs[1:]]) + (
+        f" ({spec.demos} demos)" if spec.demos else "") + (
         f" (seed {spec.seed})" if spec.seed is not None else "")
     log(f"{tag} training {what} -> {rdir} [{elapsed(t0)}]")
     info = {**training.train(spec, rdir, settings, progress=progress), "configs": spec.digest(), "fresh": True}
@@ -179,6 +183,7 @@ def make_entry(job: Job, summary: dict, info: dict, eval_seconds: float, setting
         "stochastic_p": STOCHASTIC_P if job.stochastic else 0.0,
         "train_config": shown(job.train.row_config),
         "overlay": shown(job.train.overlay),
+        "profile": None if job.train.profile is None else shown(job.train.profile),  # given after the overlay
         "demos": job.train.demos,
         "checkpoint": info.get("checkpoint"),
         "checkpoint_kind": info.get("checkpoint_kind"),

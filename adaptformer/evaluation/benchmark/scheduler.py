@@ -16,7 +16,8 @@ from pathlib import Path
 
 from adaptformer.configs import shown
 from adaptformer.evaluation.benchmark.cache import find_row, is_row, read_json, row_paths, written_row
-from adaptformer.evaluation.benchmark.jobs import Job, Settings, TrainSpec, expected_minutes, job_settings
+from adaptformer.evaluation.benchmark.jobs import (Job, Settings, TrainSpec, expected_minutes, job_settings,
+                                                   profile_label)
 from adaptformer.evaluation.benchmark.runner import elapsed, settings_args, train_seed
 from adaptformer.evaluation.benchmark.training import log_line, run_dir, training_plan
 
@@ -153,6 +154,9 @@ def dry_run(args, jobs: list[Job], settings: Settings, minutes: dict) -> None:
     calibration = calibrate(basis, lanes) if getattr(args, "calibrate", False) else None
     scale = calibration.factor if calibration is not None else 1.0
     groups = longest_first(training_groups(jobs), minutes) if lanes > 1 else training_groups(jobs)
+    if settings.profile is not None:
+        print(f"profile {profile_label(settings.profile)}: every training gets --config {shown(settings.profile)} "
+              f"after its method overlay (its text is part of each training's configs digest)")
     n_train = n_eval = 0
     costs = []
     for spec, group in groups:
@@ -164,7 +168,7 @@ def dry_run(args, jobs: list[Job], settings: Settings, minutes: dict) -> None:
         n_train, n_eval = n_train + trains, n_eval + todo
         cost = scale * expected_minutes(spec, minutes) * (1.0 if trains else 0.25 * todo / max(1, len(group)))
         costs.append(cost)
-        print(f"train {shown(spec.row_config)} + {shown(spec.overlay)}"
+        print(f"train {' + '.join(shown(p) for p in spec.configs)}"
               f"{f' (demos {spec.demos})' if spec.demos else ''}"
               f"{f' (seed {spec.seed})' if spec.seed is not None else ''} [~{cost:.0f} min] -> {rdir}{plan}")
         for j, (entry, tag) in zip(group, found):

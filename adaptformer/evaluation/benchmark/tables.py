@@ -114,6 +114,8 @@ def _settings_note(entries) -> str:
             part += ", overrides " + " ".join(s["overrides"])
         if s.get("val_maps"):
             part += f", {s['val_maps']} validation maps"
+        if s.get("profile"):
+            part += f", profile {s['profile']}"
         if part not in parts:
             parts.append(part)
     lengths = [f"{e['env']}/{e['method']}{'/stoch' if e['stochastic'] else ''}"

@@ -1,6 +1,7 @@
 """One training of the benchmark: `adaptformer fit` in a subprocess with the row config, the method
-overlay and a generated overlay that puts every output under its run folder, and the rules that
-reuse, resume or set aside a run folder (tied to the configs' text through configs.json)."""
+overlay, the --profile overlay where one is given, and a generated overlay that puts every output
+under its run folder, and the rules that reuse, resume or set aside a run folder (tied to the
+configs' text through configs.json)."""
 
 from __future__ import annotations
 
@@ -95,7 +96,9 @@ def train(spec: TrainSpec, rdir: Path, settings: Settings, progress: bool = True
     rdir.mkdir(parents=True, exist_ok=True)
     overlay = rdir / "overlay.yaml"
     atomic_write_text(overlay, yaml.safe_dump(make_overlay(spec, rdir, settings.epochs, settings.val_maps), sort_keys=False))
-    args = ["fit", "--config", shown(spec.row_config), "--config", shown(spec.overlay), "--config", str(overlay)]
+    args = ["fit"]
+    for path in (*spec.configs, overlay):  # row config, method overlay, --profile (if any), run folder
+        args += ["--config", shown(path) if path != overlay else str(path)]
     if settings.epochs is not None:
         args += ["--trainer.max_epochs", str(settings.epochs)]
     if spec.demos:
@@ -189,7 +192,7 @@ def reusable_training(rdir: Path, spec: TrainSpec, log=None) -> dict | None:
         while aside.exists():  # an earlier copy made from the same text is kept too
             n += 1
             aside = Path(rdir).with_name(f"{Path(rdir).name}@{made}-{n}")
-        (log or log_line)(f"[benchmark] {shown(spec.row_config)} or {shown(spec.overlay)} changed since {rdir} "
+        (log or log_line)(f"[benchmark] {' or '.join(shown(p) for p in spec.configs)} changed since {rdir} "
                           f"was trained: moved it to {aside}, training again")
         Path(rdir).replace(aside)
         return None
@@ -207,8 +210,10 @@ def record_configs(rdir: Path, spec: TrainSpec) -> None:
     rdir = Path(rdir)
     if not (rdir / "configs.json").exists():
         rdir.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(rdir / "configs.json", json.dumps(
-            {"digest": spec.digest(), "row_config": shown(spec.row_config), "overlay": shown(spec.overlay)}) + "\n")
+        made = {"digest": spec.digest(), "row_config": shown(spec.row_config), "overlay": shown(spec.overlay)}
+        if spec.profile is not None:
+            made["profile"] = shown(spec.profile)
+        atomic_write_text(rdir / "configs.json", json.dumps(made) + "\n")
 
 
 def clear_run(rdir: Path) -> None:
