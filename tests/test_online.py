@@ -72,25 +72,37 @@ def test_a_goal_square_is_a_goal_the_agent_stands_on():
     assert r.goals[0, 0].tolist() == [2, 2]
 
 
-def test_a_failure_that_reached_one_of_its_goals_keeps_that_goal_and_ends_there():
+def test_the_goals_a_failure_reached_are_counted_and_it_is_still_relabelled_to_its_farthest_cell():
     # a two-goal mission: (5, 5) and (1, 3); the agent reaches (5, 5) at step 2 (its remaining goals
     # drop to one), then wanders farther away and fails
+    from adaptformer.online.hindsight import reached_goals_step
+
     pos = [[3, 5], [4, 5], [4, 5], [4, 4], [4, 3], [4, 2], [4, 1]]
     ep = _episode(pos, [0, 0, 0, 3, 3, 3, 3])
     goals = np.full((len(pos), G, 2), -1, np.int64)
     goals[:2, :2] = [[5, 5], [1, 3]]
     goals[2:, 0] = [1, 3]
     ep = EpisodeRecord(**{**ep.__dict__, "goals": goals})
-    r = relabel(ep, "goals")
-    assert r.hindsight and r.success and len(r.actions) == 2
-    assert r.goals[:2, 0].tolist() == [[5, 5]] * 2 and (r.goals[:2, 1:] == -1).all()
-    assert (r.goals[2] == -1).all() and r.rewards.tolist() == [0.0, 1.0]
-    # "farthest" (the default) ignores the reached goal: the farthest cell from (3, 5) is (4, 1), first
-    # reached at step 6
+    assert reached_goals_step(ep) == 2 and reached_goals_step(_episode(pos, [0] * 7)) == 0
+    # the farthest cell from (3, 5) is (4, 1), first reached at step 6, facing up: the goal (4, 0)
     far = relabel(ep)
     assert len(far.actions) == 6 and far.goals[0, 0].tolist() == [4, 0]
-    with pytest.raises(ValueError, match="relabelling must be one of goals, farthest"):
-        relabel(ep, "nearest")
+
+
+def test_a_run_recorded_with_a_retired_setting_is_refused_in_one_line(tmp_path):
+    from adaptformer.online.runfiles import FinetuneError, FinetuneSettings, open_run
+
+    ckpt = tmp_path / "model.ckpt"
+    ckpt.write_bytes(b"weights")
+    settings = FinetuneSettings(env="GoToObjMazeS4G2Close")
+    record = open_run(tmp_path / "run", ckpt, settings, 0, {})
+    record["settings"]["relabel"] = "goals"
+    (tmp_path / "run" / "finetune.json").write_text(json.dumps(record))
+    with pytest.raises(FinetuneError, match="relabel='goals', a retired setting .*commit 2cfc718"):
+        open_run(tmp_path / "run", ckpt, settings, 0, {})
+    record["settings"]["relabel"] = "farthest"  # what every other run did: it resumes
+    (tmp_path / "run" / "finetune.json").write_text(json.dumps(record))
+    open_run(tmp_path / "run", ckpt, settings, 0, {})
 
 
 def test_an_agent_that_never_left_its_cell_reached_nothing():

@@ -9,7 +9,6 @@ from pathlib import Path
 
 from adaptformer.online.finetune import finetune
 from adaptformer.online.runfiles import ENTROPY_READINGS, EVAL_SPLITS, FinetuneSettings
-from adaptformer.online.hindsight import RELABELLINGS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,9 +42,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the entropy constraint's reading in the online phase (default: the checkpoint's)")
     p.add_argument("--beta", type=float, default=None, help="the entropy bound in the online phase (default: the checkpoint's)")
     p.add_argument("--max-steps", type=int, default=None, help="cap of an online episode (default: the level's own)")
-    p.add_argument("--relabel", choices=RELABELLINGS, default=d.relabel,
-                   help="hindsight relabelling of a failed episode: farthest (the default) its farthest cell; goals: "
-                        "the mission goals it reached, where it reached any, else the farthest cell")
     p.add_argument("--preset", default=d.preset,
                    help="planner preset of the rollouts (configs/planners/; default paper: no planner plug-in; "
                         "extended adds the MiniGrid rules, a labelled variant)")
@@ -76,7 +72,7 @@ def settings_from(args) -> FinetuneSettings:
         env=args.env, rounds=args.rounds, episodes=args.episodes, steps=args.steps, batch_size=args.batch_size,
         online_fraction=args.online_fraction, buffer=args.buffer, lr=args.lr, seed=args.seed,
         temperature=args.temperature, entropy=args.entropy, beta=args.beta, max_steps=args.max_steps,
-        relabel=args.relabel, preset=args.preset, planner=parse_overrides(args.planner), eval_every=args.eval_every,
+        preset=args.preset, planner=parse_overrides(args.planner), eval_every=args.eval_every,
         eval_envs=list(args.eval_env), eval_episodes=args.eval_episodes, eval_starts=args.eval_starts,
         eval_split=args.eval_split)
 

@@ -309,7 +309,7 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
             stats = meta["rollouts"]
         else:
             results = collect(module, env_id, settings, r, batch_envs, progress)
-            kept = [k for k in (relabel(res.trace, settings.relabel) for res in results) if k is not None]
+            kept = [k for k in (relabel(res.trace) for res in results) if k is not None]
             stats = {"episodes": len(results), "successes": int(sum(res.success for res in results)),
                      "success_rate": float(np.mean([res.success for res in results])),
                      "mean_length": float(np.mean([res.length for res in results])),

@@ -1,9 +1,5 @@
 """Hindsight relabelling of the online phase's own episodes (`adaptformer finetune`).
 
-Two relabellings of a failure (``--relabel``): ``farthest`` (the default) relabels it to the farthest
-cell, as below; ``goals`` keeps the goals of its mission that it did reach, where it reached any (one of
-the two objects of a G2Close mission), and falls back to ``farthest`` otherwise (on validation maps
-it measured no difference after 4 rounds: docs/online.md).
 
 A rollout that completed its mission is kept as it ran: its returns-to-go come from the steps it
 actually took (``data.windows.episode_rtg``), so a shorter success teaches a higher return. A rollout
@@ -48,9 +44,6 @@ def farthest_step(ep: EpisodeRecord) -> int:
     return int(np.argmax(d))  # the first maximum
 
 
-RELABELLINGS = ("goals", "farthest")
-
-
 def reached_goals_step(ep: EpisodeRecord) -> int:
     """The last step at which the episode completed one of its mission's goals (its remaining goals got
     fewer), 0 when it completed none."""
@@ -59,43 +52,24 @@ def reached_goals_step(ep: EpisodeRecord) -> int:
     return int(drops[-1]) + 1 if len(drops) else 0
 
 
-def _reached_goals(ep: EpisodeRecord, k: int) -> np.ndarray:
-    """The goal sets of steps 0..k of a mission cut at step k: at each step, its remaining goals but for
-    those still remaining at k (never reached), in their order; none at k."""
-    g = np.asarray(ep.goals)[: k + 1]
-    unreached = {tuple(c) for c in g[k] if c[0] >= 0}
-    out = np.full_like(g, -1)
-    for t in range(k):
-        kept = [c for c in g[t] if c[0] >= 0 and tuple(c) not in unreached]
-        if kept:
-            out[t, : len(kept)] = kept
-    return out
-
-
-def relabel(ep: EpisodeRecord, how: str = "farthest") -> EpisodeRecord | None:
+def relabel(ep: EpisodeRecord) -> EpisodeRecord | None:
     """The episode as the replay buffer keeps it: itself when it succeeded; when it failed, the
     hindsight episode described in the module docstring, or None when the agent never left its cell
     (there is nothing it reached)."""
-    if how not in RELABELLINGS:
-        raise ValueError(f"relabelling must be one of {', '.join(RELABELLINGS)}, got {how!r}")
     if bool(ep.success):
         return ep
     pos = np.asarray(ep.pos)
     direction = np.asarray(ep.direction)
-    k = reached_goals_step(ep) if how == "goals" else 0
-    if k > 0:
-        goals = _reached_goals(ep, k)
+    k = farthest_step(ep)
+    if k == 0:
+        return None
+    if stands_on_goal(ep):
+        goal = pos[k]
     else:
-        k = farthest_step(ep)
-        if k == 0:
-            return None
-        if stands_on_goal(ep):
-            goal = pos[k]
-        else:
-            goal = pos[k] + np.asarray(DIR_VEC[int(direction[k]) % 4])
-        g_max = np.asarray(ep.goals).shape[1]
-        goals = np.full((k + 1, g_max, 2), -1, np.int64)
-        goals[:k, 0] = goal  # the last state has none left: the relabelled mission is complete there
+        goal = pos[k] + np.asarray(DIR_VEC[int(direction[k]) % 4])
+    g_max = np.asarray(ep.goals).shape[1]
+    goals = np.full((k + 1, g_max, 2), -1, np.int64)
+    goals[:k, 0] = goal  # the last state has none left: the relabelled mission is complete there
     rewards = np.zeros(k, np.float32)
     rewards[-1] = 1.0
     own = None if ep.expert_action is None else np.asarray(ep.expert_action)[:k]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptformer.online.runfiles import BEFORE_SETTING, RUN_FILE, FinetuneError, FinetuneSettings
+from adaptformer.online.runfiles import RETIRED_SETTINGS, RUN_FILE, FinetuneError, FinetuneSettings
 
 METHOD_OF_SOURCE = {"augmentation": "adaptformer", "oracle": "leap", "none": "leap_no_gc"}
 KEYS = ("success_mean", "success_std", "spl", "length_over_optimal", "mean_length_success", "mean_optimal_success",
@@ -31,9 +31,10 @@ def variant_label(settings: dict) -> str:
     parts = []
     if settings.get("preset", "paper") != "paper":
         parts.append(f"rollouts: {settings['preset']} preset")
+    d.update({key: kept for key, (kept, _) in RETIRED_SETTINGS.items()})
     for key in ("entropy", "beta", "temperature", "online_fraction", "lr", "steps", "episodes", "max_steps", "buffer",
-                "relabel"):
-        value = settings.get(key, BEFORE_SETTING.get(key, d[key]))
+                *RETIRED_SETTINGS):
+        value = settings.get(key, d[key])
         if value != d[key]:
             parts.append(f"{key}={value}")
     if settings.get("planner"):

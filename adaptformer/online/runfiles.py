@@ -10,16 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptformer.online.hindsight import RELABELLINGS
-
 RUN_FILE = "finetune.json"  # the run's settings and starting checkpoint (a folder holds one run)
 STATE_FILE = "state.json"  # the rounds finished so far, with their rollout statistics
 ENTROPY_READINGS = ("gaussian", "policy")
 # settings a resumed run may change: how many rounds, which maps evaluate, and how the work is done
 RESUMABLE = ("rounds", "eval_every", "eval_envs", "eval_episodes", "eval_starts", "eval_split")
 EVAL_SPLITS = ("test", "val")
-# the value a setting had in runs recorded before it existed (so those runs still resume)
-BEFORE_SETTING = {"relabel": "farthest"}  # (its default too)
+# retired settings a recorded run may hold, with the last commit that runs them (docs/retired.md)
+RETIRED_SETTINGS = {"relabel": ("farthest", "2cfc718")}
 
 
 class FinetuneError(ValueError):
@@ -41,7 +39,6 @@ class FinetuneSettings:
     entropy: str | None = None  # the entropy constraint's reading in the online phase (None: the checkpoint's)
     beta: float | None = None  # its bound (None: the checkpoint's)
     max_steps: int | None = None  # cap of an online episode (None: the level's own)
-    relabel: str = "farthest"  # a failure relabelled to its farthest cell, or ("goals") to the mission goals it reached
     preset: str = "paper"  # the rollouts' planner preset (configs/planners/); "paper": no planner plug-in
     planner: dict = field(default_factory=dict)  # planner overrides of the rollouts, on top of the preset
     eval_every: int = 0  # evaluate every N rounds (and round 0 and the last); 0: never
@@ -66,8 +63,6 @@ class FinetuneSettings:
             value = getattr(self, name)
             if value is not None and int(value) < 1:
                 raise FinetuneError(f"--{name.replace('_', '-')} must be >= 1, got {value}")
-        if self.relabel not in RELABELLINGS:
-            raise FinetuneError(f"--relabel must be one of {', '.join(RELABELLINGS)}, got {self.relabel!r}")
         if self.eval_split not in EVAL_SPLITS:
             raise FinetuneError(f"--eval-split must be one of {', '.join(EVAL_SPLITS)}, got {self.eval_split!r}")
         if self.eval_every < 0:
@@ -154,8 +149,12 @@ def open_run(run: Path, ckpt: Path, settings: FinetuneSettings, train_seed: int 
         raise FinetuneError(f"--out {run} holds the fine-tuning of another checkpoint ({old.get('checkpoint')}): "
                             "pass another --out, or that --ckpt to resume it")
     mine, theirs = record["settings"], old.get("settings", {})
+    for key, (kept, commit) in RETIRED_SETTINGS.items():
+        if theirs.get(key, kept) != kept:
+            raise FinetuneError(f"--out {run} holds a run with {key}={theirs[key]!r}, a retired setting (docs/retired.md): "
+                                f"resume it with adaptformer at commit {commit}, or pass another --out")
     for key in mine:
-        if key not in RESUMABLE and mine[key] != theirs.get(key, BEFORE_SETTING.get(key)):
+        if key not in RESUMABLE and mine[key] != theirs.get(key):
             raise FinetuneError(f"--out {run} holds a run with {key}={theirs.get(key)!r}, not {mine[key]!r}: "
                                 "pass another --out, or the same settings to resume it")
     if train_seed is not None and old.get("train_seed") not in (None, train_seed):
