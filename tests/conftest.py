@@ -140,3 +140,20 @@ def make_trainer(**kw):
 
 def fixed_batch(dm, n: int = 8) -> dict:
     return dm.train_set.batch(list(range(n)))
+
+
+def run_cli(argv, capsys):
+    """`adaptformer ARGV` in this process: (exit code, stdout, stderr)."""
+    from adaptformer.cli import main
+
+    old_argv = sys.argv
+    sys.argv = ["adaptformer"]  # as from the console script (LightningCLI warns about pytest's own argv)
+    code = 0
+    try:
+        main(argv)
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 1
+    finally:
+        sys.argv = old_argv
+    out = capsys.readouterr()
+    return code, out.out, out.err

@@ -5,34 +5,16 @@ hyperparameters), and `adaptformer test --planner` dotted keys setting one entry
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 import yaml
 
-from conftest import PYTHON, checkpoint_callback, tiny_config, write_config
+from conftest import PYTHON, checkpoint_callback, run_cli as _cli, tiny_config, write_config
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
-
-
-def _cli(argv, capsys):
-    """`adaptformer ARGV` in this process: (exit code, stdout, stderr)."""
-    from adaptformer.cli import main
-
-    old_argv = sys.argv
-    sys.argv = ["adaptformer"]  # as from the console script (LightningCLI warns about pytest's own argv)
-    code = 0
-    try:
-        main(argv)
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    finally:
-        sys.argv = old_argv
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def _run(argv, cwd, timeout=120):

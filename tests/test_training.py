@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from conftest import (ENV, PYTHON, TINY_PLUGINS, checkpoint_callback, fixed_batch, make_datamodule, make_module,
-                      make_trainer, tiny_config, write_config)
+                      make_trainer, run_cli, tiny_config, write_config)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -102,22 +102,7 @@ def test_lambda1_dual_step_through_module(data_root, beta, direction, measure):
 
 
 def _cli(argv, capsys, monkeypatch=None):
-    import sys
-
-    from adaptformer.cli import main
-
-    old_argv = sys.argv
-    sys.argv = ["adaptformer"]  # as from the console script (LightningCLI warns about pytest's own argv)
-
-    code = 0
-    try:
-        main(argv)
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    finally:
-        sys.argv = old_argv
-    out = capsys.readouterr()
-    return code, out.out, out.err
+    return run_cli(argv, capsys)
 
 
 @pytest.fixture(scope="module")
