@@ -52,6 +52,9 @@ OPTIONS = {  # name -> planner overrides, each beside today's planner
     "bf16": {"precision": "bfloat16"},
     "window+always+trim": {"energy": "window", "accept": "always", "trim_padding": True},
     "window+always+trim+compile": {"energy": "window", "accept": "always", "trim_padding": True, "compile": True},
+    # the belief of the agent's 7x7 view updated every step (envs/view.py), the model reading it; target:
+    # at most 1.5x the full grid's time per step (its actions differ: it plans from another map)
+    "view agent": {"view": "agent"},
 }
 MODELS = {  # name -> ModelConfig overrides of the model options that add work to every pass
     "paper's model": {},

@@ -117,6 +117,7 @@ class AdaptformerDataModule(pl.LightningDataModule):
         max_clauses: int = 4,
         dataset: str | None = None,
         random_action_targets: bool = False,
+        view: str = "full",
     ):
         """
         Args:
@@ -140,6 +141,11 @@ class AdaptformerDataModule(pl.LightningDataModule):
                 actions as the policy's targets. Default: they stay in the windows as context and the
                 states they led to are still predicted, but the action loss skips them (the expert's
                 recoveries from off-path states are what is learned, not the noise).
+            view: what the model sees (envs/view.py): ``full``, the whole grid (the paper's setting), or
+                ``agent``, the belief of the agent's 7x7 view (cells never seen are a token of their own).
+                Generated demonstrations are recorded in it; a ``dataset`` must hold it (a full-grid one
+                for ``full``; for ``agent`` the partial-view layout, optimal-v0, or an own agent-view set).
+                The checkpoint keeps it, and planning reads the same view.
         """
         super().__init__()
         if episodes < 1:
@@ -150,13 +156,16 @@ class AdaptformerDataModule(pl.LightningDataModule):
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if not 0.0 <= val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+        if view not in ("full", "agent"):
+            raise ValueError(f"data.view must be full (the whole grid) or agent (what the agent has seen), got {view!r}")
         self.save_hyperparameters()
+        self.view = view
         self.dataset = dataset
         self.source = None  # the checked external dataset (data/external.py DatasetSource)
         if dataset is not None:
             from .external import open_dataset
 
-            self.source = open_dataset(dataset)  # a partial-view or foreign dataset: one line, here
+            self.source = open_dataset(dataset, view)  # a dataset of another view or a foreign one: one line, here
             env = self.source.env_id
             self.hparams["env"] = env  # checkpoints name the level the data was recorded on
         elif env is None:
@@ -198,7 +207,7 @@ class AdaptformerDataModule(pl.LightningDataModule):
         """Folder of the dataset this module reads (a generated one may not exist before ``prepare_data``)."""
         if self.source is not None:
             return self.source.path
-        return dataset_path(self.env_name, self.expert, self.episodes, self.seed, self.data_root)
+        return dataset_path(self.env_name, self.expert, self.episodes, self.seed, self.data_root, self.view)
 
     @property
     def tokenizer(self) -> MissionTokenizer:
@@ -225,7 +234,7 @@ class AdaptformerDataModule(pl.LightningDataModule):
         if self._grid_shape is None:
             path = self.dataset_path
             if path.exists():
-                meta = check_metadata(path, self.env_name)
+                meta = check_metadata(path, self.env_name, {"view": self.view})
                 self._grid_shape = (int(meta["grid_size"][0]), int(meta["grid_size"][1]))
             else:
                 from adaptformer.envs import make_env
@@ -251,7 +260,7 @@ class AdaptformerDataModule(pl.LightningDataModule):
         from .demos import ensure_dataset
 
         ensure_dataset(self.env_name, self.episodes, self.expert, self.seed, self.data_root,
-                       workers=min(2, os.cpu_count() or 1))
+                       workers=min(2, os.cpu_count() or 1), view=self.view)
 
     def setup(self, stage: str | None = None) -> None:
         if self.train_set is not None:
@@ -263,7 +272,7 @@ class AdaptformerDataModule(pl.LightningDataModule):
         else:
             episodes, meta = load_dataset(
                 self.dataset_path, self.env_name,
-                expected={"expert": self.expert, "seed": self.seed, "episodes": self.episodes},
+                expected={"expert": self.expert, "seed": self.seed, "episodes": self.episodes, "view": self.view},
             )
         self.metadata = meta
         self._tokenizer = MissionTokenizer.from_dict(meta["tokenizer"])

@@ -66,11 +66,11 @@ def _keep(rec: Any, expert: str) -> bool:
 def _one(job: tuple) -> Any:
     """Run the expert on one seed; ``None`` when it failed. Level-generation chatter on
     stdout ("Sampling rejected: ...") is swallowed here."""
-    env_id, seed, expert, max_steps = job
+    env_id, seed, expert, max_steps, view = job
     from adaptformer.envs.experts import expert_episode
 
     with contextlib.redirect_stdout(io.StringIO()):
-        return expert_episode(env_id, seed, expert, max_steps=max_steps)
+        return expert_episode(env_id, seed, expert, max_steps=max_steps, view=view)
 
 
 def _warm_up() -> None:
@@ -96,6 +96,7 @@ def collect_episodes(
     max_steps: int | None = None,
     max_attempts: int | None = None,
     stall_timeout: float = 600.0,
+    view: str = "full",
 ) -> tuple[list[Any], int]:
     """The first ``episodes`` kept episodes over seeds ``seed, seed+1, ...``, and the number of
     seeds tried up to the last kept one. Identical for any ``workers``.
@@ -112,7 +113,7 @@ def collect_episodes(
     pool = None
     old_term = None
     finished = False
-    jobs = ((env_id, s, expert, max_steps) for s in range(seed, seed + max_attempts))
+    jobs = ((env_id, s, expert, max_steps, view) for s in range(seed, seed + max_attempts))
     try:
         if workers > 1:
             if threading.current_thread() is threading.main_thread():
@@ -213,19 +214,28 @@ def generate_demos(
     *,
     max_steps: int | None = None,
     overwrite: bool = False,
+    view: str = "full",
 ) -> Path:
     """Generate ``episodes`` expert demonstrations of ``env_id`` and write them atomically.
 
     ``out`` is the dataset root (default ``$ADAPTFORMER_DATA`` or ``./data/datasets``); the
     dataset goes to ``<out>/adaptformer/<Env>-<expert>-<episodes>-s<seed>-v0``, which is
     returned. An existing complete dataset for the same request is returned as is unless
-    ``overwrite``. Raises ``DemosError`` / ``DatasetError`` (one line) on bad input and
+    ``overwrite``. ``view``: the states the episodes record (``full``, the whole grid; ``agent``, what the
+    agent has seen, envs/view.py; its dataset's name says ``agentview``). Raises ``DemosError`` / ``DatasetError`` (one line) on bad input and
     ``adaptformer.envs.UnknownEnvError`` for an unknown env id.
     """
     env_id = _validate(env_id, episodes, expert, workers)
-    path = dataset_path(env_id, expert, episodes, seed, out)
+    from adaptformer.envs.view import check_view
+
+    try:
+        check_view(view)
+    except ValueError as e:
+        raise DemosError(str(e)) from None
+    path = dataset_path(env_id, expert, episodes, seed, out, view)
+    expected = {"expert": expert, "seed": seed, "episodes": episodes, "view": view}
     if is_complete(path) and not overwrite:
-        check_metadata(path, env_id, {"expert": expert, "seed": seed, "episodes": episodes})
+        check_metadata(path, env_id, expected)
         return path
     _check_writable(path.parent)
     t0 = time.perf_counter()
@@ -235,7 +245,7 @@ def generate_demos(
         check_expert(env_id, expert)  # here, not in each worker
         records, tried = collect_episodes(
             env_id, episodes, expert, seed, workers=workers, progress=progress,
-            max_steps=max_steps,
+            max_steps=max_steps, view=view,
         )
     except ExpertError as e:
         raise DemosError(str(e).splitlines()[0]) from None
@@ -247,6 +257,7 @@ def generate_demos(
         "expert_success_rate": (n_success / tried) if tried else 0.0,
         "mean_length": sum(lengths) / len(lengths),
         "max_steps": max_steps,
+        "view": view,
         "generation": {"workers": workers, "seconds": round(seconds, 3)},
     }
     try:
@@ -255,7 +266,7 @@ def generate_demos(
                       env_spec=_env_spec(env_id))
     except DatasetExistsError:
         # Written concurrently by another process for the same request: same seeds, same data.
-        check_metadata(path, env_id, {"expert": expert, "seed": seed, "episodes": episodes})
+        check_metadata(path, env_id, expected)
     return path
 
 
@@ -268,6 +279,7 @@ def ensure_dataset(
     *,
     workers: int = 2,
     progress: bool = True,
+    view: str = "full",
 ) -> Path:
     """Path of the dataset for this request, generating it first when it does not exist.
 
@@ -277,21 +289,23 @@ def ensure_dataset(
     from adaptformer.envs import short_name
 
     env_id = short_name(env_id)
-    path = dataset_path(env_id, expert, episodes, seed, root)
+    path = dataset_path(env_id, expert, episodes, seed, root, view)
     if path.parent.is_dir():
         from adaptformer.data.storage import _clean_stale_tmp
 
         _clean_stale_tmp(path.parent)  # what killed writes left, also where this dataset is already there
     if path.exists():
-        check_metadata(path, env_id, {"expert": expert, "seed": seed, "episodes": episodes})
+        check_metadata(path, env_id, {"expert": expert, "seed": seed, "episodes": episodes, "view": view})
         return path
-    return generate_demos(env_id, episodes, expert, seed, root, workers=workers, progress=progress)
+    return generate_demos(env_id, episodes, expert, seed, root, workers=workers, progress=progress, view=view)
 
 
 # ----------------------------------------------------------------------------- CLI
 
 
 def build_parser(prog: str = "adaptformer demos") -> argparse.ArgumentParser:
+    from adaptformer.envs.view import VIEWS
+
     p = argparse.ArgumentParser(prog=prog, description="Generate expert demonstrations as a Minari dataset.")
     p.add_argument("--env", required=True, help="suite env id (see adaptformer.envs.list_envs())")
     p.add_argument("--episodes", type=int, default=500, help="number of kept episodes (default 500)")
@@ -301,6 +315,8 @@ def build_parser(prog: str = "adaptformer demos") -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="dataset root (default $ADAPTFORMER_DATA or ./data/datasets)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--max-steps", type=int, default=None, help="episode step cap passed to the expert")
+    p.add_argument("--view", default="full", choices=VIEWS, help="what the recorded states hold: full (the whole grid, "
+                   "default) or agent (the cells the agent has seen through its 7x7 view)")
     p.add_argument("--overwrite", action="store_true", help="regenerate even if the dataset exists")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.error = _one_line_error(p)  # type: ignore[method-assign]
@@ -326,7 +342,7 @@ def demos_main(argv: Sequence[str] | None = None) -> int:
     try:
         path = generate_demos(
             args.env, args.episodes, args.expert, args.seed, args.out, workers=args.workers,
-            progress=not args.no_progress, max_steps=args.max_steps, overwrite=args.overwrite,
+            progress=not args.no_progress, max_steps=args.max_steps, overwrite=args.overwrite, view=args.view,
         )
         meta = check_metadata(path)
     except (DemosError, DatasetError, UnknownEnvError, WorkerError) as e:

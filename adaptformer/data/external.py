@@ -9,8 +9,15 @@ dynamics and BabyAI's verifier (``envs.replay``), recorded by the demonstrations
 (``extract_state``: the agent's cell, direction, carried object; ``padded_goals``: the goal cells),
 and every replayed grid and direction is checked against the recorded one.
 
-``open_dataset(ID_OR_PATH)`` checks a dataset's layout from its metadata and first observation, so a
-partial-view (``optimal-v0``) or foreign dataset ends in one line before any training.
+The partial-view layout of the ``optimal-v0`` sets (``image (7, 7, 3)``, the agent's egocentric view)
+is read for ``view: agent`` (envs/view.py): the view holds no map and no pose, so each episode is replayed
+on its level from its recorded seed (the dataset's env spec and episode seeds), every replayed view
+checked against the recorded one, and recorded with the belief of what the agent has seen. A full-grid
+set read for ``view: agent`` is replayed from its first grid as above and recorded the same way, so both
+layouts of the same episodes give the same windows.
+
+``open_dataset(ID_OR_PATH, VIEW)`` checks a dataset's layout from its metadata and first observation, so a
+dataset of another view or a foreign one ends in one line before any training.
 ``write_babyai_dataset`` writes the BabyAI bot's episodes in that layout (or the partial view's) through
 Minari's own writer.
 """
@@ -31,6 +38,7 @@ from .storage import SIDECAR, DatasetError, DatasetExistsError, _minari_root, ch
 from .tokenizer import MissionTokenizer
 
 LAYOUT = "image (W, H, 3): FullyObsWrapper's full grid encoding, direction, mission"
+PARTIAL_LAYOUT = "image (7, 7, 3): the agent's egocentric view, direction, mission (the optimal-v0 sets)"
 DONE_ACTION = 6  # MiniGrid's "done": no effect on the grid; dropped from the episodes
 _ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
 
@@ -80,27 +88,35 @@ class DatasetSource:
     """A checked dataset: what it is and how to read it (``load``)."""
 
     path: Path  # dataset folder (holds data/)
-    kind: str  # "adaptformer" (own layout, with its sidecar) or "fullobs" (the BabyAI / MiniGrid layout)
+    # "adaptformer" (own layout, with its sidecar), "fullobs" (the BabyAI / MiniGrid full-grid layout) or
+    # "partial" (its partial-view layout)
+    kind: str
     env_id: str | None  # the level it was recorded on (a suite name or a gymnasium id), None if not recorded
     grid_shape: tuple[int, int]
     episodes: int
     dataset_id: str | None
+    view: str = "full"  # the states it gives (envs/view.py)
 
     def load(self) -> tuple[list, dict]:
         """``(episodes, metadata)``: EpisodeRecords and a sidecar-like dict (``tokenizer``, ``grid_size``, ...)."""
         if self.kind == "adaptformer":
             return load_dataset(self.path)
-        records, dropped = load_fullobs(self.path, self.env_id)
+        if self.kind == "partial":
+            records, dropped = load_partial(self.path, self.env_id)
+        else:
+            records, dropped = load_fullobs(self.path, self.env_id, self.view)
         self.episodes = len(records)  # episodes of no action are skipped
-        meta = {"layout": "fullobs", "dataset": str(self.path), "dataset_id": self.dataset_id, "env_id": self.env_id,
+        self.grid_shape = tuple(int(v) for v in records[0].grid.shape[1:3])
+        meta = {"layout": self.kind, "dataset": str(self.path), "dataset_id": self.dataset_id, "env_id": self.env_id,
                 "episodes": len(records), "grid_size": list(self.grid_shape), "tokenizer": MissionTokenizer().to_dict(),
-                "successes": int(sum(r.success for r in records)), "done_steps_dropped": dropped}
+                "successes": int(sum(r.success for r in records)), "done_steps_dropped": dropped, "view": self.view}
         return records, meta
 
     def describe(self) -> str:
-        what = "adaptformer layout" if self.kind == "adaptformer" else "BabyAI/MiniGrid full-grid layout"
+        what = {"adaptformer": "adaptformer layout", "fullobs": "BabyAI/MiniGrid full-grid layout",
+                "partial": "BabyAI/MiniGrid partial-view layout"}[self.kind]
         return (f"{self.dataset_id or self.path}: {self.episodes} episodes of {self.env_id or 'an unrecorded level'} "
-                f"({what}, {self.grid_shape[0]}x{self.grid_shape[1]} grid)")
+                f"({what}, {self.grid_shape[0]}x{self.grid_shape[1]} grid, the {self.view} view)")
 
 
 def _read_minari_metadata(path: Path) -> dict:
@@ -122,17 +138,22 @@ def _env_id(raw: dict) -> str | None:
         return None
 
 
-def open_dataset(id_or_path: str | os.PathLike) -> DatasetSource:
-    """Resolve and check a dataset (metadata and first observation only); one-line ``DatasetError`` for a
-    partial-view, foreign or damaged one, naming what it holds and what is needed."""
+def open_dataset(id_or_path: str | os.PathLike, view: str = "full") -> DatasetSource:
+    """Resolve and check a dataset (metadata and first observation only) for training on ``view``
+    (envs/view.py); one-line ``DatasetError`` for one of another view, a foreign or a damaged one, naming
+    what it holds and what is needed."""
     import gymnasium as gym
     from minari.serialization import deserialize_space
 
     path = resolve_dataset(id_or_path)
     if (path / SIDECAR).is_file():
         meta = check_metadata(path)
+        held = meta.get("view", "full")
+        if held != view:
+            raise DatasetError(f"{path} holds states of the {held} view; this run trains on the {view} view: pass "
+                               f"--data.view {held}, or generate a dataset with `adaptformer demos --view {view}`")
         return DatasetSource(path, "adaptformer", meta.get("env_id"), tuple(int(v) for v in meta["grid_size"][:2]),
-                             int(meta.get("episodes", 0)), meta.get("dataset_id"))
+                             int(meta.get("episodes", 0)), meta.get("dataset_id"), held)
     raw = _read_minari_metadata(path)
     try:
         obs_space = deserialize_space(raw["observation_space"])
@@ -157,14 +178,44 @@ def open_dataset(id_or_path: str | os.PathLike) -> DatasetSource:
                            f"not MiniGrid's grid encoding; adaptformer needs {LAYOUT}")
     agents = int((first[..., 0] == 10).sum())
     if agents == 0:
-        raise DatasetError(
-            f"{path} holds the agent's partial view (image {tuple(image.shape)} with no agent cell, as the "
-            f"minigrid/BabyAI-<Level>/optimal-v0 sets); training needs the full grid: use the level's "
-            f"optimal-fullobs-v0 set (FullyObsWrapper observations)")
+        if view == "full":
+            raise DatasetError(
+                f"{path} holds the agent's partial view (image {tuple(image.shape)} with no agent cell, as the "
+                f"minigrid/BabyAI-<Level>/optimal-v0 sets); the full view needs the whole grid: train on it with "
+                f"--data.view agent, or use the level's optimal-fullobs-v0 set (FullyObsWrapper observations)")
+        env_id = _env_id(raw)
+        if env_id is None:
+            raise DatasetError(f"{path} records no env spec: its partial views cannot be replayed on a level to "
+                               f"derive the map and the pose; use a dataset that records its env (as Minari's writer does)")
+        grid = _level_shape(env_id, path)
+        return DatasetSource(path, "partial", env_id, grid, int(raw.get("total_episodes", 0)), raw.get("dataset_id"),
+                             "agent")
     if agents > 1:
         raise DatasetError(f"{path}: its first image holds {agents} agent cells; a full grid encoding holds one")
     return DatasetSource(path, "fullobs", _env_id(raw), (int(image.shape[0]), int(image.shape[1])),
-                         int(raw.get("total_episodes", 0)), raw.get("dataset_id"))
+                         int(raw.get("total_episodes", 0)), raw.get("dataset_id"), view)
+
+
+def _level(env_id: str, path: Path):
+    """The level a partial-view dataset was recorded on, made to replay it (one line where it cannot be)."""
+    import gymnasium as gym
+
+    from adaptformer.envs import UnknownEnvError, make_env
+
+    try:
+        return make_env(env_id)
+    except (UnknownEnvError, gym.error.Error) as e:
+        raise DatasetError(f"{path} was recorded on {env_id!r}, which cannot be made here ({shorten(str(e), 80)}): "
+                           f"its partial views cannot be replayed") from None
+
+
+def _level_shape(env_id: str, path: Path) -> tuple[int, int]:
+    env = _level(env_id, path)
+    try:
+        u = env.unwrapped
+        return int(u.width), int(u.height)
+    finally:
+        env.close()
 
 
 def _storage(path: Path):
@@ -187,8 +238,10 @@ def _first_image(path: Path) -> np.ndarray:
         raise DatasetError(f"{path}/data is corrupt or truncated ({type(e).__name__}); download it again") from None
 
 
-def label_episode(image, direction, mission: str, actions, rewards, success: bool, *, env_id, seed: int, where: str):
-    """Replay one recorded episode from its first grid and record it as the demonstrations are recorded.
+def label_episode(image, direction, mission: str, actions, rewards, success: bool, *, env_id, seed: int, where: str,
+                  view: str = "full"):
+    """Replay one recorded episode from its first grid and record it as the demonstrations are recorded
+    (``view`` agent: its states the belief of what the agent saw, envs/view.py).
 
     Returns ``(EpisodeRecord, done steps dropped)``; one-line ``DatasetError`` where the replay does not
     reproduce a recorded grid or direction, the mission cannot be read, or the success flags differ."""
@@ -210,8 +263,10 @@ def label_episode(image, direction, mission: str, actions, rewards, success: boo
     missing = env.unmatched()
     if missing:
         raise DatasetError(f"{where}: its mission {mission!r} names a {missing[0]}, which its first grid does not hold")
-    rec = _Recorder(env)
-    if not np.array_equal(rec.states[0]["grid"], image[0]) or rec.states[0]["direction"] != int(direction[0]):
+    full = _Recorder(env) if view != "full" else None  # checks the grids while rec records the belief
+    rec = _Recorder(env, view)
+    first = (full or rec).states[0]
+    if not np.array_equal(first["grid"], image[0]) or first["direction"] != int(direction[0]):
         raise DatasetError(f"{where}: its first grid and direction disagree (direction {int(direction[0])})")
     kept, dropped = [], 0
     T = len(actions)
@@ -225,7 +280,9 @@ def label_episode(image, direction, mission: str, actions, rewards, success: boo
         if env.mission_done:
             raise DatasetError(f"{where}: replayed with its mission, it is complete before step {t}, yet it goes on")
         rec.step(a)
-        state = rec.states[-1]
+        if full is not None:
+            full._snap()
+        state = (full or rec).states[-1]
         if not np.array_equal(state["grid"], image[t + 1]) or state["direction"] != int(direction[t + 1]):
             raise DatasetError(f"{where}: step {t} ({_ACTION_NAMES[a]}) replayed from its first grid does not give its "
                                f"recorded grid: not a MiniGrid recording of full grids, or damaged")
@@ -238,9 +295,7 @@ def label_episode(image, direction, mission: str, actions, rewards, success: boo
     return out, dropped
 
 
-def load_fullobs(path: Path, env_id: str | None = None) -> tuple[list, int]:
-    """Every episode of a dataset in the BabyAI / MiniGrid layout, labelled (see :func:`label_episode`);
-    and the number of done steps dropped. Episodes of no action are skipped."""
+def _episodes(path: Path) -> tuple[list, list]:
     storage = _storage(path)
     n = int(storage.total_episodes)
     try:
@@ -248,24 +303,108 @@ def load_fullobs(path: Path, env_id: str | None = None) -> tuple[list, int]:
         episodes = list(storage.get_episodes(range(n)))
     except Exception as e:  # noqa: BLE001
         raise DatasetError(f"{path}/data is corrupt or truncated ({type(e).__name__}); download it again") from None
+    return seeds, episodes
+
+
+def _steps(ep, where: str):
+    """(image, direction, actions, missions, rewards, success) of one stored episode, shapes checked."""
+    o = ep["observations"]
+    image = np.asarray(o["image"])
+    direction = np.asarray(o["direction"]).reshape(-1)
+    actions = np.asarray(ep["actions"]).reshape(-1)
+    missions = list(o["mission"])
+    T = len(actions)
+    if image.ndim != 4 or image.shape[0] != T + 1 or direction.shape[0] != T + 1 or len(missions) != T + 1:
+        raise DatasetError(f"{where} holds {image.shape[0]} images, {direction.shape[0]} directions and "
+                           f"{len(missions)} missions for {T} actions (T + 1 of each needed): damaged")
+    rewards = np.asarray(ep["rewards"], dtype=np.float32).reshape(-1)
+    success = T > 0 and bool(np.asarray(ep["terminations"]).reshape(-1)[-1]) and float(rewards[-1]) > 0
+    return image, direction, actions, missions, rewards, success
+
+
+def replay_partial(image, direction, mission: str, actions, rewards, success: bool, *, env, env_id: str, seed,
+                   where: str):
+    """Replay one partial-view episode on its level from its seed and record it with the belief of the
+    agent's view (``_Recorder(env, "agent")``); ``(EpisodeRecord, done steps dropped)``. One-line
+    ``DatasetError`` where the seed is missing or a replayed view, direction or mission differs from the
+    recorded one (the pose cannot be derived then)."""
+    import contextlib
+    import io
+
+    from adaptformer.envs.experts import _Recorder
+
+    if seed is None:
+        raise DatasetError(f"{where} records no seed: its level cannot be replayed to derive the map and the pose "
+                           f"from partial views; use the level's optimal-fullobs-v0 set with --data.view agent")
+    with contextlib.redirect_stdout(io.StringIO()):
+        obs, _ = env.reset(seed=int(seed))
+    u = env.unwrapped
+    if (not np.array_equal(np.asarray(obs["image"]), image[0]) or int(obs["direction"]) != int(direction[0])
+            or str(obs["mission"]) != mission):
+        raise DatasetError(f"{where}: {env_id} reset with its seed {seed} does not give its first view and mission: "
+                           f"recorded on another level or version, so the pose cannot be derived by replay")
+    rec = _Recorder(env, "agent")
+    kept, dropped, won = [], 0, False
+    for t in range(len(actions)):
+        a = int(actions[t])
+        if a == DONE_ACTION and np.array_equal(image[t + 1], image[t]):
+            dropped += 1
+            continue
+        if not 0 <= a < DONE_ACTION:
+            raise DatasetError(f"{where}: step {t} holds action {a}, outside MiniGrid's 0-5 (and a no-op done, 6)")
+        if won:
+            raise DatasetError(f"{where}: replayed from its seed, it is complete before step {t}, yet it goes on")
+        r, _, _ = rec.step(a)
+        won = won or r > 0
+        view = u.gen_obs()
+        if not np.array_equal(np.asarray(view["image"]), image[t + 1]) or int(view["direction"]) != int(direction[t + 1]):
+            raise DatasetError(f"{where}: step {t} ({_ACTION_NAMES[a]}) replayed from seed {seed} does not give its "
+                               f"recorded view: the pose cannot be derived by replay (another level version, or damaged)")
+        kept.append(float(rewards[t]))
+    if won != bool(success):
+        raise DatasetError(f"{where}: it is recorded as {'a success' if success else 'no success'}, its replay from "
+                           f"seed {seed} as {'a success' if won else 'no success'}")
+    out = rec.record(env_id, -1 if seed is None else int(seed), bool(success))
+    out.rewards = np.asarray(kept, dtype=np.float32)
+    return out, dropped
+
+
+def load_partial(path: Path, env_id: str) -> tuple[list, int]:
+    """Every episode of a dataset in the partial-view layout, replayed (see :func:`replay_partial`); and
+    the number of done steps dropped. Episodes of no action are skipped."""
+    seeds, episodes = _episodes(path)
+    env = _level(env_id, path)
+    records, dropped = [], 0
+    try:
+        for i, (seed, ep) in enumerate(zip(seeds, episodes)):
+            where = f"{path} episode {i}"
+            image, direction, actions, missions, rewards, success = _steps(ep, where)
+            if len(actions) == 0:
+                continue
+            rec, k = replay_partial(image, direction, str(missions[0]), actions, rewards, success, env=env,
+                                    env_id=env_id, seed=seed, where=where)
+            dropped += k
+            if len(rec.actions):
+                records.append(rec)
+    finally:
+        env.close()
+    if not records:
+        raise DatasetError(f"{path} holds no episode with an action")
+    return records, dropped
+
+
+def load_fullobs(path: Path, env_id: str | None = None, view: str = "full") -> tuple[list, int]:
+    """Every episode of a dataset in the BabyAI / MiniGrid layout, labelled (see :func:`label_episode`);
+    and the number of done steps dropped. Episodes of no action are skipped."""
+    seeds, episodes = _episodes(path)
     records, dropped = [], 0
     for i, (seed, ep) in enumerate(zip(seeds, episodes)):
         where = f"{path} episode {i}"
-        o = ep["observations"]
-        image = np.asarray(o["image"])
-        direction = np.asarray(o["direction"]).reshape(-1)
-        actions = np.asarray(ep["actions"]).reshape(-1)
-        missions = list(o["mission"])
-        T = len(actions)
-        if image.ndim != 4 or image.shape[0] != T + 1 or direction.shape[0] != T + 1 or len(missions) != T + 1:
-            raise DatasetError(f"{where} holds {image.shape[0]} images, {direction.shape[0]} directions and "
-                               f"{len(missions)} missions for {T} actions (T + 1 of each needed): damaged")
-        if T == 0:
+        image, direction, actions, missions, rewards, success = _steps(ep, where)
+        if len(actions) == 0:
             continue
-        rewards = np.asarray(ep["rewards"], dtype=np.float32).reshape(-1)
-        success = bool(np.asarray(ep["terminations"]).reshape(-1)[-1]) and float(rewards[-1]) > 0
         rec, k = label_episode(image, direction, str(missions[0]), actions, rewards, success, env_id=env_id,
-                               seed=-1 if seed is None else int(seed), where=where)
+                               seed=-1 if seed is None else int(seed), where=where, view=view)
         dropped += k
         if len(rec.actions):
             records.append(rec)
@@ -359,5 +498,5 @@ def write_babyai_dataset(env_id: str, seeds: Sequence[int], root: str | os.PathL
     return out / dataset_id
 
 
-__all__ = ["DatasetSource", "LAYOUT", "label_episode", "load_fullobs", "minari_root", "open_dataset",
+__all__ = ["DatasetSource", "LAYOUT", "PARTIAL_LAYOUT", "label_episode", "load_fullobs", "load_partial", "replay_partial", "minari_root", "open_dataset",
            "resolve_dataset", "write_babyai_dataset"]

@@ -43,21 +43,24 @@ def data_root(root: str | os.PathLike | None = None) -> Path:
     return Path(root).expanduser().absolute()  # Minari joins relative roots twice
 
 
-def dataset_name(env_id: str, expert: str, episodes: int, seed: int) -> str:
+def dataset_name(env_id: str, expert: str, episodes: int, seed: int, view: str = "full") -> str:
     """``GoToObjMazeS4-bot-500-s0-v0``: the dataset's folder name (Minari id without namespace; a Minari
-    id has no dots, so a perturbed expert's ``bot_noise0.2`` is ``bot_noise0p2`` there)."""
+    id has no dots, so a perturbed expert's ``bot_noise0.2`` is ``bot_noise0p2`` there); recorded in the
+    agent's view (envs/view.py), ``GoToObjMazeS4-bot-agentview-500-s0-v0``."""
     safe_env = env_id.replace("/", "_")
-    return f"{safe_env}-{str(expert).replace('.', 'p')}-{int(episodes)}-s{int(seed)}-v0"
+    tag = "" if view == "full" else f"-{view}view"
+    return f"{safe_env}-{str(expert).replace('.', 'p')}{tag}-{int(episodes)}-s{int(seed)}-v0"
 
 
-def dataset_id(env_id: str, expert: str, episodes: int, seed: int) -> str:
+def dataset_id(env_id: str, expert: str, episodes: int, seed: int, view: str = "full") -> str:
     """Minari dataset id, e.g. ``adaptformer/GoToObjMazeS4-bot-500-s0-v0``."""
-    return f"{NAMESPACE}/{dataset_name(env_id, expert, episodes, seed)}"
+    return f"{NAMESPACE}/{dataset_name(env_id, expert, episodes, seed, view)}"
 
 
-def dataset_path(env_id: str, expert: str, episodes: int, seed: int, root: str | os.PathLike | None = None) -> Path:
+def dataset_path(env_id: str, expert: str, episodes: int, seed: int, root: str | os.PathLike | None = None,
+                 view: str = "full") -> Path:
     """Folder of the dataset for this request under ``root`` (see ``data_root``)."""
-    return data_root(root) / NAMESPACE / dataset_name(env_id, expert, episodes, seed)
+    return data_root(root) / NAMESPACE / dataset_name(env_id, expert, episodes, seed, view)
 
 
 def is_complete(path: str | os.PathLike) -> bool:
@@ -66,12 +69,15 @@ def is_complete(path: str | os.PathLike) -> bool:
     return (p / SIDECAR).is_file() and (p / "data" / "main_data.hdf5").is_file() and (p / "data" / "metadata.json").is_file()
 
 
-def generate_hint(env_id: str | None, episodes: int | None = None, expert: str | None = None, seed: int | None = None) -> str:
+def generate_hint(env_id: str | None, episodes: int | None = None, expert: str | None = None, seed: int | None = None,
+                  view: str | None = None) -> str:
     cmd = f"adaptformer demos --env {env_id or '<ENV>'} --episodes {episodes or '<N>'}"
     if expert:
         cmd += f" --expert {expert}"
     if seed is not None:
         cmd += f" --seed {seed}"
+    if view and view != "full":
+        cmd += f" --view {view}"
     return cmd
 
 

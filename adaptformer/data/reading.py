@@ -80,6 +80,10 @@ def read_metadata(path: str | os.PathLike) -> dict:
     return meta
 
 
+# sidecar keys a dataset written before them does not hold, with the value it has
+SIDECAR_DEFAULTS = {"view": "full"}
+
+
 def check_metadata(path: str | os.PathLike, env_id: str | None = None, expected: dict | None = None) -> dict:
     """Validate a dataset folder's sidecar without reading the episodes; returns it.
 
@@ -89,7 +93,7 @@ def check_metadata(path: str | os.PathLike, env_id: str | None = None, expected:
     p = Path(path)
     exp = expected or {}
     if not p.exists():
-        hint = generate_hint(env_id, exp.get("episodes"), exp.get("expert"), exp.get("seed"))
+        hint = generate_hint(env_id, exp.get("episodes"), exp.get("expert"), exp.get("seed"), exp.get("view"))
         raise DatasetError(f"dataset not found: {p}; generate it with: {hint}")
     meta = read_metadata(p)
     version = meta.get("schema_version")
@@ -101,7 +105,7 @@ def check_metadata(path: str | os.PathLike, env_id: str | None = None, expected:
     if env_id is not None and meta.get("env_id") != env_id:
         raise DatasetError(f"{p} holds demonstrations of {meta.get('env_id')!r}, not of the requested {env_id!r}")
     for k, v in exp.items():
-        if meta.get(k) != v:
+        if meta.get(k, SIDECAR_DEFAULTS.get(k)) != v:
             raise DatasetError(f"{p} has {k}={meta.get(k)!r}, the request asks for {k}={v!r}")
     return meta
 

@@ -88,13 +88,19 @@ def record_from_states(states: list, goals: list, actions: list, rewards: list, 
 
 
 class _Recorder:
-    def __init__(self, env):
+    """Records an episode as the datasets hold it: each step's state (the whole grid, or with ``view``
+    agent the belief of what the agent has seen, envs/view.py), the mission's goal cells, the actions."""
+
+    def __init__(self, env, view: str = "full"):
+        from adaptformer.envs.view import Observer
+
         self.env = env
+        self.observer = Observer(view)
         self.states, self.goals, self.actions, self.rewards, self.own = [], [], [], [], []
         self._snap()
 
     def _snap(self):
-        self.states.append(extract_state(self.env))
+        self.states.append(self.observer.state(self.env))
         self.goals.append(padded_goals(self.env, G_MAX))
 
     def step(self, a, own: bool = True):
@@ -219,6 +225,7 @@ def expert_episode(
     expert: str,
     max_steps: int | None = None,
     start_index: int = 0,
+    view: str = "full",
 ) -> EpisodeRecord | None:
     """Run one expert episode; None when the bot / planner fails (never for ``random``).
 
@@ -229,7 +236,9 @@ def expert_episode(
     if the mission completes; kept whether or not it succeeds.
     ``bot_noiseP`` / ``bfs_noiseP``: that expert with a random left / right / forward executed instead of
     its action with probability P per step (seeded by ``(seed, start_index)``; see ``parse_expert``).
-    ``max_steps`` caps the episode (default: the level's own limit).
+    ``max_steps`` caps the episode (default: the level's own limit). ``view``: what the recorded states
+    hold (``full``: the whole grid; ``agent``: what the agent has seen, envs/view.py). The experts act
+    alike under both: the bot plans from its own view whatever is recorded, BFS and the walk see nothing.
     """
     name = short_name(env_id)
     expert, noise = parse_expert(expert)
@@ -239,7 +248,7 @@ def expert_episode(
         env.reset(seed=seed, options={"start_index": start_index})
         u = env.unwrapped
         limit = u.max_steps if max_steps is None else min(int(max_steps), u.max_steps)
-        rec = _Recorder(env)
+        rec = _Recorder(env, view)
         own: list[bool] = []  # per executed action of a perturbed expert: its own, or the random one
         if expert == "bot":
             _check_bot(env, name)

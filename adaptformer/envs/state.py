@@ -8,18 +8,20 @@ from minigrid.core.constants import OBJECT_TO_IDX
 AGENT_IDX = OBJECT_TO_IDX["agent"]  # 10
 
 
-def extract_state(env) -> dict:
+def extract_state(env, grid: bool = True) -> dict:
     """Full-grid state: ``grid (W, H, 3) uint8`` with the agent cell set to ``(10, 0, dir)``,
     ``pos (2,) int64``, ``direction int``, ``carrying int`` (type index, 0 = nothing),
-    ``mission str``."""
+    ``mission str``. ``grid=False``: no grid (``envs/view.py`` sets the belief's)."""
     u = env.unwrapped
-    grid = u.grid.encode().astype(np.uint8)
     x, y = int(u.agent_pos[0]), int(u.agent_pos[1])
     d = int(u.agent_dir)
-    grid[x, y] = (AGENT_IDX, 0, d)
+    cells = None
+    if grid:
+        cells = u.grid.encode().astype(np.uint8)
+        cells[x, y] = (AGENT_IDX, 0, d)
     carrying = 0 if u.carrying is None else int(OBJECT_TO_IDX[u.carrying.type])
     return {
-        "grid": grid,
+        "grid": cells,
         "pos": np.array([x, y], dtype=np.int64),
         "direction": d,
         "carrying": carrying,

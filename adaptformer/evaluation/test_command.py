@@ -60,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
                    help="any PlannerConfig field, e.g. --planner iterations=2 or --planner "
                         "plugins.noop_explore={scope: local} (repeatable)")
+    p.add_argument("--view", choices=("full", "agent"), default=None,
+                   help="what the planner sees: full (the whole grid) or agent (what the agent has seen through its "
+                        "7x7 view); default and only valid value: the view the checkpoint was trained on")
     p.add_argument("--threads", type=int, default=None,
                    help="torch CPU threads per process (default: torch's own; with --devices > 1 on CPU, cores / devices)")
     p.add_argument("--devices", type=int, default=1,
@@ -171,7 +174,8 @@ def test_main(argv: list[str]) -> dict:
 
     preset = load_preset(args.preset if args.preset is not None else OWN_PRESET)
     overrides = {"seed": args.seed, **parse_overrides(args.planner)}
-    for key, value in (("iterations", args.iterations), ("n_samples", args.samples), ("execute", args.execute)):
+    for key, value in (("iterations", args.iterations), ("n_samples", args.samples), ("execute", args.execute),
+                       ("view", args.view)):
         if value is not None:
             overrides[key] = value
     planner = build_planner(module, overrides=overrides, preset=preset)
@@ -190,7 +194,7 @@ def test_main(argv: list[str]) -> dict:
         seed_base=VAL_SEED_BASE if args.split == "val" else EVAL_SEED_BASE, protocol=args.protocol,
         meta={"checkpoint": str(ckpt), "train_env": module.train_env, "goal_source": planner.goal_source,
               "command": "adaptformer test " + " ".join(argv), "code": code_version(), "split": args.split,
-              "preset": args.preset,
+              "preset": args.preset, "view": planner.config.view,
               "protocols": {e: row_protocol(e, args.protocol) for e in env_ids}},
     )
     seconds = time.perf_counter() - t0

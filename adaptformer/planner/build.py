@@ -13,6 +13,10 @@ entry inside it):
   `finetune --preset` compose them: a dotted override (``plugins.warm_start``) sets one entry of the
   preset's field where the preset has that field, else of the base's.
 
+``view`` (envs/view.py) likewise: a module plans from the view its data was recorded in; another view
+is one line (a model trained on full grids has never seen an unseen cell, and one trained on beliefs
+never a whole map).
+
 ``goal_source`` has one owner, the checkpoint's hyperparameters (``model.goal_source``): a module's
 planner takes it from there, ``goal_source`` in a preset or the overrides replaces it, one in
 ``model.planner`` is not read; a model trained without goal conditioning plans with none. The
@@ -117,6 +121,12 @@ def planner_settings(source, settings: dict | None = None, overrides: dict | Non
         cfg["goal_source"] = _hparam(source, "goal_source")
     if not getattr(model.config, "use_goal_conditioning", True):
         cfg["goal_source"] = "none"
+    trained = _hparam(source, "train_view") if is_module else None
+    if trained is not None:
+        view = cfg.setdefault("view", trained)
+        if view != trained:
+            raise ValueError(f"this checkpoint was trained on the {trained} view{' (the whole grid)' if trained == 'full' else ' (what the agent has seen)'} "
+                             f"and cannot plan from the {view} view: test it with --view {trained}, or train a model with --data.view {view}")
     return cfg
 
 

@@ -13,6 +13,7 @@ import numpy as np
 from adaptformer.model.passes import ATTENTIONS, PRECISIONS
 from adaptformer.planner.energy import ACCEPT_RULES, ENERGY_KINDS
 from adaptformer.planner.goals import GOAL_SOURCES, ORACLE_PICKS
+from adaptformer.envs.view import VIEWS
 from adaptformer.planner.plugin import build_plugins
 
 ENERGIES = tuple(ENERGY_KINDS)  # ("per_step", "window")
@@ -42,6 +43,10 @@ class PlannerConfig:
     # conditioned on again (the reach rules of planner.goals.EpisodeMemory.observe); False, no such memory:
     # every replan conditions on the proposals as the goal augmentation gives them (Algorithm 2 has none)
     reach_memory: bool = True
+    # what the model reads at every step (envs/view.py): "full", the whole grid (the paper's setting);
+    # "agent", the belief of the agent's 7x7 view. A trained module's planner takes its checkpoint's view
+    # (planner.build); one it was not trained for is refused there
+    view: str = "full"
     n_goals: int = 4  # K of goal_augmentation.propose: more than training shows, so multi-goal missions fit
     # "per_step": E as the method section's pseudo-likelihood, one masked copy per planned step (T passes
     # per chain); "window": Algorithm 2's line 3, the NLL at I of the very pass that proposed (no pass more)
@@ -72,7 +77,7 @@ class PlannerConfig:
                                    ("accept", self.accept, ACCEPTS), ("execute", self.execute, ("first", "horizon")),
                                    ("plan_length", self.plan_length, ("model", "horizon")),
                                    ("oracle_goals", self.oracle_goals, ("remaining", "next")),
-                                   ("oracle_pick", self.oracle_pick, ORACLE_PICKS),
+                                   ("oracle_pick", self.oracle_pick, ORACLE_PICKS), ("view", self.view, VIEWS),
                                    ("attention", self.attention, ATTENTIONS),
                                    ("precision", self.precision, PRECISIONS)):
             if value not in valid:

@@ -89,14 +89,16 @@ def _frame(env):
 
 
 class _Slot:
-    def __init__(self, env):
+    def __init__(self, env, view: str = "full"):
         self.env = env
+        self.observer = envs_mod.Observer(view)  # the whole grid, or the belief of the agent's view
 
     def start(self, env_id, spec, planner, record, trace=False):
         self.seed, self.start_index, self.group = spec
         with contextlib.redirect_stdout(io.StringIO()):  # level generation prints "Sampling rejected"
             envs_mod.reset_with_start(self.env, self.seed, self.start_index)
-        self.state = envs_mod.extract_state(self.env)
+        self.observer.reset()
+        self.state = self.observer.state(self.env)
         self.memory = planner.new_episode(episode_key(self.seed, self.start_index))
         self.actions, self.noops, self.reward, self.success = [], [], 0.0, False
         self.rewards: list[float] = []
@@ -136,8 +138,10 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
     keep = [i < record for i in range(len(specs))] if isinstance(record, int) else [bool(f) for f in record]
     queue = deque(enumerate(specs))
     n_slots = max(1, min(batch_envs, len(specs)))
-    # the planner reads the full grid (extract_state): MiniGrid's agent view is not rendered
-    slots = [_Slot(envs_mod.skip_view(envs_mod.make_env(env_id, stochastic=stochastic, **(env_kwargs or {}))))
+    # the planner reads the full grid (extract_state) or the belief of the agent's view (envs/view.py,
+    # planner view "agent"); neither needs MiniGrid's rendered agent view
+    view = getattr(getattr(planner, "config", None), "view", "full")
+    slots = [_Slot(envs_mod.skip_view(envs_mod.make_env(env_id, stochastic=stochastic, **(env_kwargs or {}))), view)
              for _ in range(n_slots)]
     free = list(range(n_slots))
     active: dict[int, tuple[int, _Slot]] = {}  # slot id -> (episode index, slot)
@@ -166,7 +170,7 @@ def run_episodes(planner, env_id: str, seeds_and_starts, stochastic: float = 0.0
             acts = planner.act([sl.state for sl in live], [sl.memory for sl in live], oracle)  # (n,)
             for sid, sl, a in zip(order, live, acts):
                 _, r, term, trunc, info = sl.env.step(int(a))
-                new = envs_mod.extract_state(sl.env)
+                new = sl.observer.state(sl.env)
                 # the record keeps what the noisy wrapper executed; the planner learns only what it
                 # observes (the next state), as a real agent does
                 sl.actions.append(int(info.get("executed_action", a)))

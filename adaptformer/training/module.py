@@ -158,6 +158,7 @@ class AdaptformerModule(pl.LightningModule):
         self.register_buffer("batches_seen", torch.zeros((), dtype=torch.long))
         self.tokenizer = MissionTokenizer()  # replaced by the dataset's vocabulary at fit / load time
         self.train_env: str | None = None  # the level of the demonstrations, set at fit time
+        self.train_view: str = "full"  # what the demonstrations' states hold (envs/view.py), set at fit time
 
     # ------------------------------------------------------------------ plug-in access
     def plugin(self, name: str):
@@ -269,11 +270,13 @@ class AdaptformerModule(pl.LightningModule):
         if datamodule is not None and hasattr(datamodule, "tokenizer"):
             self.tokenizer = datamodule.tokenizer
             self.train_env = getattr(datamodule, "env", None)
+            self.train_view = getattr(datamodule, "view", "full")
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["adaptformer_schema_version"] = CHECKPOINT_SCHEMA_VERSION
         checkpoint["adaptformer_tokenizer"] = self.tokenizer.to_dict()
         checkpoint["adaptformer_train_env"] = self.train_env
+        checkpoint["adaptformer_view"] = self.train_view
         # RNG streams, so a run resumed from a mid-epoch checkpoint draws the same masks and samples
         checkpoint["adaptformer_rng"] = _rng_state()
 
@@ -285,6 +288,8 @@ class AdaptformerModule(pl.LightningModule):
         self.train_env = checkpoint.get("adaptformer_train_env") or checkpoint.get(
             "datamodule_hyper_parameters", {}
         ).get("env")
+        self.train_view = checkpoint.get("adaptformer_view") or (
+            checkpoint.get("datamodule_hyper_parameters") or {}).get("view") or "full"
         self._rng_to_restore = checkpoint.get("adaptformer_rng")
 
     def on_train_start(self) -> None:

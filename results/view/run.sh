@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# The limited-view study of docs/view.md: GoToLocalS8N7G2 under the agent's view (configs/profiles/agent_view.yaml)
+# against the full grid, Adaptformer and LEAP, the paper's planner, training seeds 0-2, each training one
+# 1-thread lane (cached under $WORK: a stopped run resumes where it was when called again).
+#   results/view/run.sh [SEED ...]   train and evaluate these seeds (default 0 1 2), both views, in turn
+#   results/view/run.sh table         rewrite results/view/{full,agent}/ and results/view/table.md from the cache
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+WORK=${WORK:-runs/view}
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+ROWS=(--rows GoToLocalS8N7G2 --methods adaptformer leap --planners paper --no-progress --work "$WORK/bench")
+bench() {  # VIEW SEEDS...
+  local view=$1; shift
+  local profile=(); [ "$view" = agent ] && profile=(--profile agent_view)
+  adaptformer benchmark "${ROWS[@]}" "${profile[@]}" --train-seeds "$@" --out "results/view/$view"
+}
+if [ "${1:-}" = table ]; then
+  bench full 0 1 2 && bench agent 0 1 2
+  python results/view/table.py results/view/full/table1.json results/view/agent/table1.json > results/view/table.md
+  exit
+fi
+for s in "${@:-0 1 2}"; do for s1 in $s; do bench agent "$s1"; bench full "$s1"; done; done
