@@ -122,7 +122,7 @@ def offline_episodes(ckpt: Path, raw: dict) -> tuple[list, tuple[int, int]]:
     else:
         dm.prepare_data()
         episodes, meta = load_dataset(dm.dataset_path, dm.env_name,
-                                      expected={"expert": dm.expert, "seed": dm.seed, "episodes": dm.episodes})
+                                      expected={"expert": dm.expert, "seed": dm.seed, "episodes": dm.episodes, "view": dm.view})
     train, _ = split_episodes(len(episodes), dm.val_fraction, dm.seed)
     return [episodes[i] for i in train], (int(meta["grid_size"][0]), int(meta["grid_size"][1]))
 
