@@ -238,6 +238,16 @@ def _first_image(path: Path) -> np.ndarray:
         raise DatasetError(f"{path}/data is corrupt or truncated ({type(e).__name__}); download it again") from None
 
 
+def _action(actions, image, t: int, where: str) -> int | None:
+    """Step t's action, None for a done that changed nothing (dropped); one line for one outside MiniGrid's."""
+    a = int(actions[t])
+    if a == DONE_ACTION and np.array_equal(image[t + 1], image[t]):
+        return None
+    if not 0 <= a < DONE_ACTION:
+        raise DatasetError(f"{where}: step {t} holds action {a}, outside MiniGrid's 0-5 (and a no-op done, 6)")
+    return a
+
+
 def label_episode(image, direction, mission: str, actions, rewards, success: bool, *, env_id, seed: int, where: str,
                   view: str = "full"):
     """Replay one recorded episode from its first grid and record it as the demonstrations are recorded
@@ -271,12 +281,10 @@ def label_episode(image, direction, mission: str, actions, rewards, success: boo
     kept, dropped = [], 0
     T = len(actions)
     for t in range(T):
-        a = int(actions[t])
-        if a == DONE_ACTION and np.array_equal(image[t + 1], image[t]):
+        a = _action(actions, image, t, where)
+        if a is None:
             dropped += 1
             continue
-        if not 0 <= a < DONE_ACTION:
-            raise DatasetError(f"{where}: step {t} holds action {a}, outside MiniGrid's 0-5 (and a no-op done, 6)")
         if env.mission_done:
             raise DatasetError(f"{where}: replayed with its mission, it is complete before step {t}, yet it goes on")
         rec.step(a)
@@ -346,12 +354,10 @@ def replay_partial(image, direction, mission: str, actions, rewards, success: bo
     rec = _Recorder(env, "agent")
     kept, dropped, won = [], 0, False
     for t in range(len(actions)):
-        a = int(actions[t])
-        if a == DONE_ACTION and np.array_equal(image[t + 1], image[t]):
+        a = _action(actions, image, t, where)
+        if a is None:
             dropped += 1
             continue
-        if not 0 <= a < DONE_ACTION:
-            raise DatasetError(f"{where}: step {t} holds action {a}, outside MiniGrid's 0-5 (and a no-op done, 6)")
         if won:
             raise DatasetError(f"{where}: replayed from its seed, it is complete before step {t}, yet it goes on")
         r, _, _ = rec.step(a)
@@ -369,33 +375,10 @@ def replay_partial(image, direction, mission: str, actions, rewards, success: bo
     return out, dropped
 
 
-def load_partial(path: Path, env_id: str) -> tuple[list, int]:
-    """Every episode of a dataset in the partial-view layout, replayed (see :func:`replay_partial`); and
-    the number of done steps dropped. Episodes of no action are skipped."""
-    seeds, episodes = _episodes(path)
-    env = _level(env_id, path)
-    records, dropped = [], 0
-    try:
-        for i, (seed, ep) in enumerate(zip(seeds, episodes)):
-            where = f"{path} episode {i}"
-            image, direction, actions, missions, rewards, success = _steps(ep, where)
-            if len(actions) == 0:
-                continue
-            rec, k = replay_partial(image, direction, str(missions[0]), actions, rewards, success, env=env,
-                                    env_id=env_id, seed=seed, where=where)
-            dropped += k
-            if len(rec.actions):
-                records.append(rec)
-    finally:
-        env.close()
-    if not records:
-        raise DatasetError(f"{path} holds no episode with an action")
-    return records, dropped
-
-
-def load_fullobs(path: Path, env_id: str | None = None, view: str = "full") -> tuple[list, int]:
-    """Every episode of a dataset in the BabyAI / MiniGrid layout, labelled (see :func:`label_episode`);
-    and the number of done steps dropped. Episodes of no action are skipped."""
+def _load(path: Path, replay) -> tuple[list, int]:
+    """Every episode of a stored dataset through ``replay(image, direction, mission, actions, rewards,
+    success, seed, where) -> (EpisodeRecord, done steps dropped)``; and the done steps dropped in all.
+    Episodes of no action are skipped."""
     seeds, episodes = _episodes(path)
     records, dropped = [], 0
     for i, (seed, ep) in enumerate(zip(seeds, episodes)):
@@ -403,14 +386,30 @@ def load_fullobs(path: Path, env_id: str | None = None, view: str = "full") -> t
         image, direction, actions, missions, rewards, success = _steps(ep, where)
         if len(actions) == 0:
             continue
-        rec, k = label_episode(image, direction, str(missions[0]), actions, rewards, success, env_id=env_id,
-                               seed=-1 if seed is None else int(seed), where=where, view=view)
+        rec, k = replay(image, direction, str(missions[0]), actions, rewards, success, seed, where)
         dropped += k
         if len(rec.actions):
             records.append(rec)
     if not records:
         raise DatasetError(f"{path} holds no episode with an action")
     return records, dropped
+
+
+def load_partial(path: Path, env_id: str) -> tuple[list, int]:
+    """Every episode of a dataset in the partial-view layout, replayed on its level (see
+    :func:`replay_partial`); and the number of done steps dropped."""
+    env = _level(env_id, path)
+    try:
+        return _load(path, lambda *ep: replay_partial(*ep[:6], env=env, env_id=env_id, seed=ep[6], where=ep[7]))
+    finally:
+        env.close()
+
+
+def load_fullobs(path: Path, env_id: str | None = None, view: str = "full") -> tuple[list, int]:
+    """Every episode of a dataset in the BabyAI / MiniGrid full-grid layout, labelled (see
+    :func:`label_episode`; ``view`` agent: recorded with the belief); and the number of done steps dropped."""
+    return _load(path, lambda *ep: label_episode(*ep[:6], env_id=env_id, seed=-1 if ep[6] is None else int(ep[6]),
+                                                 where=ep[7], view=view))
 
 
 def write_babyai_dataset(env_id: str, seeds: Sequence[int], root: str | os.PathLike, dataset_id: str | None = None,
