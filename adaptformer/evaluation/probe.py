@@ -64,11 +64,13 @@ def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan,
         setup(planner)
     specs = protocol_specs(env_id, n_maps=maps, n_starts=1)[:maps]
     use_oracle, successes = planner.goal_source == "oracle", 0
+    observer = envs.Observer(planner.config.view)  # the whole grid, or the belief of the agent's view
     for spec in specs:
         env = envs.make_env(env_id)
         with contextlib.redirect_stdout(io.StringIO()):
             envs.reset_with_start(env, spec.seed, spec.start_index)
-        state, mem = envs.extract_state(env), planner.new_episode(episode_key(spec.seed, spec.start_index))
+        observer.reset()
+        state, mem = observer.state(env), planner.new_episode(episode_key(spec.seed, spec.start_index))
         while True:
             before = mem.replans
             oracle = [oracle_goals(planner, env)] if use_oracle else None  # as the rollouts give it
@@ -76,7 +78,7 @@ def replan_episodes(ckpt: str, env_id: str, maps: int, planner_flags, on_replan,
             if mem.replans > before and (mem.goals is not None or not need_goals):
                 on_replan(env, state, mem)
             _, reward, term, trunc, _ = env.step(action)
-            state = envs.extract_state(env)
+            state = observer.state(env)
             if term or trunc:
                 successes += int(reward > 0)
                 break
