@@ -320,7 +320,7 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
             episodes = []
             if kept:  # read back, so a resumed run trains on exactly what an unstopped one does
                 write_dataset(kept, path, env_id=env_id, expert="online", seed=settings.online_seeds(r)[0],
-                              tokenizer=module.tokenizer, extra={"rollouts": stats, "round": r})
+                              tokenizer=module.tokenizer, extra={"rollouts": stats, "round": r, "view": module.train_view})
                 episodes = load_dataset(path)[0]
         buffer.extend(episodes)
         if settings.buffer is not None:
