@@ -8,7 +8,8 @@
 #   results/online/run.sh pilot NAME S FLAGS...  fine-tune it on GoToObjMazeS4G2Close, 4 rounds, scored on
 #                                                validation maps (20 maps x 2 starts): to choose the settings
 #   results/online/run.sh curve NAME S ROW FLAGS...  the learning curve: 8 rounds of 100 episodes on ROW,
-#                                                the paper's test protocol at rounds 0, 4 and 8 (NAME
+#                                                the paper's test protocol at rounds 0, 4 and 8 (the maze rows'
+#                                                online episodes capped at 128 steps); NAME
 #                                                policy_model*: the entropy_policy model, leap*: LEAP's; the
 #                                                row's own config: maze, multiroom or keycorridor; a G2Close
 #                                                pilot of that NAME and seed is continued, its first 4 rounds)
@@ -52,7 +53,9 @@ case "${1:-}" in
   curve)
     NAME=$2; S=$3; ROW=$4; shift 4; V=$(name_variant "$NAME"); C=$(row_config "$ROW")
     out="$WORK/curve/${ROW}__${NAME}__s$S"
-    cap=(--max-steps 128); [ "$C" = multiroom ] && cap=()   # MultiRoomN2S4: the level's own 40 steps
+    # the maze rows: 128 of the level's 288 steps (a failed episode is the expensive one); MultiRoomN2S4 and
+    # KeyCorridorS3R3: the level's own limit (their successes take up to 40 and 270 steps)
+    cap=(); [ "$C" = maze ] && cap=(--max-steps 128)
     # a pilot of the same settings is the curve's first 4 rounds: the curve continues it
     if [ "$ROW" = GoToObjMazeS4G2Close ] && [ -d "$WORK/pilot/$NAME" ] && [ ! -e "$out" ] && [ "$S" = \
         "$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['train_seed'])" "$WORK/pilot/$NAME/finetune.json")" ]; then
