@@ -232,3 +232,22 @@ def test_fit_and_test_under_the_agent_view_through_the_cli(data_root, agent_data
     seen = seen_mask(result.trace.grid)
     assert (~seen[0]).any()
     assert all((seen[t] <= seen[t + 1]).all() for t in range(len(seen) - 1))
+
+
+def test_fit_on_the_partial_view_layout_then_test_through_the_cli(data_root, tmp_path, capsys):
+    """`adaptformer fit --data.dataset <an optimal-v0 set> --data.view agent` trains on the community's
+    partial-view layout (replayed from its seeds) and `adaptformer test --view agent` plans on its level."""
+    partial = _partial(tmp_path, seeds=range(6))
+    run = tmp_path / "run"
+    cfg = write_config(tmp_path / "cfg.yaml", tiny_config(run, data_root, data={"dataset": str(partial), "view": "agent"}))
+    code, _, err = run_cli(["fit", "--config", str(cfg)], capsys)
+    assert code == 0, err
+    ckpt = next(run.rglob("*.ckpt"))
+    raw = torch.load(ckpt, weights_only=False)
+    assert raw["adaptformer_view"] == "agent" and raw["adaptformer_train_env"] == "BabyAI-GoToLocalS8N7-v0"
+    out = tmp_path / "eval"
+    code, _, err = run_cli(["test", "--ckpt", str(ckpt), "--episodes", "1", "--starts", "1", "--view", "agent",
+                            "--no-progress", "--out", str(out), "--preset", "paper"], capsys)
+    assert code == 0, err
+    result = json.loads((out / "results.json").read_text())
+    assert result["meta"]["view"] == "agent" and result["summaries"]
