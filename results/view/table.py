@@ -3,8 +3,8 @@
     python results/view/table.py results/view/full/table1.json results/view/agent/table1.json > results/view/table.md
 
 Per (row, method, actions): success under the full grid and under the agent's view, mean ± standard error
-over the training seeds both hold, the paired change (agent - full, per seed), SPL and successful length ÷
-BFS optimum (the full-grid optimum, so the price of not knowing the map shows); and the BabyAI bot on the same
+over the training seeds each side holds, the paired change (agent - full, per seed both hold), SPL and
+successful length ÷ BFS optimum (mean over each side's seeds) (the full-grid optimum, so the price of not knowing the map shows); and the BabyAI bot on the same
 test episodes as a reference row (it plans from its own 7x7 view by itself).
 """
 
@@ -92,8 +92,8 @@ def main(full_path: str, agent_path: str) -> None:
         diff = [100 * (a[s]["success_mean"] - f[s]["success_mean"]) for s in seeds]
         print(f"| {env} | {method} | {actions} | {','.join(map(str, seeds)) or '-'} "
               f"| {_mse([100 * f[s]['success_mean'] for s in sorted(f)])} | {_mse([100 * a[s]['success_mean'] for s in sorted(a)])} "
-              f"| {_mse(diff)} | {_num([f[s].get('spl') for s in seeds])} → {_num([a[s].get('spl') for s in seeds])} "
-              f"| {_num([f[s].get('length_over_optimal') for s in seeds])} → {_num([a[s].get('length_over_optimal') for s in seeds])} |")
+              f"| {_mse(diff)} | {_num([f[s].get('spl') for s in f])} → {_num([a[s].get('spl') for s in a])} "
+              f"| {_num([f[s].get('length_over_optimal') for s in f])} → {_num([a[s].get('length_over_optimal') for s in a])} |")
     for env in sorted(set(envs)):
         ref = bot_reference(env)
         print(f"| {env} | BabyAI bot (its own 7x7 view) | det | - | - | {ref['success']:.1f} ({ref['episodes']} episodes) "
