@@ -11,6 +11,8 @@ TURN_ACTIONS = (0, 1)  # left, right
 FORWARD = 2
 # MiniGrid direction vectors (x, y): 0 = +x (right), 1 = +y (down), 2 = -x, 3 = -y.
 DIR_VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))
+# What the model reads (adaptformer/envs/view.py): the whole grid, or the belief of the agent's 7x7 view.
+VIEWS = ("full", "agent")
 
 
 def shorten(text: str, limit: int = 160) -> str:

@@ -13,6 +13,8 @@ import torch
 from lightning.pytorch.utilities import rank_zero_info
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
+from adaptformer import VIEWS
+
 from .storage import check_metadata, dataset_path, load_dataset
 from .tokenizer import MissionTokenizer
 from .windows import WindowDataset, split_episodes
@@ -156,7 +158,7 @@ class AdaptformerDataModule(pl.LightningDataModule):
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if not 0.0 <= val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
-        if view not in ("full", "agent"):
+        if view not in VIEWS:
             raise ValueError(f"data.view must be full (the whole grid) or agent (what the agent has seen), got {view!r}")
         self.save_hyperparameters()
         self.view = view

@@ -22,6 +22,8 @@ import uuid
 from pathlib import Path
 from typing import Any, Sequence
 
+from adaptformer import VIEWS
+
 from .storage import (
     DatasetError,
     DatasetExistsError,
@@ -304,8 +306,6 @@ def ensure_dataset(
 
 
 def build_parser(prog: str = "adaptformer demos") -> argparse.ArgumentParser:
-    from adaptformer.envs.view import VIEWS
-
     p = argparse.ArgumentParser(prog=prog, description="Generate expert demonstrations as a Minari dataset.")
     p.add_argument("--env", required=True, help="suite env id (see adaptformer.envs.list_envs())")
     p.add_argument("--episodes", type=int, default=500, help="number of kept episodes (default 500)")

@@ -38,7 +38,6 @@ from .storage import SIDECAR, DatasetError, DatasetExistsError, _minari_root, ch
 from .tokenizer import MissionTokenizer
 
 LAYOUT = "image (W, H, 3): FullyObsWrapper's full grid encoding, direction, mission"
-PARTIAL_LAYOUT = "image (7, 7, 3): the agent's egocentric view, direction, mission (the optimal-v0 sets)"
 DONE_ACTION = 6  # MiniGrid's "done": no effect on the grid; dropped from the episodes
 _ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
 
@@ -257,6 +256,7 @@ def label_episode(image, direction, mission: str, actions, rewards, success: boo
     reproduce a recorded grid or direction, the mission cannot be read, or the success flags differ."""
     from adaptformer.envs.experts import _Recorder
     from adaptformer.envs.replay import MissionParseError, ReplayLevel, parse_mission
+    from adaptformer.envs.state import extract_state
 
     try:
         instrs = parse_mission(mission)
@@ -273,9 +273,10 @@ def label_episode(image, direction, mission: str, actions, rewards, success: boo
     missing = env.unmatched()
     if missing:
         raise DatasetError(f"{where}: its mission {mission!r} names a {missing[0]}, which its first grid does not hold")
-    full = _Recorder(env) if view != "full" else None  # checks the grids while rec records the belief
     rec = _Recorder(env, view)
-    first = (full or rec).states[0]
+    # the recorded full grids are checked against the replay's (the record holds the belief under view agent)
+    replayed = (lambda: rec.states[-1]) if view == "full" else (lambda: extract_state(env))
+    first = replayed()
     if not np.array_equal(first["grid"], image[0]) or first["direction"] != int(direction[0]):
         raise DatasetError(f"{where}: its first grid and direction disagree (direction {int(direction[0])})")
     kept, dropped = [], 0
@@ -288,9 +289,7 @@ def label_episode(image, direction, mission: str, actions, rewards, success: boo
         if env.mission_done:
             raise DatasetError(f"{where}: replayed with its mission, it is complete before step {t}, yet it goes on")
         rec.step(a)
-        if full is not None:
-            full._snap()
-        state = (full or rec).states[-1]
+        state = replayed()
         if not np.array_equal(state["grid"], image[t + 1]) or state["direction"] != int(direction[t + 1]):
             raise DatasetError(f"{where}: step {t} ({_ACTION_NAMES[a]}) replayed from its first grid does not give its "
                                f"recorded grid: not a MiniGrid recording of full grids, or damaged")
@@ -497,5 +496,5 @@ def write_babyai_dataset(env_id: str, seeds: Sequence[int], root: str | os.PathL
     return out / dataset_id
 
 
-__all__ = ["DatasetSource", "LAYOUT", "PARTIAL_LAYOUT", "label_episode", "load_fullobs", "load_partial", "replay_partial", "minari_root", "open_dataset",
+__all__ = ["DatasetSource", "LAYOUT", "label_episode", "load_fullobs", "load_partial", "replay_partial", "minari_root", "open_dataset",
            "resolve_dataset", "write_babyai_dataset"]

@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 from minigrid.core.constants import DIR_TO_VEC, OBJECT_TO_IDX
 
+from adaptformer import VIEWS
 from adaptformer.envs.state import AGENT_IDX, extract_state
 
-VIEWS = ("full", "agent")
 UNSEEN_IDX = OBJECT_TO_IDX["unseen"]  # 0
 _EMPTY = (OBJECT_TO_IDX["empty"], 0, 0)
 
@@ -56,21 +56,18 @@ class Belief:
     step; ``state(env)`` is ``extract_state`` with the belief for the grid."""
 
     def __init__(self):
-        self.grid: np.ndarray | None = None  # (W, H, 3) uint8, the agent not drawn in
-        self.seen: np.ndarray | None = None  # (W, H) bool
+        self.grid: np.ndarray | None = None  # (W, H, 3) uint8, the agent not drawn in; seen: seen_mask(grid)
 
     def reset(self) -> None:
-        self.grid = self.seen = None
+        self.grid = None
 
     def update(self, env) -> None:
         u = env.unwrapped
         if self.grid is None or self.grid.shape[:2] != (u.width, u.height):
             self.grid = np.zeros((u.width, u.height, 3), dtype=np.uint8)  # every cell unseen (0, 0, 0)
-            self.seen = np.zeros((u.width, u.height), dtype=bool)
         for x, y in visible_cells(env):
             c = u.grid.get(int(x), int(y))
             self.grid[x, y] = _EMPTY if c is None else c.encode()
-            self.seen[x, y] = True
 
     def state(self, env) -> dict:
         """The state dict of :func:`extract_state`, its ``grid`` what has been seen (unseen cells 0), the

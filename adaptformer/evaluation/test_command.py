@@ -8,6 +8,8 @@ import os
 import time
 from pathlib import Path
 
+from adaptformer import VIEWS
+
 DESCRIPTION = """Plan with a trained checkpoint and report success under the paper's protocol:
 trajectory rows 50 maps x 5 start positions (mean and std over maps), instruction rows
 3 seeds x 50 initialisations (mean and std over seeds), the random-walk row (MultiRoomN2S4)
@@ -60,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
                    help="any PlannerConfig field, e.g. --planner iterations=2 or --planner "
                         "plugins.noop_explore={scope: local} (repeatable)")
-    p.add_argument("--view", choices=("full", "agent"), default=None,
+    p.add_argument("--view", choices=VIEWS, default=None,
                    help="what the planner sees: full (the whole grid) or agent (what the agent has seen through its "
                         "7x7 view); default and only valid value: the view the checkpoint was trained on")
     p.add_argument("--threads", type=int, default=None,

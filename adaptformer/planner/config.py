@@ -10,10 +10,10 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from adaptformer import VIEWS
 from adaptformer.model.passes import ATTENTIONS, PRECISIONS
 from adaptformer.planner.energy import ACCEPT_RULES, ENERGY_KINDS
 from adaptformer.planner.goals import GOAL_SOURCES, ORACLE_PICKS
-from adaptformer.envs.view import VIEWS
 from adaptformer.planner.plugin import build_plugins
 
 ENERGIES = tuple(ENERGY_KINDS)  # ("per_step", "window")
