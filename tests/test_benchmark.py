@@ -713,8 +713,10 @@ def test_training_seeds_are_their_own_trainings_and_rows(fake, tmp_path):
     assert bm.run_dir(tmp_path, spec, bm.Settings()).name == "maze__leap__seed1"
 
 
-def test_fit_gets_the_training_seed(monkeypatch, tmp_path):
-    """The fit subprocess of a seeded training is given --seed_everything (the command is recorded)."""
+@pytest.fixture
+def fake_fit(monkeypatch, tmp_path) -> dict:
+    """The fit subprocess of bm.train replaced by one that records its command (``seen["cmd"]``) and
+    writes a last.ckpt under tmp_path/run; run from the repository."""
     monkeypatch.chdir(REPO)
     seen = {}
 
@@ -731,6 +733,12 @@ def test_fit_gets_the_training_seed(monkeypatch, tmp_path):
             return 0
 
     monkeypatch.setattr(bm.training.subprocess, "Popen", Proc)
+    return seen
+
+
+def test_fit_gets_the_training_seed(fake_fit, tmp_path):
+    """The fit subprocess of a seeded training is given --seed_everything (the command is recorded)."""
+    seen = fake_fit
     info = bm.train(bm.TrainSpec("maze", "leap", seed=2), tmp_path / "run", bm.Settings(), progress=False)
     i = seen["cmd"].index("--seed_everything")
     assert seen["cmd"][i + 1] == "2" and "--seed_everything 2" in info["fit_command"]
@@ -899,25 +907,10 @@ def test_profiled_trainings_get_the_profile_after_the_overlay_and_record_it(fake
                         profile=child_settings.profile) == group
 
 
-def test_fit_gets_the_profile_after_the_method_overlay(monkeypatch, tmp_path):
+def test_fit_gets_the_profile_after_the_method_overlay(fake_fit, tmp_path):
     """The fit subprocess of a profiled training is given the row config, the method overlay, the profile
     and the run folder's overlay, in that order (the command is recorded); without one, the first two."""
-    monkeypatch.chdir(REPO)
-    seen = {}
-
-    class Proc:
-        stdout = __import__("io").BytesIO(b"")
-
-        def __init__(self, cmd, **kw):
-            seen["cmd"] = cmd
-            ck = tmp_path / "run" / "checkpoints"
-            ck.mkdir(parents=True, exist_ok=True)
-            (ck / "last.ckpt").write_text("x")
-
-        def wait(self):
-            return 0
-
-    monkeypatch.setattr(bm.training.subprocess, "Popen", Proc)
+    seen = fake_fit
 
     def configs(cmd):
         return [cmd[i + 1] for i, a in enumerate(cmd) if a == "--config"]
