@@ -72,3 +72,19 @@ def test_a_terminal_keeps_the_bar_and_a_file_or_no_bar_gets_the_lines(data_root)
         assert added is not None and not bars
         lines = _epoch_lines(stream.getvalue())
         assert [m[1] for m in lines] == ["1", "2"] and all(m[3] == "3" for m in lines), stream.getvalue()
+
+
+@pytest.mark.parametrize("bar", [True, False])
+def test_demos_made_on_first_use_follow_the_trainer_bar(tmp_path, bar, capfd):
+    """The demonstrations a fit generates on first use show their bar only where the fit shows its own
+    (`--trainer.enable_progress_bar false` and `finetune --no-progress` leave both out)."""
+    from adaptformer.data.datamodule import AdaptformerDataModule
+
+    dm = AdaptformerDataModule("GoToLocalS8N7G2", episodes=2, horizon=6, batch_size=4, val_fraction=0.5,
+                               data_root=str(tmp_path / ("bar" if bar else "none")))
+    dm.trainer = make_trainer(enable_progress_bar=bar)
+    dm.prepare_data()
+    assert ("demos GoToLocalS8N7G2" in capfd.readouterr().err) is bar
+    dm.data_root = str(tmp_path / "explicit")  # an explicit False wins over a trainer with its bar
+    dm.prepare_data(progress=False)
+    assert "demos" not in capfd.readouterr().err

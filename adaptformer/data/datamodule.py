@@ -256,13 +256,18 @@ class AdaptformerDataModule(pl.LightningDataModule):
 
     # ------------------------------------------------------------------ Lightning hooks
 
-    def prepare_data(self) -> None:
+    def prepare_data(self, progress: bool | None = None) -> None:
+        """Generate the demonstrations on first use; the bar of that shows unless ``progress`` is False or,
+        left None, the trainer this runs under has its progress bar off."""
         if self.source is not None:
             return  # checked when the module was made
         from .demos import ensure_dataset
 
+        if progress is None:
+            progress = self.trainer is None or self.trainer.progress_bar_callback is not None
+
         ensure_dataset(self.env_name, self.episodes, self.expert, self.seed, self.data_root,
-                       workers=min(2, os.cpu_count() or 1), view=self.view)
+                       workers=min(2, os.cpu_count() or 1), view=self.view, progress=progress)
 
     def setup(self, stage: str | None = None) -> None:
         if self.train_set is not None:

@@ -105,7 +105,7 @@ def check_level(module, env: str) -> str:
     return env_id
 
 
-def offline_episodes(ckpt: Path, raw: dict) -> tuple[list, tuple[int, int]]:
+def offline_episodes(ckpt: Path, raw: dict, progress: bool = True) -> tuple[list, tuple[int, int]]:
     """The training episodes the checkpoint (``raw``, its dict, read from ``ckpt``) was fit on (its
     datamodule's own split; generated on first use like `fit`) and their grid size."""
     from adaptformer.data.datamodule import AdaptformerDataModule
@@ -120,7 +120,7 @@ def offline_episodes(ckpt: Path, raw: dict) -> tuple[list, tuple[int, int]]:
     if dm.source is not None:
         episodes, meta = dm.source.load()
     else:
-        dm.prepare_data()
+        dm.prepare_data(progress=progress)
         episodes, meta = load_dataset(dm.dataset_path, dm.env_name,
                                       expected={"expert": dm.expert, "seed": dm.seed, "episodes": dm.episodes, "view": dm.view})
     train, _ = split_episodes(len(episodes), dm.val_fraction, dm.seed)
@@ -286,7 +286,7 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
     run = Path(run)
     open_run(run, ckpt, settings, train_seed, describe_model(raw))
     state = read_state(run)
-    demos, grid_size = offline_episodes(ckpt, raw)
+    demos, grid_size = offline_episodes(ckpt, raw, progress)
     del raw
     # round 0 (the offline model), every eval_every-th round and the last; none with eval_every 0
     evaluated = [r for r in range(1, settings.rounds + 1)
