@@ -105,8 +105,90 @@ def test_a_run_recorded_with_a_retired_setting_is_refused_in_one_line(tmp_path):
     open_run(tmp_path / "run", ckpt, settings, 0, {})
 
 
+def test_a_run_recorded_before_a_setting_was_added_resumes_with_its_old_value(tmp_path):
+    from adaptformer.online.runfiles import FinetuneError, FinetuneSettings, open_run
+
+    ckpt = tmp_path / "model.ckpt"
+    ckpt.write_bytes(b"weights")
+    record = open_run(tmp_path / "run", ckpt, FinetuneSettings(env="GoToObjMazeS4G2Close"), 0, {})
+    del record["settings"]["cut_loops"]  # a run recorded before --cut-loops existed kept its loops
+    (tmp_path / "run" / "finetune.json").write_text(json.dumps(record))
+    open_run(tmp_path / "run", ckpt, FinetuneSettings(env="GoToObjMazeS4G2Close"), 0, {})
+    with pytest.raises(FinetuneError, match="cut_loops=False, not True"):
+        open_run(tmp_path / "run", ckpt, FinetuneSettings(env="GoToObjMazeS4G2Close", cut_loops=True), 0, {})
+
+
 def test_an_agent_that_never_left_its_cell_reached_nothing():
     assert relabel(_episode([[1, 1], [1, 1], [1, 1]], [0, 1, 2], actions=[1, 1])) is None
+
+
+def test_cut_loops_leaves_out_the_steps_between_a_states_first_and_last_visit():
+    from adaptformer.online.hindsight import cut_loops, loop_free_steps, state_keys
+
+    # forward, four left turns in place (back to the same pose), forward, then right and left (a second
+    # loop), forward onto the goal: 3 forward steps remain
+    pos = [[1, 1], [2, 1], [2, 1], [2, 1], [2, 1], [2, 1], [3, 1], [3, 1], [3, 1], [4, 1]]
+    direction = [0, 0, 3, 2, 1, 0, 0, 1, 0, 0]
+    actions = [2, 0, 0, 0, 0, 2, 1, 0, 2]
+    ep = _episode(pos, direction, success=True, actions=actions)
+    ep = EpisodeRecord(**{**ep.__dict__, "rewards": np.asarray([0] * 8 + [1], np.float32),
+                          "expert_action": np.asarray([True, False] * 4 + [True])})
+    assert loop_free_steps(ep) == [0, 5, 8]
+    cut = cut_loops(ep)
+    assert cut.actions.tolist() == [2, 2, 2] and cut.pos.tolist() == [[1, 1], [2, 1], [3, 1], [4, 1]]
+    assert cut.direction.tolist() == [0, 0, 0, 0] and cut.rewards.tolist() == [0, 0, 1]
+    assert cut.expert_action.tolist() == [True, False, True] and cut.success and not cut.hindsight
+    assert cut.grid.shape[0] == cut.goals.shape[0] == 4 and (cut.goals[-1] == -1).all()
+    assert len(set(state_keys(cut))) == 4 and cut_loops(cut) is cut  # loop-free: nothing more to cut
+    assert relabel(ep, cut=True).actions.tolist() == [2, 2, 2] and relabel(ep) is ep
+
+
+def test_cut_loops_keeps_a_pose_revisited_in_another_state():
+    from adaptformer.online.hindsight import cut_loops
+
+    # back at (2, 1) facing right after four turns, but a cell changed in between (a door toggled):
+    # not the same state, nothing is cut; the same with a goal reached in between
+    pos = [[1, 1], [2, 1], [2, 1], [2, 1], [2, 1], [2, 1]]
+    ep = _episode(pos, [0, 0, 3, 2, 1, 0], actions=[2, 0, 0, 0, 0])
+    grid = ep.grid.copy()
+    grid[3:, 5, 1] = (4, 0, 0)  # MiniGrid's open door from step 3 on
+    assert cut_loops(EpisodeRecord(**{**ep.__dict__, "grid": grid})).actions.tolist() == [2, 0, 0, 0, 0]
+    goals = ep.goals.copy()
+    goals[4:, 1] = -1
+    goals[:4, 1] = [1, 5]
+    assert len(cut_loops(EpisodeRecord(**{**ep.__dict__, "goals": goals}))) == 5
+    assert len(cut_loops(ep)) == 1
+
+
+@pytest.mark.parametrize("env_id, expert", [("GoToObjMazeS4Close", "bot_noise0.3"), ("KeyCorridorS3R3", "bot_noise0.3"),
+                                            ("GoToLocalS8N7G2", "random")])
+def test_an_episode_without_its_loops_replays_in_its_level(env_id, expert):
+    """The steps that remain are real: replayed from the episode's seed in its level, they pass through
+    exactly the recorded states (door openings, pick-ups and the bot's noisy detours included)."""
+    from adaptformer.envs.experts import expert_episode
+    from adaptformer.envs.registry import make_env
+    from adaptformer.envs.state import extract_state
+    from adaptformer.online.hindsight import cut_loops, state_keys
+
+    shorter = 0
+    for seed in range(6):
+        ep = expert_episode(env_id, seed, expert)
+        if ep is None:
+            continue
+        cut = cut_loops(relabel(ep) or ep)
+        assert len(set(state_keys(cut))) == len(cut) + 1
+        shorter += len(cut) < len(relabel(ep) or ep)
+        env = make_env(env_id)
+        env.reset(seed=ep.seed, options={"start_index": 0})
+        for t, a in enumerate(cut.actions.tolist()):
+            s = extract_state(env)
+            assert (s["grid"] == cut.grid[t]).all() and s["pos"].tolist() == cut.pos[t].tolist()
+            assert (s["direction"], s["carrying"]) == (cut.direction[t], cut.carrying[t])
+            env.step(a)
+        s = extract_state(env)
+        assert (s["grid"] == cut.grid[-1]).all() and s["pos"].tolist() == cut.pos[-1].tolist()
+        env.close()
+    assert shorter  # the episodes had loops to cut
 
 
 def test_relabelled_episodes_keep_their_flag_through_the_dataset_and_hide_their_goals_from_goal_augmentation(tmp_path):

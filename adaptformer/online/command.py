@@ -42,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the entropy constraint's reading in the online phase (default: the checkpoint's)")
     p.add_argument("--beta", type=float, default=None, help="the entropy bound in the online phase (default: the checkpoint's)")
     p.add_argument("--max-steps", type=int, default=None, help="cap of an online episode (default: the level's own)")
+    p.add_argument("--cut-loops", action="store_true",
+                   help="the buffer keeps each episode without its loops: the steps between a state's first and "
+                        "last visit left out (docs/online.md)")
     p.add_argument("--preset", default=d.preset,
                    help="planner preset of the rollouts (configs/planners/; default paper: no planner plug-in; "
                         "extended adds the MiniGrid rules, a labelled variant)")
@@ -74,7 +77,7 @@ def settings_from(args) -> FinetuneSettings:
         temperature=args.temperature, entropy=args.entropy, beta=args.beta, max_steps=args.max_steps,
         preset=args.preset, planner=parse_overrides(args.planner), eval_every=args.eval_every,
         eval_envs=list(args.eval_env), eval_episodes=args.eval_episodes, eval_starts=args.eval_starts,
-        eval_split=args.eval_split)
+        eval_split=args.eval_split, cut_loops=args.cut_loops)
 
 
 def _stop(signum, frame):

@@ -309,11 +309,12 @@ def finetune(ckpt: Path, run: Path, settings: FinetuneSettings, train_seed: int 
             stats = meta["rollouts"]
         else:
             results = collect(module, env_id, settings, r, batch_envs, progress)
-            kept = [k for k in (relabel(res.trace) for res in results) if k is not None]
+            kept = [k for k in (relabel(res.trace, settings.cut_loops) for res in results) if k is not None]
             stats = {"episodes": len(results), "successes": int(sum(res.success for res in results)),
                      "success_rate": float(np.mean([res.success for res in results])),
                      "mean_length": float(np.mean([res.length for res in results])),
                      "relabelled": int(sum(k.hindsight for k in kept)), "kept": len(kept),
+                     "kept_steps": int(sum(len(k) for k in kept)),
                      "reached_goals": int(sum(not res.success and reached_goals_step(res.trace) > 0
                                               for res in results)),
                      "seconds": time.perf_counter() - t0}

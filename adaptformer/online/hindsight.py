@@ -11,6 +11,14 @@ goals: a goal the agent stands on (MiniGrid's goal square, MultiRoom) is the age
 faces (the BabyAI objects of GoTo missions) is the cell in front of it. The episode is marked
 ``hindsight``, so goal augmentation does not learn the relabelled cell as the mission's goal; the
 transformer does, and learns which actions reach a cell, door openings and moved blockers included.
+
+With ``cut_loops`` (``adaptformer finetune --cut-loops``) a kept episode also loses its loops: where it
+came back to a state it had been in (the same grid, pose, carried object and goals left; under the
+agent's view the same belief), the steps between the first visit and the last are left out. What
+remains is a path of transitions the episode itself took, each from the state it was taken in, so it
+is as real as the episode (under noisy actions too: every kept transition happened), only without
+the detours; its returns-to-go count the steps of that path. Nothing in it knows about doors,
+turns or cells: a state is the whole record of a step.
 """
 
 from __future__ import annotations
@@ -52,10 +60,54 @@ def reached_goals_step(ep: EpisodeRecord) -> int:
     return int(drops[-1]) + 1 if len(drops) else 0
 
 
-def relabel(ep: EpisodeRecord) -> EpisodeRecord | None:
+def state_keys(ep: EpisodeRecord) -> list[bytes]:
+    """One key per state of the episode (T+1): equal exactly where the grid, the agent's cell and
+    direction, what it carries and the goals left are all equal."""
+    grid, pos, direction = np.asarray(ep.grid), np.asarray(ep.pos), np.asarray(ep.direction)
+    carrying, goals = np.asarray(ep.carrying), np.asarray(ep.goals)
+    return [b"".join((grid[t].tobytes(), pos[t].tobytes(), direction[t].tobytes(), carrying[t].tobytes(),
+                      goals[t].tobytes())) for t in range(len(pos))]
+
+
+def loop_free_steps(ep: EpisodeRecord) -> list[int]:
+    """The steps of the episode that remain once its loops are cut: from each state the path jumps to
+    that state's last visit and takes the step taken there, so every state is on it at most once and
+    it ends in the episode's last state."""
+    keys = state_keys(ep)
+    last = {k: t for t, k in enumerate(keys)}
+    steps, t = [], 0
+    while True:
+        t = last[keys[t]]
+        if t == len(keys) - 1:
+            return steps
+        steps.append(t)
+        t += 1
+
+
+def cut_loops(ep: EpisodeRecord) -> EpisodeRecord:
+    """The episode without its loops (module docstring): itself when it has none."""
+    steps = loop_free_steps(ep)
+    if len(steps) == len(ep.actions):
+        return ep
+    states = np.asarray([*steps, len(ep.actions)])
+    own = None if ep.expert_action is None else np.asarray(ep.expert_action)[steps]
+    return replace(
+        ep, grid=np.asarray(ep.grid)[states], pos=np.asarray(ep.pos)[states],
+        direction=np.asarray(ep.direction)[states], carrying=np.asarray(ep.carrying)[states],
+        goals=np.asarray(ep.goals)[states], actions=np.asarray(ep.actions)[steps],
+        rewards=np.asarray(ep.rewards)[steps], expert_action=own,
+    )
+
+
+def relabel(ep: EpisodeRecord, cut: bool = False) -> EpisodeRecord | None:
     """The episode as the replay buffer keeps it: itself when it succeeded; when it failed, the
     hindsight episode described in the module docstring, or None when the agent never left its cell
-    (there is nothing it reached)."""
+    (there is nothing it reached); with ``cut``, either without its loops."""
+    kept = _relabel(ep)
+    return cut_loops(kept) if cut and kept is not None else kept
+
+
+def _relabel(ep: EpisodeRecord) -> EpisodeRecord | None:
     if bool(ep.success):
         return ep
     pos = np.asarray(ep.pos)

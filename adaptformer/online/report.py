@@ -33,7 +33,7 @@ def variant_label(settings: dict) -> str:
         parts.append(f"rollouts: {settings['preset']} preset")
     d.update({key: kept for key, (kept, _) in RETIRED_SETTINGS.items()})
     for key in ("entropy", "beta", "temperature", "online_fraction", "lr", "steps", "episodes", "max_steps", "buffer",
-                *RETIRED_SETTINGS):
+                "cut_loops", *RETIRED_SETTINGS):
         value = settings.get(key, d[key])
         if value != d[key]:
             parts.append(f"{key}={value}")

@@ -18,6 +18,8 @@ RESUMABLE = ("rounds", "eval_every", "eval_envs", "eval_episodes", "eval_starts"
 EVAL_SPLITS = ("test", "val")
 # retired settings a recorded run may hold, with the last commit that runs them (docs/retired.md)
 RETIRED_SETTINGS = {"relabel": ("farthest", "2cfc718")}
+# settings added after runs were recorded, with the value those runs had (so they still resume)
+ADDED_SETTINGS = {"cut_loops": False}
 
 
 class FinetuneError(ValueError):
@@ -46,6 +48,7 @@ class FinetuneSettings:
     eval_episodes: int | None = None  # maps (trajectory rows) or initialisations per seed (instruction)
     eval_starts: int | None = None
     eval_split: str = "test"  # "test": the paper's test maps; "val": the validation maps (to choose settings on)
+    cut_loops: bool = False  # the buffer keeps each episode without its loops (online/hindsight.py)
 
     def check(self) -> None:
         from adaptformer.envs import ONLINE_SEED_BASE, VAL_SEED_BASE
@@ -154,8 +157,9 @@ def open_run(run: Path, ckpt: Path, settings: FinetuneSettings, train_seed: int 
             raise FinetuneError(f"--out {run} holds a run with {key}={theirs[key]!r}, a retired setting (docs/retired.md): "
                                 f"resume it with adaptformer at commit {commit}, or pass another --out")
     for key in mine:
-        if key not in RESUMABLE and mine[key] != theirs.get(key):
-            raise FinetuneError(f"--out {run} holds a run with {key}={theirs.get(key)!r}, not {mine[key]!r}: "
+        their = theirs.get(key, ADDED_SETTINGS.get(key))
+        if key not in RESUMABLE and mine[key] != their:
+            raise FinetuneError(f"--out {run} holds a run with {key}={their!r}, not {mine[key]!r}: "
                                 "pass another --out, or the same settings to resume it")
     if train_seed is not None and old.get("train_seed") not in (None, train_seed):
         raise FinetuneError(f"--out {run} holds a run of training seed {old.get('train_seed')}, not {train_seed}")
