@@ -362,3 +362,25 @@ def test_finetune_bad_input_is_one_line_and_keeps_what_was_saved(tiny_ckpt, tmp_
     refused = _run(_finetune_cmd(tiny_ckpt, not_a_run, "--rounds", "1"))
     assert refused.returncode == 2 and "not a fine-tuning run" in refused.stderr
     assert sorted(p.name for p in not_a_run.iterdir()) == ["keep.txt"]
+
+
+def test_the_curve_pairs_each_switch_with_the_run_without_it():
+    from adaptformer.online.report import markdown
+
+    def row(switches, seed, n, success):
+        return {"env": "KeyCorridorS3R3", "method": "adaptformer", "start_entropy": "policy", "split": "test",
+                "variant": "online" + (f" ({'; '.join(switches)})" if switches else ""), "switches": switches,
+                "train_seed": seed, "online_episodes": n, "success_mean": success, "spl": 0.2,
+                "length_over_optimal": 5.0}
+
+    rows = [row([], s, n, v) for s, n, v in [(0, 0, 0.9), (1, 0, 0.8), (0, 800, 0.7), (1, 800, 0.6), (2, 800, 0.1)]]
+    rows += [row(["cut_loops=True"], s, n, v) for s, n, v in [(0, 0, 0.9), (1, 0, 0.8), (0, 800, 0.9), (1, 800, 0.9)]]
+    rows += [row(["cut_loops=True", "temperature=1.5"], 0, 800, 0.95)]
+    md = markdown(rows, [], "cmd")
+    table = md.split("Switches, paired")[1]
+    # seeds 0 and 1 ran both (seed 2 only one): (0.9 - 0.7 + 0.9 - 0.6) / 2 = 25 points, SE 5
+    assert "| KeyCorridorS3R3 | adaptformer | policy | cut_loops=True | - | 800 | 0, 1 | 90.0 | 65.0 | 25.0 ± 5.0 |" in table
+    # the two-switch run against each run whose switches are part of its own; round 0 is never paired
+    assert "| temperature=1.5 | cut_loops=True | 800 | 0 | 95.0 | 90.0 | 5.0 |" in table
+    assert "| cut_loops=True; temperature=1.5 | - | 800 | 0 | 95.0 | 70.0 | 25.0 |" in table
+    assert "| 0 | 0, 1 |" not in table

@@ -27,6 +27,12 @@ KEYS = ("success_mean", "success_std", "spl", "length_over_optimal", "mean_lengt
 def variant_label(settings: dict) -> str:
     """"online" and the settings that differ from the defaults (the preset first: a run whose rollouts used
     the extended planner's rules is labelled so)."""
+    parts = variant_parts(settings)
+    return "online" + (f" ({'; '.join(parts)})" if parts else "")
+
+
+def variant_parts(settings: dict) -> list[str]:
+    """The settings of a run that differ from the defaults, each as ``key=value``."""
     d = FinetuneSettings(env="").__dict__
     parts = []
     if settings.get("preset", "paper") != "paper":
@@ -39,7 +45,7 @@ def variant_label(settings: dict) -> str:
             parts.append(f"{key}={value}")
     if settings.get("planner"):
         parts.append("planner " + ",".join(f"{k}={v}" for k, v in sorted(settings["planner"].items())))
-    return "online" + (f" ({'; '.join(parts)})" if parts else "")
+    return parts
 
 
 def run_rows(run: Path) -> list[dict]:
@@ -60,6 +66,7 @@ def run_rows(run: Path) -> list[dict]:
             rows.append({
                 "env": env, "method": METHOD_OF_SOURCE.get(meta.get("goal_source"), str(meta.get("goal_source"))),
                 "variant": variant_label(settings) + ("" if split == "test" else f" [{split} maps]"),
+                "switches": variant_parts(settings),
                 "split": split, "planner": "paper", "train_seed": record.get("train_seed"),
                 "start_entropy": (record.get("start_model") or {}).get("entropy"),
                 "online_seed": settings.get("seed"), "round": r, "online_episodes": r * int(settings.get("episodes", 0)),
@@ -127,6 +134,7 @@ def markdown(rows: list[dict], refs: list[dict], command: str) -> str:
             lo, lo_se = _mean_se([r["length_over_optimal"] for r in pts])
             lines.append(f"| {env} | {method} | {reading or '-'} | {variant} | {n} | {len(pts)} | {_fmt(m, se)} | "
                          f"{_fmt(dm, dse) if n else '-'} | {_fmt(spl, spl_se, False)} | {_fmt(lo, lo_se, False)} |")
+    lines += switch_lines(rows)
     if refs:
         lines += ["", "References (the same rows, `adaptformer test`):", "",
                   "| env | reference | seeds | success % | SPL | length / optimum |", "|---|---|---|---|---|---|"]
@@ -140,6 +148,39 @@ def markdown(rows: list[dict], refs: list[dict], command: str) -> str:
             lines.append(f"| {env} | {label} | {len(pts)} | {_fmt(m, se)} | {_fmt(spl, spl_se, False)} | "
                          f"{_fmt(lo, lo_se, False)} |")
     return "\n".join(lines) + "\n"
+
+
+def switch_lines(rows: list[dict]) -> list[str]:
+    """The table of each variant against every variant of the same row whose switches are a part of its
+    own (the run without the extra switches), paired by training seed at the same online episodes."""
+    cells: dict = {}
+    for r in rows:
+        key = (r["env"], r["method"], r.get("start_entropy"), r["split"])
+        cells.setdefault(key, {}).setdefault(tuple(r.get("switches", ())), {}).setdefault(
+            r["online_episodes"], {})[r["train_seed"]] = r["success_mean"]
+    out = []
+    for (env, method, reading, split), variants in sorted(cells.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        for mine, by_n in sorted(variants.items()):
+            for theirs, their_n in sorted(variants.items()):
+                if not set(theirs) < set(mine):
+                    continue
+                for n in sorted(set(by_n) & set(their_n) - {0}):
+                    seeds = sorted(set(by_n[n]) & set(their_n[n]), key=str)
+                    if not seeds:
+                        continue
+                    dm, dse = _mean_se([by_n[n][k] - their_n[n][k] for k in seeds])
+                    a, _ = _mean_se([by_n[n][k] for k in seeds])
+                    b, _ = _mean_se([their_n[n][k] for k in seeds])
+                    extra = "; ".join(x for x in mine if x not in theirs)
+                    out.append(f"| {env} | {method} | {reading or '-'} | {extra} | {'; '.join(theirs) or '-'} | {n} | "
+                               f"{', '.join(map(str, seeds))} | {_fmt(a, float('nan'))} | {_fmt(b, float('nan'))} | "
+                               f"{_fmt(dm, dse)} |")
+    if not out:
+        return []
+    return ["", "Switches, paired: each variant against the run of the same row without its extra switches, on the "
+                "training seeds both ran, at the same online episodes (success %, mean over those seeds):", "",
+            "| env | method | entropy reading of the model | switch | over | online episodes | seeds | with | "
+            "without | paired difference |", "|---|---|---|---|---|---|---|---|---|---|", *out]
 
 
 def figure(rows: list[dict], refs: list[dict], path: Path) -> None:
