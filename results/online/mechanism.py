@@ -1,6 +1,8 @@
 """What the online rollouts did, round by round, read from each run's replay buffer: toggle actions per
 episode (door openings: the skill G2Close needs and the demonstrations never show), the share of episodes
-that left the room they started in, and the rollouts' own success (from state.json).
+that left the room they started in, the rollouts' own success (from state.json), and the mean length of
+the successes kept as they ran and of the relabelled failures, each beside its length once its loops are
+cut (adaptformer/online/hindsight.py `cut_loops`; in a run with --cut-loops the two are the same).
 
     python results/online/mechanism.py RUN [RUN ...] > results/online/mechanism.md
 
@@ -20,6 +22,7 @@ import numpy as np
 from minigrid.core.constants import OBJECT_TO_IDX
 
 from adaptformer.data.storage import is_complete, load_dataset
+from adaptformer.online.hindsight import loop_free_steps
 
 TOGGLE = 5
 BOUNDARY = {OBJECT_TO_IDX["wall"], OBJECT_TO_IDX["door"]}
@@ -52,9 +55,17 @@ def left_start_room(ep) -> bool:
     return len(seen) > 1
 
 
+def lengths(eps: list) -> str:
+    """Mean length of these episodes, and once their loops are cut: "L → l", "-" for none."""
+    if not eps:
+        return "-"
+    return f"{np.mean([len(e) for e in eps]):.1f} → {np.mean([len(loop_free_steps(e)) for e in eps]):.1f}"
+
+
 def main(runs: list[str]) -> None:
-    print("| run | round | online success % | episodes kept | toggles / episode | left the start room % |")
-    print("|---|---|---|---|---|---|")
+    print("| run | round | online success % | episodes kept | toggles / episode | left the start room % | "
+          "successes' length → loops cut | relabelled failures' length → loops cut |")
+    print("|---|---|---|---|---|---|---|---|")
     for run in map(Path, runs):
         settings = json.loads((run / "finetune.json").read_text())["settings"]
         state = json.loads((run / "state.json").read_text())
@@ -64,7 +75,8 @@ def main(runs: list[str]) -> None:
             tog = np.mean([int((e.actions == TOGGLE).sum()) for e in eps]) if eps else float("nan")
             left = 100 * np.mean([left_start_room(e) for e in eps]) if eps else float("nan")
             print(f"| {run.name} | {r['round']} | {100 * r['rollouts']['success_rate']:.0f} | {len(eps)} | "
-                  f"{tog:.2f} | {left:.0f} |")
+                  f"{tog:.2f} | {left:.0f} | {lengths([e for e in eps if not e.hindsight])} | "
+                  f"{lengths([e for e in eps if e.hindsight])} |")
 
 
 if __name__ == "__main__":
