@@ -307,6 +307,19 @@ def test_finetune_resumes_after_sigterm_with_the_weights_of_an_unstopped_run(tin
     assert sorted(p.name for p in (whole / "buffer").iterdir()) == ["GoToLocalS8N7G2-online-r001-v0",
                                                                     "GoToLocalS8N7G2-online-r002-v0"]
     assert (whole / "eval" / "round-000" / "results.json").exists() and (whole / "eval" / "round-002" / "results.json").exists()
+    # a row added to the evaluations later is evaluated and merged in; the rows there are kept as they were
+    first = json.loads((whole / "eval" / "round-002" / "results.json").read_text())
+    more = _run(_finetune_cmd(tiny_ckpt, whole, "--rounds", "2", "--eval-every", "2", "--eval-episodes", "1",
+                              "--eval-starts", "1", "--train-seed", "0", "--steps", "300",
+                              "--eval-env", "GoToLocalS8N7G2", "--eval-env", "GoToLocalS8N7"))
+    assert more.returncode == 0, more.stderr[-2000:]
+    for r in (0, 2):
+        merged = json.loads((whole / "eval" / f"round-00{r}" / "results.json").read_text())
+        assert sorted(merged["summaries"]) == ["GoToLocalS8N7", "GoToLocalS8N7G2"]
+        assert "| GoToLocalS8N7 |" in (whole / "eval" / f"round-00{r}" / "results.md").read_text()
+    assert merged["summaries"]["GoToLocalS8N7G2"] == first["summaries"]["GoToLocalS8N7G2"]
+    assert merged["episodes"]["GoToLocalS8N7G2"] == first["episodes"]["GoToLocalS8N7G2"]
+    assert not list((whole / "eval").glob(".*"))
     # the checkpoint of a round is an ordinary one: `adaptformer test` plans with it
     from adaptformer.training.checkpoint import load_module
 
@@ -337,7 +350,8 @@ def test_finetune_resumes_after_sigterm_with_the_weights_of_an_unstopped_run(tin
                 "--no-figure"])
     assert rep.returncode == 0, rep.stderr[-2000:]
     rows = json.loads((curve / "curve.json").read_text())["rows"]
-    assert [(r["round"], r["online_episodes"], r["train_seed"]) for r in rows] == [(0, 0, 0), (2, 8, 0)]
+    assert sorted((r["round"], r["online_episodes"], r["train_seed"], r["env"]) for r in rows) == [
+        (0, 0, 0, "GoToLocalS8N7"), (0, 0, 0, "GoToLocalS8N7G2"), (2, 8, 0, "GoToLocalS8N7"), (2, 8, 0, "GoToLocalS8N7G2")]
     assert {"env", "method", "planner", "train_seed", "success_mean", "spl", "online_episodes"} <= set(rows[0])
     assert "| GoToLocalS8N7G2 | adaptformer | gaussian | online " in (curve / "curve.md").read_text()
 

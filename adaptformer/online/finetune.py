@@ -25,6 +25,7 @@ back from its buffer dataset when that was written before the stop.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import time
 from pathlib import Path
@@ -241,26 +242,48 @@ def eval_folder(run: Path, split: str, round_: int) -> Path:
 
 def evaluate_round(ckpt: Path, run: Path, round_: int, settings: FinetuneSettings, envs: list[str],
                    batch_envs: int, progress: bool) -> Path:
-    """The test (or validation) maps under the paper's planner (as `adaptformer test --preset paper`), cached."""
+    """The test (or validation) maps under the paper's planner (as `adaptformer test --preset paper`), cached
+    per row: rows added to ``envs`` since the round was evaluated are evaluated and merged into its results."""
     from adaptformer.envs import EVAL_SEED_BASE, VAL_SEED_BASE
+    from adaptformer.envs.registry import resolve_env
     from adaptformer.evaluation.protocol import evaluate
     from adaptformer.evaluation.report import code_version
     from adaptformer.training.checkpoint import load_module
 
     out = eval_folder(run, settings.eval_split, round_)
-    if (out / "results.json").exists():
+    done = set(json.loads((out / "results.json").read_text())["summaries"]) if (out / "results.json").exists() else None
+    todo = [e for e in envs if done is None or resolve_env(e) not in done]
+    if not todo:
         return out
+    target = out if done is None else out.parent / f".{out.name}.added"  # merged below, so a stop loses nothing
     module = load_module(ckpt)
     planner = make_planner(module, "paper", {"seed": 0})
     with torch.no_grad(), _stoppable():
-        evaluate(planner, envs, out_dir=out, should_stop=stop_requested, n_maps=settings.eval_episodes, n_starts=settings.eval_starts,
+        evaluate(planner, todo, out_dir=target, should_stop=stop_requested, n_maps=settings.eval_episodes, n_starts=settings.eval_starts,
                  batch_envs=batch_envs, progress=progress,
                  seed_base=VAL_SEED_BASE if settings.eval_split == "val" else EVAL_SEED_BASE,
                  meta={"checkpoint": str(ckpt), "train_env": module.train_env, "goal_source": planner.goal_source,
                        "command": "adaptformer finetune (round evaluation)", "code": code_version(),
                        "split": settings.eval_split,
                        "preset": "paper", "round": round_, "online_episodes": round_ * settings.episodes})
+    if done is not None:
+        merge_results(out, target)
     return out
+
+
+def merge_results(out: Path, added: Path) -> None:
+    """Add the rows of ``added/results.json`` to ``out/results.json`` (and its table), then drop ``added``."""
+    import shutil
+
+    from adaptformer.evaluation.report import atomic_write_text, json_default, markdown_table
+
+    old, new = (json.loads((p / "results.json").read_text()) for p in (out, added))
+    for key in ("summaries", "episodes"):
+        old[key] = {**old.get(key, {}), **new.get(key, {})}
+    old["meta"].setdefault("rows_added", []).append({"rows": sorted(new["summaries"]), "code": new["meta"].get("code")})
+    atomic_write_text(out / "results.json", json.dumps(old, indent=2, default=json_default) + "\n")
+    atomic_write_text(out / "results.md", markdown_table(old["summaries"]))
+    shutil.rmtree(added)
 
 
 # ----------------------------------------------------------------------------- the run
