@@ -113,9 +113,13 @@ def test_a_run_recorded_before_a_setting_was_added_resumes_with_its_old_value(tm
     record = open_run(tmp_path / "run", ckpt, FinetuneSettings(env="GoToObjMazeS4G2Close"), 0, {})
     del record["settings"]["cut_loops"]  # a run recorded before --cut-loops existed kept its loops
     (tmp_path / "run" / "finetune.json").write_text(json.dumps(record))
-    open_run(tmp_path / "run", ckpt, FinetuneSettings(env="GoToObjMazeS4G2Close"), 0, {})
-    with pytest.raises(FinetuneError, match="cut_loops=False, not True"):
-        open_run(tmp_path / "run", ckpt, FinetuneSettings(env="GoToObjMazeS4G2Close", cut_loops=True), 0, {})
+    open_run(tmp_path / "run", ckpt, FinetuneSettings(env="GoToObjMazeS4G2Close", cut_loops=False), 0, {})
+    with pytest.raises(FinetuneError, match="cut_loops=False, not True"):  # today's default cuts them
+        open_run(tmp_path / "run", ckpt, FinetuneSettings(env="GoToObjMazeS4G2Close"), 0, {})
+    from adaptformer.online.report import variant_label
+
+    assert variant_label(record["settings"]) == "online (cut_loops=False)"
+    assert variant_label({**record["settings"], "cut_loops": True}) == "online"
 
 
 def test_an_agent_that_never_left_its_cell_reached_nothing():

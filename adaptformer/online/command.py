@@ -42,9 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the entropy constraint's reading in the online phase (default: the checkpoint's)")
     p.add_argument("--beta", type=float, default=None, help="the entropy bound in the online phase (default: the checkpoint's)")
     p.add_argument("--max-steps", type=int, default=None, help="cap of an online episode (default: the level's own)")
-    p.add_argument("--cut-loops", action="store_true",
+    p.add_argument("--cut-loops", action=argparse.BooleanOptionalAction, default=d.cut_loops,
                    help="the buffer keeps each episode without its loops: the steps between a state's first and "
-                        "last visit left out (docs/online.md)")
+                        "last visit left out (default; --no-cut-loops keeps the episodes as they ran; docs/online.md)")
     p.add_argument("--preset", default=d.preset,
                    help="planner preset of the rollouts (configs/planners/; default paper: no planner plug-in; "
                         "extended adds the MiniGrid rules, a labelled variant)")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptformer.online.runfiles import RETIRED_SETTINGS, RUN_FILE, FinetuneError, FinetuneSettings
+from adaptformer.online.runfiles import ADDED_SETTINGS, RETIRED_SETTINGS, RUN_FILE, FinetuneError, FinetuneSettings
 
 METHOD_OF_SOURCE = {"augmentation": "adaptformer", "oracle": "leap", "none": "leap_no_gc"}
 KEYS = ("success_mean", "success_std", "spl", "length_over_optimal", "mean_length_success", "mean_optimal_success",
@@ -40,7 +40,7 @@ def variant_parts(settings: dict) -> list[str]:
     d.update({key: kept for key, (kept, _) in RETIRED_SETTINGS.items()})
     for key in ("entropy", "beta", "temperature", "online_fraction", "lr", "steps", "episodes", "max_steps", "buffer",
                 "cut_loops", *RETIRED_SETTINGS):
-        value = settings.get(key, d[key])
+        value = settings.get(key, ADDED_SETTINGS.get(key, d[key]))  # a run recorded before a setting had its old value
         if value != d[key]:
             parts.append(f"{key}={value}")
     if settings.get("planner"):

@@ -48,7 +48,7 @@ class FinetuneSettings:
     eval_episodes: int | None = None  # maps (trajectory rows) or initialisations per seed (instruction)
     eval_starts: int | None = None
     eval_split: str = "test"  # "test": the paper's test maps; "val": the validation maps (to choose settings on)
-    cut_loops: bool = False  # the buffer keeps each episode without its loops (online/hindsight.py)
+    cut_loops: bool = True  # the buffer keeps each episode without its loops (online/hindsight.py)
 
     def check(self) -> None:
         from adaptformer.envs import ONLINE_SEED_BASE, VAL_SEED_BASE

@@ -18,6 +18,9 @@
 #   results/online/run.sh collect                copy every run's light files (settings, state, evaluations)
 #                                                to results/online/runs/ and write curve.{json,md,png}
 #                                                and mechanism.md (toggles, rooms left, per round)
+# The runs named *_cut ran with --cut-loops, the default since; every other curve and pilot (policy_model,
+# policy_model_b14, policy_model_t15, leap, ...) ran before it and is its command with --no-cut-loops added
+# (a folder refuses another setting in one line).
 # Work folders under $WORK (default runs/online). A stopped job resumes when called again the same way.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
