@@ -19,6 +19,15 @@ from conftest import live_processes
 needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 
 
+@pytest.fixture(autouse=True)
+def python_ctrl_c():
+    """Python's own Ctrl-C handler, as a terminal gives it: a process started in the background by a
+    shell without job control inherits SIGINT ignored, and these tests are about what a Ctrl-C does."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 def test_a_signal_in_a_deferred_block_is_acted_on_when_it_ends():
     reached = []
     with pytest.raises(KeyboardInterrupt):
