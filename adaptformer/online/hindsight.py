@@ -89,14 +89,17 @@ def cut_loops(ep: EpisodeRecord) -> EpisodeRecord:
     steps = loop_free_steps(ep)
     if len(steps) == len(ep.actions):
         return ep
-    states = np.asarray([*steps, len(ep.actions)])
+    return _take(ep, [*steps, len(ep.actions)], steps)
+
+
+def _take(ep: EpisodeRecord, states, steps, **changes) -> EpisodeRecord:
+    """The episode holding only these states (indices of T+1) and steps (of T), with ``changes`` over it."""
     own = None if ep.expert_action is None else np.asarray(ep.expert_action)[steps]
-    return replace(
-        ep, grid=np.asarray(ep.grid)[states], pos=np.asarray(ep.pos)[states],
-        direction=np.asarray(ep.direction)[states], carrying=np.asarray(ep.carrying)[states],
-        goals=np.asarray(ep.goals)[states], actions=np.asarray(ep.actions)[steps],
-        rewards=np.asarray(ep.rewards)[steps], expert_action=own,
-    )
+    taken = dict(grid=np.asarray(ep.grid)[states], pos=np.asarray(ep.pos)[states],
+                 direction=np.asarray(ep.direction)[states], carrying=np.asarray(ep.carrying)[states],
+                 goals=np.asarray(ep.goals)[states], actions=np.asarray(ep.actions)[steps],
+                 rewards=np.asarray(ep.rewards)[steps], expert_action=own)
+    return replace(ep, **{**taken, **changes})
 
 
 def relabel(ep: EpisodeRecord, cut: bool = False) -> EpisodeRecord | None:
@@ -124,9 +127,4 @@ def _relabel(ep: EpisodeRecord) -> EpisodeRecord | None:
     goals[:k, 0] = goal  # the last state has none left: the relabelled mission is complete there
     rewards = np.zeros(k, np.float32)
     rewards[-1] = 1.0
-    own = None if ep.expert_action is None else np.asarray(ep.expert_action)[:k]
-    return replace(
-        ep, grid=np.asarray(ep.grid)[: k + 1], pos=pos[: k + 1], direction=direction[: k + 1],
-        carrying=np.asarray(ep.carrying)[: k + 1], goals=goals, actions=np.asarray(ep.actions)[:k],
-        rewards=rewards, success=True, expert_action=own, hindsight=True,
-    )
+    return _take(ep, slice(k + 1), slice(k), goals=goals, rewards=rewards, success=True, hindsight=True)
