@@ -6,7 +6,7 @@
 
 Each option plans the same episodes (the paper's protocol: --maps maps x --starts starts, or 3 seeds x
 --maps initialisations for instruction rows) of the --split maps (val: the validation seeds, where
-settings are chosen) with the --preset planner (configs/planners/) plus the option's settings, and the
+settings are chosen) with the --preset planner (configs/planners/; none: the checkpoint's own) plus the option's settings, and the
 script prints its wall and CPU time, its speed-up over the first option, success, SPL, length over the
 BFS optimum, and the success difference to the first option paired over maps (mean and standard
 error). ``today`` is the evaluation as it ran before the faster settings: the per-step energy with
@@ -85,7 +85,8 @@ def main(argv=None):
     ap.add_argument("--ckpt", required=True, action="append",
                     help="checkpoint (repeatable: every option with each, the first is the reference)")
     ap.add_argument("--env", default="GoToObjMazeS4G2")
-    ap.add_argument("--preset", default="extended", help="planner preset of configs/planners/")
+    ap.add_argument("--preset", default="extended",
+                    help="planner preset of configs/planners/, or none: the checkpoint's own planner (`test` without --preset)")
     ap.add_argument("--split", choices=("val", "test"), default="val")
     ap.add_argument("--maps", type=int, default=None, help="maps (instruction rows: initialisations per seed)")
     ap.add_argument("--starts", type=int, default=None)
@@ -105,10 +106,12 @@ def main(argv=None):
     from adaptformer.evaluation.protocol import protocol_specs
     from adaptformer.training.module import AdaptformerModule
 
-    preset_path = config_path("planners", f"{args.preset}.yaml")
-    if not preset_path.is_file():
-        raise SystemExit(f"no planner preset {args.preset!r} ({preset_path} is missing)")
-    preset = yaml.safe_load(preset_path.read_text()) or {}
+    preset = {}  # none: the settings the checkpoint was trained with
+    if args.preset != "none":
+        preset_path = config_path("planners", f"{args.preset}.yaml")
+        if not preset_path.is_file():
+            raise SystemExit(f"no planner preset {args.preset!r} ({preset_path} is missing; or none)")
+        preset = yaml.safe_load(preset_path.read_text()) or {}
     modules = [AdaptformerModule.load_from_checkpoint(c, map_location="cpu").eval() for c in args.ckpt]
     specs = protocol_specs(args.env, args.maps, args.starts,
                            seed_base=VAL_SEED_BASE if args.split == "val" else EVAL_SEED_BASE)
