@@ -6,8 +6,8 @@
 
 Each option plans the same episodes (the paper's protocol: --maps maps x --starts starts, or 3 seeds x
 --maps initialisations for instruction rows) of the --split maps (val: the validation seeds, where
-settings are chosen) with the --preset planner (configs/planners/; none: the checkpoint's own) plus the option's settings, and the
-script prints its wall and CPU time, its speed-up over the first option, success, SPL, length over the
+settings are chosen) with the --preset planner (configs/planners/; none: the checkpoint's own
+settings) plus the option's settings, and the script prints its wall and CPU time, its speed-up over the first option, success, SPL, length over the
 BFS optimum, and the success difference to the first option paired over maps (mean and standard
 error). ``today`` is the evaluation as it ran before the faster settings: the per-step energy with
 keep-if-lower (the extended preset before it became Algorithm 2), every condition token in every pass, and MiniGrid
@@ -85,8 +85,8 @@ def main(argv=None):
     ap.add_argument("--ckpt", required=True, action="append",
                     help="checkpoint (repeatable: every option with each, the first is the reference)")
     ap.add_argument("--env", default="GoToObjMazeS4G2")
-    ap.add_argument("--preset", default="extended",
-                    help="planner preset of configs/planners/, or none: the checkpoint's own planner (`test` without --preset)")
+    ap.add_argument("--preset", default="extended", help="planner preset of configs/planners/, or none: the "
+                    "checkpoint's own planner (what `adaptformer test` runs without --preset)")
     ap.add_argument("--split", choices=("val", "test"), default="val")
     ap.add_argument("--maps", type=int, default=None, help="maps (instruction rows: initialisations per seed)")
     ap.add_argument("--starts", type=int, default=None)
