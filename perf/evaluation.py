@@ -54,13 +54,31 @@ def paired(a: list[float], b: list[float]) -> tuple[float, float]:
     return float(d.mean()), se
 
 
+def option_settings(name: str) -> dict:
+    """The named option of OPTIONS, or planner settings written KEY=VALUE[+KEY=VALUE...] (values read as
+    YAML, e.g. ``oracle_pick=episode`` or ``energy=window+accept=always``) over the preset."""
+    if name in OPTIONS:
+        return OPTIONS[name]
+    pairs = [p.partition("=") for p in name.split("+")]
+    if not name or any(not k or not eq for k, eq, _ in pairs):
+        raise SystemExit(f"unknown option {name!r}; known: {', '.join(OPTIONS)}, or planner settings KEY=VALUE[+KEY=VALUE]")
+    from adaptformer.planner.config import PlannerConfig, apply_overrides
+
+    planner = {k: yaml.safe_load(v) for k, _, v in pairs}
+    try:
+        PlannerConfig.from_dict(apply_overrides({}, planner))
+    except ValueError as e:
+        raise SystemExit(f"option {name!r}: {e}") from None
+    return dict(planner=planner)
+
+
 def run_option(module, preset: dict, name: str, env: str, specs, batch_envs: int) -> dict:
     from adaptformer import envs as envs_mod
     from adaptformer.evaluation.metrics import group_mean_std, summarize
     from adaptformer.planner.config import apply_overrides
     from adaptformer.planner import rollout
 
-    option = OPTIONS[name]
+    option = option_settings(name)
     overrides, view, batch_envs = option["planner"], option.get("view", False), option.get("batch_envs", batch_envs)
     planner = module.make_planner(**apply_overrides(preset, overrides))
     skip = envs_mod.skip_view
@@ -91,15 +109,18 @@ def main(argv=None):
     ap.add_argument("--maps", type=int, default=None, help="maps (instruction rows: initialisations per seed)")
     ap.add_argument("--starts", type=int, default=None)
     ap.add_argument("--options", default="today,preset",
-                    help=f"comma-separated, of {', '.join(OPTIONS)}; the first is the reference")
+                    help=f"comma-separated, of {', '.join(OPTIONS)} or planner settings KEY=VALUE[+KEY=VALUE] "
+                    "over the preset; the first is the reference")
     ap.add_argument("--batch-envs", type=int, default=50, help="episodes in lock-step (an option may set its own)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", default=None, help="also write the rows as JSON here")
     args = ap.parse_args(argv)
     names = args.options.split(",")
-    unknown = [n for n in names if n not in OPTIONS]
-    if unknown:
-        raise SystemExit(f"unknown option {unknown[0]!r}; known: {', '.join(OPTIONS)}")
+    for n in names:
+        option_settings(n)  # an unknown name or a bad setting: one line before any checkpoint loads
+    missing = [c for c in args.ckpt if not Path(c).is_file()]
+    if missing:
+        raise SystemExit(f"no checkpoint {missing[0]!r}: pass the path of a .ckpt file")
     torch.set_num_threads(args.threads)
     from adaptformer.configs import config_path
     from adaptformer.envs import EVAL_SEED_BASE, VAL_SEED_BASE

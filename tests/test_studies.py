@@ -399,6 +399,17 @@ def test_perf_evaluation_times_today_against_the_preset(tiny_ckpt, tmp_path, cap
     assert [r["checkpoint"] for r in two] == [str(tiny_ckpt)] * 2 and two[0]["steps"] == two[1]["steps"]
     out = capsys.readouterr().out
     assert "ckpt 1 preset" in out and "2/2 episodes as the first" in out and "s CPU per episode" in out
+    # --preset none: the checkpoint's own settings; an option written as planner settings over them
+    ev.main(["--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--maps", "2", "--starts", "1", "--preset", "none",
+             "--options", "preset,energy=window+accept=always", "--out", str(tmp_path / "own.json")])
+    own = json.loads((tmp_path / "own.json").read_text())
+    assert own["preset"] == "none" and [r["overrides"] for r in own["rows"]] == [{}, {"energy": "window", "accept": "always"}]
+    for options, message in (("preset,accept=sometimes", "planner accept must be one of"),
+                             ("preset,energy", "unknown option 'energy'")):
+        with pytest.raises(SystemExit, match=message):
+            ev.main(["--ckpt", str(tiny_ckpt), "--options", options])
+    with pytest.raises(SystemExit, match="no checkpoint 'nope.ckpt'"):
+        ev.main(["--ckpt", "nope.ckpt"])
 
 
 def test_replay_distance_splits_the_steps_by_the_remaining_optimum(tmp_path, capsys):
