@@ -410,6 +410,19 @@ def test_perf_evaluation_times_today_against_the_preset(tiny_ckpt, tmp_path, cap
             ev.main(["--ckpt", str(tiny_ckpt), "--options", options])
     with pytest.raises(SystemExit, match="no checkpoint 'nope.ckpt'"):
         ev.main(["--ckpt", "nope.ckpt"])
+    # perf/evaluation_table.py: the options over seeds, each change paired within a seed, then over seeds
+    spec = importlib.util.spec_from_file_location("perf_evaluation_table", repo / "perf" / "evaluation_table.py")
+    tab = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tab)
+    for seed, shift in ((0, 0.0), (1, 0.5)):  # seed 1: the second option wins every map by 0.5
+        data = json.loads((tmp_path / "own.json").read_text())
+        data["rows"][1]["groups"] = [g + shift for g in data["rows"][0]["groups"]]
+        (tmp_path / f"GoToLocalS8N7G2__tiny__s{seed}.json").write_text(json.dumps(data))
+    lines = tab.table(tab.load([str(tmp_path / f"GoToLocalS8N7G2__tiny__s{s}.json") for s in (0, 1)])).splitlines()
+    assert len(lines) == 4 and "| GoToLocalS8N7G2 | tiny | none | 0,1 | 2 | preset |" in lines[2]
+    assert "| reference |" in lines[2] and "| +25.0 ± 25.0 |" in lines[3]  # seeds' differences 0 and 50 points
+    with pytest.raises(SystemExit, match="name it ENV__METHOD__sSEED"):
+        tab.load([str(tmp_path / "own.json")])
 
 
 def test_replay_distance_splits_the_steps_by_the_remaining_optimum(tmp_path, capsys):
