@@ -6,7 +6,7 @@
 
 Each option plans the same episodes (the paper's protocol: --maps maps x --starts starts, or 3 seeds x
 --maps initialisations for instruction rows) of the --split maps (val: the validation seeds, where
-settings are chosen) with the --preset planner (configs/planners/; none: the checkpoint's own
+settings are chosen) with the --preset planner (configs/planners/; config: the checkpoint's own
 settings) plus the option's settings, and the script prints its wall and CPU time, its speed-up over the first option, success, SPL, length over the
 BFS optimum, and the success difference to the first option paired over maps (mean and standard
 error). ``today`` is the evaluation as it ran before the faster settings: the per-step energy with
@@ -103,7 +103,7 @@ def main(argv=None):
     ap.add_argument("--ckpt", required=True, action="append",
                     help="checkpoint (repeatable: every option with each, the first is the reference)")
     ap.add_argument("--env", default="GoToObjMazeS4G2")
-    ap.add_argument("--preset", default="extended", help="planner preset of configs/planners/, or none: the "
+    ap.add_argument("--preset", default="extended", help="planner preset of configs/planners/, or config: the "
                     "checkpoint's own planner (what `adaptformer test` runs without --preset)")
     ap.add_argument("--split", choices=("val", "test"), default="val")
     ap.add_argument("--maps", type=int, default=None, help="maps (instruction rows: initialisations per seed)")
@@ -127,11 +127,11 @@ def main(argv=None):
     from adaptformer.evaluation.protocol import protocol_specs
     from adaptformer.training.module import AdaptformerModule
 
-    preset = {}  # none: the settings the checkpoint was trained with
-    if args.preset != "none":
+    preset = {}  # config: the settings the checkpoint was trained with
+    if args.preset != "config":
         preset_path = config_path("planners", f"{args.preset}.yaml")
         if not preset_path.is_file():
-            raise SystemExit(f"no planner preset {args.preset!r} ({preset_path} is missing; or none)")
+            raise SystemExit(f"no planner preset {args.preset!r} ({preset_path} is missing; or config)")
         preset = yaml.safe_load(preset_path.read_text()) or {}
     modules = [AdaptformerModule.load_from_checkpoint(c, map_location="cpu").eval() for c in args.ckpt]
     specs = protocol_specs(args.env, args.maps, args.starts,

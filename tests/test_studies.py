@@ -399,11 +399,11 @@ def test_perf_evaluation_times_today_against_the_preset(tiny_ckpt, tmp_path, cap
     assert [r["checkpoint"] for r in two] == [str(tiny_ckpt)] * 2 and two[0]["steps"] == two[1]["steps"]
     out = capsys.readouterr().out
     assert "ckpt 1 preset" in out and "2/2 episodes as the first" in out and "s CPU per episode" in out
-    # --preset none: the checkpoint's own settings; an option written as planner settings over them
-    ev.main(["--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--maps", "2", "--starts", "1", "--preset", "none",
+    # --preset config: the checkpoint's own settings; an option written as planner settings over them
+    ev.main(["--ckpt", str(tiny_ckpt), "--env", "GoToLocalS8N7G2", "--maps", "2", "--starts", "1", "--preset", "config",
              "--options", "preset,energy=window+accept=always", "--out", str(tmp_path / "own.json")])
     own = json.loads((tmp_path / "own.json").read_text())
-    assert own["preset"] == "none" and [r["overrides"] for r in own["rows"]] == [{}, {"energy": "window", "accept": "always"}]
+    assert own["preset"] == "config" and [r["overrides"] for r in own["rows"]] == [{}, {"energy": "window", "accept": "always"}]
     for options, message in (("preset,accept=sometimes", "planner accept must be one of"),
                              ("preset,energy", "unknown option 'energy'")):
         with pytest.raises(SystemExit, match=message):
@@ -419,7 +419,7 @@ def test_perf_evaluation_times_today_against_the_preset(tiny_ckpt, tmp_path, cap
         data["rows"][1]["groups"] = [g + shift for g in data["rows"][0]["groups"]]
         (tmp_path / f"GoToLocalS8N7G2__tiny__s{seed}.json").write_text(json.dumps(data))
     lines = tab.table(tab.load([str(tmp_path / f"GoToLocalS8N7G2__tiny__s{s}.json") for s in (0, 1)])).splitlines()
-    assert len(lines) == 4 and "| GoToLocalS8N7G2 | tiny | none | 0,1 | 2 | preset |" in lines[2]
+    assert len(lines) == 4 and "| GoToLocalS8N7G2 | tiny | config | 0,1 | 2 | preset |" in lines[2]
     assert "| reference |" in lines[2] and "| +25.0 ± 25.0 |" in lines[3]  # seeds' differences 0 and 50 points
     with pytest.raises(SystemExit, match="name it ENV__METHOD__sSEED"):
         tab.load([str(tmp_path / "own.json")])
