@@ -458,6 +458,36 @@ def test_each_planner_preset_is_its_own_row_from_one_training(fake):
         _run(tmp, "--rows", "GoToObjMazeS4G1", "--planners", "fast")
 
 
+def test_a_row_of_the_checkpoint_s_own_planner_is_stale_when_planner_defaults_change(fake, monkeypatch):
+    """The config planner fills the checkpoint's settings in with PlannerConfig's defaults: a row records
+    those that differ from the ones rows were cached under before (none today: the keys are as before),
+    and a row cached under other defaults is evaluated again (the training is reused); a preset's rows
+    record the preset alone."""
+    import dataclasses
+
+    from adaptformer.evaluation.benchmark import jobs
+    from adaptformer.planner.config import PlannerConfig
+
+    assert set(jobs.CACHED_PLANNER_DEFAULTS) <= {f.name for f in dataclasses.fields(PlannerConfig)}
+    calls, tmp = fake
+    monkeypatch.setattr(jobs, "CACHED_PLANNER_DEFAULTS", dataclasses.asdict(PlannerConfig()))
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    row = json.loads((tmp / "out" / "table1.json").read_text())["rows"][0]
+    assert "planner_defaults" not in row["settings"]
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    assert (len(calls["train"]), len(calls["eval"])) == (1, 1)  # cached
+    now = PlannerConfig().energy  # the rows above as if cached under another default energy
+    monkeypatch.setattr(jobs, "CACHED_PLANNER_DEFAULTS", {**dataclasses.asdict(PlannerConfig()),
+                                                          "energy": "window" if now != "window" else "per_step"})
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")
+    assert (len(calls["train"]), len(calls["eval"])) == (1, 2)
+    row = json.loads((tmp / "out" / "table1.json").read_text())["rows"][0]
+    assert row["settings"]["planner_defaults"] == {"energy": now}
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--planners", "paper")
+    paper = [r for r in json.loads((tmp / "out" / "table1.json").read_text())["rows"] if r["planner"] == "paper"]
+    assert "planner_defaults" not in paper[0]["settings"]
+
+
 def test_planner_settings_are_part_of_the_row_cache(fake):
     calls, tmp = fake
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")

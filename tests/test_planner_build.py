@@ -86,6 +86,20 @@ def test_every_caller_builds_with_use_subgoal_and_the_module_s_parts():
     assert finetune_planner(m, "paper", {"seed": 3}).config.energy == "window"
 
 
+def test_validation_selects_with_the_pinned_rule_where_the_module_sets_none():
+    """The PlannerCallback's planner is the module's, with the per-step energy and keep-if-lower where
+    the module's settings leave them unset, whatever PlannerConfig's defaults are; a module that sets
+    them (the paper profile's planner_overrides) validates with its own."""
+    from adaptformer.training.planner_callback import SELECTION_PLANNER
+    from adaptformer.training.planner_callback import build_planner as callback_planner
+
+    cfg = callback_planner(make_module(), iterations=1).config
+    assert (cfg.energy, cfg.accept, cfg.iterations) == ("per_step", "lower", 1) and SELECTION_PLANNER == {
+        "energy": "per_step", "accept": "lower"}
+    own = callback_planner(make_module(planner={"energy": "window", "accept": "always"})).config
+    assert (own.energy, own.accept) == ("window", "always")
+
+
 def test_a_bare_model_is_planned_with_its_horizon():
     m = make_module()
     planner = build_planner(m.model, {"iterations": 2}, goal_augmentation=m.plugin("goal_augmentation"))

@@ -35,9 +35,18 @@ from adaptformer.planner import build as planner_build
 from adaptformer.planner.rollout import run_episodes
 
 
+# The energy and acceptance rule checkpoints are selected with where the module's own planner settings
+# leave them unset: the per-step energy with keep-if-lower, as every committed training was selected,
+# so a change of PlannerConfig's defaults never changes which checkpoint a training keeps (a row config
+# or profile that sets them, e.g. configs/profiles/paper.yaml, selects with its own).
+SELECTION_PLANNER = {"energy": "per_step", "accept": "lower"}
+
+
 def build_planner(pl_module, **overrides):
-    """The module's validation planner: ``planner.build.build_planner`` with these overrides."""
-    return planner_build.build_planner(pl_module, overrides=overrides)
+    """The module's validation planner: ``planner.build.build_planner`` over its own settings, with
+    SELECTION_PLANNER where they leave a key unset, and these overrides."""
+    own = getattr(pl_module, "planner_config", None) or {}
+    return planner_build.build_planner(pl_module, settings={**SELECTION_PLANNER, **own}, overrides=overrides)
 
 
 class PlannerCallback(L.Callback):

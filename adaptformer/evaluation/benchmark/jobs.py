@@ -414,7 +414,31 @@ def job_settings(settings: Settings, job: Job) -> dict:
     out = settings.eval_settings()
     if job.planner != OWN_PLANNER:
         out["planner_preset"] = {job.planner: planner_preset(job.planner)}
+    elif planner_defaults():  # the checkpoint's own settings fill in PlannerConfig's defaults
+        out["planner_defaults"] = planner_defaults()
     return out
+
+
+# PlannerConfig's defaults the config planner's rows were evaluated with before a row recorded them: a
+# row records the defaults that differ from these (none: its key is as before), so a row cached under
+# other defaults is evaluated again (a field added later is, as every new option, its old behaviour by default)
+CACHED_PLANNER_DEFAULTS = {
+    "horizon": 8, "iterations": 10, "n_mask": 2, "n_samples": 4, "execute": "first", "argmax": False,
+    "temperature": 1.0, "goal_source": "augmentation", "oracle_goals": "remaining", "oracle_pick": "replan",
+    "reach_memory": True, "view": "full", "n_goals": 4, "energy": "per_step", "accept": "lower",
+    "plan_length": "model", "seed": 0, "max_rows": 256, "timing": False, "attention": "fastpath",
+    "trim_padding": False, "compile": False, "precision": "float32", "plugins": {}}
+
+
+def planner_defaults() -> dict:
+    """PlannerConfig's defaults (what a checkpoint's own planner takes where its config sets nothing)
+    that differ from CACHED_PLANNER_DEFAULTS."""
+    import dataclasses
+
+    from adaptformer.planner.config import PlannerConfig
+
+    now = dataclasses.asdict(PlannerConfig())
+    return {k: v for k, v in now.items() if k in CACHED_PLANNER_DEFAULTS and CACHED_PLANNER_DEFAULTS[k] != v}
 
 
 def parse_overrides(items) -> list[str]:
