@@ -21,11 +21,14 @@ HERE = Path(__file__).resolve().parent
 DEFAULT = HERE.parent / "table2.json"
 
 
-def _rows(path: Path, method: str = "adaptformer") -> dict:
-    """(env, planner) -> {seed: row} of the file's deterministic rows of this method."""
+def _rows(path: Path, overridden: bool = False, method: str = "adaptformer") -> dict:
+    """(env, planner) -> {seed: row} of the file's deterministic rows of this method, those with an
+    --override or those without (a benchmark --out also lists the rows its --work holds of other runs)."""
     out: dict = {}
     for r in json.loads(path.read_text())["rows"]:
         if r.get("method") != method or r.get("stochastic") or "train_seed" not in r or r.get("planner") == "config":
+            continue
+        if bool(r["settings"].get("overrides")) != overridden:
             continue
         out.setdefault((r["env"], r["planner"]), {})[int(r["train_seed"])] = r
     return out
@@ -55,7 +58,7 @@ def settings() -> list[tuple[str, dict]]:
     """(label, rows) of the defaults, the profile and each addition over it, in that order."""
     out = [("defaults", _rows(DEFAULT)), ("paper profile", _rows(HERE / "table1.json"))]
     for table in sorted(HERE.glob("*/table1.json")):
-        rows = _rows(table)
+        rows = _rows(table, overridden=True)
         overrides = {o for seeds in rows.values() for r in seeds.values() for o in r["settings"].get("overrides", [])}
         out.append((f"profile + {', '.join(sorted(overrides)) or table.parent.name}", rows))
     return out
