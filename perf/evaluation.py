@@ -6,10 +6,10 @@
 
 Each option plans the same episodes (the paper's protocol: --maps maps x --starts starts, or 3 seeds x
 --maps initialisations for instruction rows) of the --split maps (val: the validation seeds, where
-settings are chosen) with the --preset planner (configs/planners/; config: the checkpoint's own
-settings) plus the option's settings, and the script prints its wall and CPU time, its speed-up over the first option, success, SPL, length over the
-BFS optimum, and the success difference to the first option paired over maps (mean and standard
-error). ``today`` is the evaluation as it ran before the faster settings: the per-step energy with
+settings are chosen) with the --preset planner (a name of configs/planners/, a preset file, or config:
+the checkpoint's own settings) plus the option's settings, and the script prints its wall and CPU time,
+its speed-up over the first option, success, SPL, length over the BFS optimum, and the success
+difference to the first option paired over maps (mean and standard error). ``today`` is the evaluation as it ran before the faster settings: the per-step energy with
 keep-if-lower (the extended preset before it became Algorithm 2), every condition token in every pass, and MiniGrid
 rendering the agent view after every step; ``preset`` is the preset as it is now. Rates are per wall second and per
 second of this process's CPU time (on a shared CPU the second is what a core of its own would reach).
@@ -31,7 +31,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import yaml
 
 FAST = {"energy": "window", "accept": "always"}
 BEFORE = {"energy": "per_step", "accept": "lower", "trim_padding": False}  # the extended preset before it became Algorithm 2
@@ -55,21 +54,19 @@ def paired(a: list[float], b: list[float]) -> tuple[float, float]:
 
 
 def option_settings(name: str) -> dict:
-    """The named option of OPTIONS, or planner settings written KEY=VALUE[+KEY=VALUE...] (values read as
-    YAML, e.g. ``oracle_pick=episode`` or ``energy=window+accept=always``) over the preset."""
+    """The named option of OPTIONS, or planner settings written KEY=VALUE[+KEY=VALUE...] (read and checked
+    as `adaptformer test --planner`, e.g. ``oracle_pick=episode`` or ``energy=window+accept=always``) over
+    the preset."""
     if name in OPTIONS:
         return OPTIONS[name]
-    pairs = [p.partition("=") for p in name.split("+")]
-    if not name or any(not k or not eq for k, eq, _ in pairs):
+    if "=" not in name:
         raise SystemExit(f"unknown option {name!r}; known: {', '.join(OPTIONS)}, or planner settings KEY=VALUE[+KEY=VALUE]")
-    from adaptformer.planner.config import PlannerConfig, apply_overrides
+    from adaptformer.planner.config import parse_overrides
 
-    planner = {k: yaml.safe_load(v) for k, _, v in pairs}
     try:
-        PlannerConfig.from_dict(apply_overrides({}, planner))
+        return dict(planner=parse_overrides(name.split("+")))
     except ValueError as e:
         raise SystemExit(f"option {name!r}: {e}") from None
-    return dict(planner=planner)
 
 
 def run_option(module, preset: dict, name: str, env: str, specs, batch_envs: int) -> dict:
@@ -103,8 +100,8 @@ def main(argv=None):
     ap.add_argument("--ckpt", required=True, action="append",
                     help="checkpoint (repeatable: every option with each, the first is the reference)")
     ap.add_argument("--env", default="GoToObjMazeS4G2")
-    ap.add_argument("--preset", default="extended", help="planner preset of configs/planners/, or config: the "
-                    "checkpoint's own planner (what `adaptformer test` runs without --preset)")
+    ap.add_argument("--preset", default="extended", help="planner preset of configs/planners/ (or a preset file), "
+                    "or config: the checkpoint's own planner (what `adaptformer test` runs without --preset)")
     ap.add_argument("--split", choices=("val", "test"), default="val")
     ap.add_argument("--maps", type=int, default=None, help="maps (instruction rows: initialisations per seed)")
     ap.add_argument("--starts", type=int, default=None)
@@ -122,17 +119,15 @@ def main(argv=None):
     if missing:
         raise SystemExit(f"no checkpoint {missing[0]!r}: pass the path of a .ckpt file")
     torch.set_num_threads(args.threads)
-    from adaptformer.configs import config_path
     from adaptformer.envs import EVAL_SEED_BASE, VAL_SEED_BASE
     from adaptformer.evaluation.protocol import protocol_specs
+    from adaptformer.planner.build import PresetError, load_preset
     from adaptformer.training.module import AdaptformerModule
 
-    preset = {}  # config: the settings the checkpoint was trained with
-    if args.preset != "config":
-        preset_path = config_path("planners", f"{args.preset}.yaml")
-        if not preset_path.is_file():
-            raise SystemExit(f"no planner preset {args.preset!r} ({preset_path} is missing; or config)")
-        preset = yaml.safe_load(preset_path.read_text()) or {}
+    try:
+        preset = load_preset(args.preset)  # config: {}, the settings the checkpoint was trained with
+    except PresetError as e:
+        raise SystemExit(str(e)) from None
     modules = [AdaptformerModule.load_from_checkpoint(c, map_location="cpu").eval() for c in args.ckpt]
     specs = protocol_specs(args.env, args.maps, args.starts,
                            seed_base=VAL_SEED_BASE if args.split == "val" else EVAL_SEED_BASE)

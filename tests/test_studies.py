@@ -410,6 +410,8 @@ def test_perf_evaluation_times_today_against_the_preset(tiny_ckpt, tmp_path, cap
             ev.main(["--ckpt", str(tiny_ckpt), "--options", options])
     with pytest.raises(SystemExit, match="no checkpoint 'nope.ckpt'"):
         ev.main(["--ckpt", "nope.ckpt"])
+    with pytest.raises(SystemExit, match="unknown planner preset 'nope'; valid presets: config, extended, paper"):
+        ev.main(["--ckpt", str(tiny_ckpt), "--preset", "nope"])
     # perf/evaluation_table.py: the options over seeds, each change paired within a seed, then over seeds
     spec = importlib.util.spec_from_file_location("perf_evaluation_table", repo / "perf" / "evaluation_table.py")
     tab = importlib.util.module_from_spec(spec)

@@ -414,8 +414,8 @@ def job_settings(settings: Settings, job: Job) -> dict:
     out = settings.eval_settings()
     if job.planner != OWN_PLANNER:
         out["planner_preset"] = {job.planner: planner_preset(job.planner)}
-    elif planner_defaults():  # the checkpoint's own settings fill in PlannerConfig's defaults
-        out["planner_defaults"] = planner_defaults()
+    elif defaults := planner_defaults():  # the checkpoint's own settings fill in PlannerConfig's defaults
+        out["planner_defaults"] = defaults
     return out
 
 
