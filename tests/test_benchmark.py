@@ -979,9 +979,12 @@ def test_cache_keys_without_profile_are_unchanged_and_a_profile_changes_them(tmp
     job = bm.Job("1", "GoToObjMazeS4G1", "leap", False, spec)
     plain = bm.Settings()
     assert plain.train_tag() == "" and bm.run_dir(tmp_path, spec, plain) == tmp_path / "train" / "maze__leap"
+    base = plain.eval_settings()
+    assert base == {"episodes": None, "starts": None, "seeds": None, "epochs": None, "overrides": [], "val_maps": None}
+    assert bm.settings_tag(base) == "505b8ae7"
+    # a config-planner row adds the PlannerConfig defaults changed since rows were cached (by design stale)
     want = bm.jobs.job_settings(plain, job)
-    assert want == {"episodes": None, "starts": None, "seeds": None, "epochs": None, "overrides": [], "val_maps": None}
-    assert bm.settings_tag(want) == "505b8ae7"
+    assert want == {**base, "planner_defaults": {"energy": "window", "accept": "always"}}
     assert bm.Settings(epochs=10, overrides=("model.subgoal_dropout=0.5",)).train_tag() == "686d2636"
     assert job.key == "GoToObjMazeS4G1__leap__det"
 

@@ -35,7 +35,9 @@ def ga():
 
 
 def make_planner(model, ga=None, **kw):
-    cfg = dict(horizon=4, iterations=3, n_samples=2, n_mask=1)
+    # the per-step energy and keep-if-lower unless a test says otherwise: the update with the most passes
+    # (T masked copies per chain, an energy every iteration), whose savings these tests check
+    cfg = dict(horizon=4, iterations=3, n_samples=2, n_mask=1, energy="per_step", accept="lower")
     cfg.update(kw)
     return GibbsPlanner(model, PlannerConfig(**cfg), goal_augmentation=ga, lambda1=0.1)
 

@@ -48,12 +48,15 @@ class PlannerConfig:
     # (planner.build); one it was not trained for is refused there
     view: str = "full"
     n_goals: int = 4  # K of goal_augmentation.propose: more than training shows, so multi-goal missions fit
+    # "window": Algorithm 2's line 3, the NLL at I of the very pass that proposed (no pass more);
     # "per_step": E as the method section's pseudo-likelihood, one masked copy per planned step (T passes
-    # per chain); "window": Algorithm 2's line 3, the NLL at I of the very pass that proposed (no pass more)
-    energy: str = "per_step"
-    # "lower": keep a proposal only if its energy is lower (scores every iteration); "always": Algorithm
-    # 2's update, every proposal taken and the energy evaluated once, to pick the chain
-    accept: str = "lower"
+    # per chain). The default is Algorithm 2's: within the seed spread of per_step + lower on every row's
+    # validation maps measured, 4-6x less planning time (results/planner_default_val/)
+    energy: str = "window"
+    # "always": Algorithm 2's update, every proposal taken and the energy evaluated once, to pick the
+    # chain; "lower": keep a proposal only if its energy is lower (scores every iteration; LEAP on
+    # KeyCorridorS3R3 gains from it, results/planner_default_val/)
+    accept: str = "always"
     # "model": the steps-to-go predicted at s_0 sizes each plan (return-to-go R_t = 1 - (L - 1 - t); where
     # the head says "the horizon or more", its clipped last class, R_0 = 1 - horizon), as demonstration
     # windows end where the mission ends; "horizon": every plan spans the horizon (R_0 = 2 - horizon,

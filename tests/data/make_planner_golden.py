@@ -68,13 +68,18 @@ CASES = {
 }
 
 
+# PlannerConfig's defaults when the file was recorded (now Algorithm 2's window energy and update):
+# every case runs over them, so the recorded actions stay those of the settings recorded
+RECORDED_DEFAULTS = {"energy": "per_step", "accept": "lower"}
+
+
 def rollouts(planner_settings: dict, env: str, stochastic: float, legacy: bool) -> list[list[int]]:
     from adaptformer.planner.rollout import run_episodes
     from adaptformer.training.checkpoint import load_module
 
     module = load_module(CKPT)
     goal_source = planner_settings.get("goal_source", module.goal_source)
-    planner = module.make_planner(**{**planner_settings, "goal_source": goal_source})
+    planner = module.make_planner(**{**RECORDED_DEFAULTS, **planner_settings, "goal_source": goal_source})
     if legacy and stochastic:
         from adaptformer.planner import EpisodeMemory
 
