@@ -9,10 +9,11 @@ Each option plans the same episodes (the paper's protocol: --maps maps x --start
 settings are chosen) with the --preset planner (a name of configs/planners/, a preset file, or config:
 the checkpoint's own settings) plus the option's settings, and the script prints its wall and CPU time,
 its speed-up over the first option, success, SPL, length over the BFS optimum, and the success
-difference to the first option paired over maps (mean and standard error). ``today`` is the evaluation as it ran before the faster settings: the per-step energy with
-keep-if-lower (the extended preset before it became Algorithm 2), every condition token in every pass, and MiniGrid
-rendering the agent view after every step; ``preset`` is the preset as it is now. Rates are per wall second and per
-second of this process's CPU time (on a shared CPU the second is what a core of its own would reach).
+difference to the first option paired over maps (mean and standard error). ``today`` is the evaluation
+as it ran before the faster settings: the per-step energy with keep-if-lower (the extended preset before
+it became Algorithm 2), every condition token in every pass, and MiniGrid rendering the agent view after
+every step; ``preset`` is the preset as it is now. Rates are per wall second and per second of this
+process's CPU time (on a shared CPU the second is what a core of its own would reach).
 With several --ckpt (e.g. a model without and with an option that changes its passes or its episodes'
 lengths), every option runs with each checkpoint in turn and the first checkpoint's first option is the
 reference; the CPU seconds per episode and per env step show what the model costs per episode.

@@ -29,7 +29,7 @@ def plan_under(context, planner):
         return planner._plan(STATES, memories(), None, cache_static=True)
 
 
-@pytest.mark.parametrize("kw", [dict(), dict(energy="per_step", accept="lower"), dict(argmax=True, n_samples=1)])
+@pytest.mark.parametrize("kw", [dict(), dict(energy="window", accept="always"), dict(argmax=True, n_samples=1)])
 def test_inference_mode_plans_the_no_grad_numbers_bit_for_bit(model, ga, kw):
     a = plan_under(torch.no_grad(), make_planner(model, ga, **kw))
     b = plan_under(torch.inference_mode(), make_planner(model, ga, **kw))
@@ -79,13 +79,13 @@ def test_sdpa_layers_are_the_encoder_s_training_computation(model):
     assert ref.requires_grad and torch.allclose(sdpa_layers(model.encoder, x, pad), ref, rtol=1e-5, atol=1e-6)
 
 
-OPTIONS = [dict(), dict(energy="per_step", accept="lower"), dict(argmax=True, n_samples=1, execute="horizon")]
+OPTIONS = [dict(), dict(energy="window", accept="always"), dict(argmax=True, n_samples=1, execute="horizon")]
 SOURCES = ["augmentation", "oracle", "none"]
 
 
 @pytest.mark.parametrize("setting", [dict(attention="sdpa"), dict(trim_padding=True)], ids=["sdpa", "trim"])
 @pytest.mark.parametrize("source", SOURCES)
-@pytest.mark.parametrize("options", OPTIONS, ids=["default", "per_step-lower", "leap"])
+@pytest.mark.parametrize("options", OPTIONS, ids=["default", "window-always", "leap"])
 def test_speed_settings_plan_what_the_defaults_plan(model, ga, setting, source, options):
     oracle = [[(5, 5)]] * len(STATES) if source == "oracle" else None
     ref = make_planner(model, ga, goal_source=source, **options).plan(STATES, memories(), oracle)
@@ -153,7 +153,7 @@ def host_reads(model, ga, iterations, **kw) -> int:
     (dict(energy="window", accept="always"), 0), (dict(energy="window", accept="lower"), 0),
     (dict(energy="window", accept="always", trim_padding=True), 0),
     # the per-step energy: which chains' proposals changed, and which of their copies are planned steps
-    (dict(energy="per_step", accept="lower"), 2)], ids=["window-always", "window-lower", "trim", "per-step"])
+    (dict(), 2)], ids=["window-always", "window-lower", "trim", "per-step"])
 def test_host_reads_per_iteration(model, ga, kw, per_iteration):
     assert host_reads(model, ga, 4, **kw) - host_reads(model, ga, 2, **kw) == 2 * per_iteration
 
