@@ -743,6 +743,24 @@ def test_training_seeds_are_their_own_trainings_and_rows(fake, tmp_path):
     assert bm.run_dir(tmp_path, spec, bm.Settings()).name == "maze__leap__seed1"
 
 
+def test_table1_markdown_aggregates_training_seeds():
+    """A cell with several training seeds shows their mean ± standard error and each seed's success,
+    not the last seed's row; one seed keeps the single-run cell; SPL is the mean over seeds."""
+    def e(method, seed, success, spl, planner="paper"):
+        return {"env": "GoToObjMazeS4G2", "method": method, "stochastic": False, "planner": planner,
+                "train_seed": seed, "success_mean": success, "success_std": 0.2, "episodes": 150,
+                "spl": spl, "command": "cmd"}
+
+    rows = [e("adaptformer", 0, 0.6, 0.3), e("adaptformer", 1, 0.8, 0.5), e("adaptformer", 2, 0.7, 0.4),
+            e("leap", 0, 0.5, 0.2)]
+    md = bm.tables.table1_markdown(rows, "cmd")
+    line = next(ln for ln in md.splitlines() if ln.startswith("| GoToObjMazeS4G2 |"))
+    assert f"70.0 ± {100 * 0.1 / 3 ** 0.5:.1f} % over seeds 0, 1, 2 (60.0, 80.0, 70.0) (paper 53 ± 16 %)" in line
+    assert "| 50 ± 20 % (paper" in line  # LEAP: one seed, the single-run cell
+    assert "| 0.40/0.20 |" in line
+    assert len([ln for ln in md.splitlines() if ln.startswith("| GoToObjMazeS4G2 |")]) == 1
+
+
 @pytest.fixture
 def fake_fit(monkeypatch, tmp_path) -> dict:
     """The fit subprocess of bm.train replaced by one that records its command (``seen["cmd"]``) and

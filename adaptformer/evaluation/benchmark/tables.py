@@ -74,16 +74,19 @@ def _dur(seconds) -> str:
 
 def table1_markdown(entries: list[dict], command: str) -> str:
     methods = [m for m in METHODS if any(e["method"] == m for e in entries)]
-    by = {(e["env"], e["method"], e["stochastic"], e.get("planner", OWN_PLANNER)): e for e in entries}
+    by: dict[tuple, list[dict]] = {}
+    for e in entries:
+        by.setdefault((e["env"], e["method"], e["stochastic"], e.get("planner", OWN_PLANNER)), []).append(e)
     lines = _md_header(
         "Table 1: success rate, ours beside the paper's",
         command,
         "Each cell: our success (mean ± std over maps for trajectory rows, over seeds for instruction rows) "
-        "and, in brackets, the paper's. Stochastic rows: 20% of the chosen left/right actions replaced by a "
-        "uniform pick of the six actions, same checkpoint. `planner`: the planner every method of the row "
-        "was evaluated with (paper: Algorithm 2 and no plug-in; extended: every planner plug-in; config: "
-        "each checkpoint's own). `episodes` is what this run used (the paper: 50 maps x 5 starts, or 3 "
-        "seeds x 50 initialisations).")
+        "and, in brackets, the paper's; where a cell has several training seeds, the mean over them ± its "
+        "standard error, with each seed's success after it. Stochastic rows: 20% of the chosen left/right "
+        "actions replaced by a uniform pick of the six actions, same checkpoint. `planner`: the planner every "
+        "method of the row was evaluated with (paper: Algorithm 2 and no plug-in; extended: every planner "
+        "plug-in; config: each checkpoint's own). `episodes` is what this run used (the paper: 50 maps x 5 "
+        "starts, or 3 seeds x 50 initialisations); SPL, length / optimum and stall rate are means over seeds.")
     labels = "/".join(paper.METHOD_LABELS[m] for m in methods)
     head = ("| env | setting | planner | " + " | ".join(paper.METHOD_LABELS[m] for m in methods)
             + f" | episodes | SPL ({labels}) | length / optimum | stall rate |")
@@ -91,13 +94,43 @@ def table1_markdown(entries: list[dict], command: str) -> str:
     keys = list(dict.fromkeys((e["env"], e["stochastic"], e.get("planner", OWN_PLANNER)) for e in entries))
     for env, st, planner in keys:
         row = [by.get((env, m, st, planner)) for m in methods]
-        eps = sorted({str(e["episodes"]) for e in row if e})
-        spl, ratio, stall = ("/".join(_num(e.get(k)) if e else "-" for e in row)
+        eps = sorted({str(e["episodes"]) for cell in row if cell for e in cell})
+        spl, ratio, stall = ("/".join(_num(_seed_mean(cell, k)) if cell else "-" for cell in row)
                              for k in ("spl", "length_over_optimal", "stall_rate"))
         lines.append(f"| {env} | {'stochastic 0.2' if st else 'deterministic'} | {planner} | "
-                     + " | ".join(_cell(e) for e in row) + f" | {', '.join(eps)} | {spl} | {ratio} | {stall} |")
+                     + " | ".join(_seeds_cell(cell) for cell in row) + f" | {', '.join(eps)} | {spl} | {ratio} | {stall} |")
     lines += ["", _settings_note(entries), *_commands_section(entries)]
     return "\n".join(lines) + "\n"
+
+
+def _by_seed(cell: list[dict]) -> dict[int, dict]:
+    """One entry per training seed (a later entry of the same seed replaces an earlier one)."""
+    return {e.get("train_seed", 0): e for e in cell}
+
+
+def _seed_mean(cell: list[dict], key: str):
+    from adaptformer.evaluation.metrics import mean_se
+
+    values = [e.get(key) for e in _by_seed(cell).values()]
+    return mean_se([v for v in values if v is not None and v == v])[0]
+
+
+def _seeds_cell(cell: list[dict] | None) -> str:
+    """One training seed: its success as before; several: mean over seeds ± standard error, per seed."""
+    if not cell:
+        return _cell(None)
+    seeds = _by_seed(cell)
+    if len(seeds) == 1:
+        return _cell(next(iter(seeds.values())))
+    from adaptformer.evaluation.metrics import mean_se
+
+    first = next(iter(seeds.values()))
+    ref = paper.paper_value(first["env"], first["method"], first["stochastic"])
+    paper_s = "-" if ref is None else _pct(ref["mean"], ref["std"])
+    order = sorted(seeds)
+    m, se = mean_se([seeds[s]["success_mean"] for s in order])
+    per = ", ".join(f"{100 * seeds[s]['success_mean']:.1f}" for s in order)
+    return f"{_pm(m, se)} % over seeds {', '.join(map(str, order))} ({per}) (paper {paper_s})"
 
 
 def _num(x) -> str:
