@@ -157,6 +157,31 @@ def test_ablations_run_and_ignore_what_they_drop(flags):
     assert energy.shape == (3,) and torch.isfinite(energy).all()
 
 
+@pytest.mark.parametrize("value_iteration", [0, 4])
+def test_state_features_off_is_the_state_token_without_them(value_iteration):
+    """model.state_features false: no offset embeddings and no cell-feature projections, and the
+    model computes what the default model computes with those pieces zeroed (value features, when on,
+    stay). Same computation up to the order of a few float sums: a tolerance."""
+    off = tiny(state_features=False, value_iteration=value_iteration)
+    names = ("here_proj", "ahead_proj", "rel_forward", "rel_right", "rel_sub_forward", "rel_sub_right")
+    assert not any(hasattr(off, n) for n in names)
+    on = tiny(value_iteration=value_iteration)
+    missing, unexpected = on.load_state_dict(off.state_dict(), strict=False)
+    assert not unexpected and {k.split(".")[0] for k in missing} == set(names)
+    with torch.no_grad():
+        for n in names:
+            for p in getattr(on, n).parameters():
+                p.zero_()
+    batch = make_batch()
+    mask = torch.zeros(3, 6, dtype=torch.bool)
+    mask[:, 2] = True
+    with torch.no_grad():
+        a, b = off(batch, mask), on(batch, mask)
+        torch.testing.assert_close(a.action_mean, b.action_mean, rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(off.energy(batch), on.energy(batch), rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(off.masked_forward(batch)[2].x_logits, on.masked_forward(batch)[2].x_logits,
+                                   rtol=1e-5, atol=1e-5)
+
 def test_goal_conditioning_is_used():
     model, batch = tiny(), make_batch()
     other = {k: v.clone() for k, v in batch.items()}

@@ -26,6 +26,10 @@ class ModelConfig:
     n_logit_samples: int = 8  # reparameterised z samples averaged in the Gaussian training NLL
     use_action_rtg_tokens: bool = True  # False: state tokens only (paper's "w/o action + RTG")
     use_goal_conditioning: bool = True  # False: no goal / sub-goal tokens (LEAP without GC)
+    # the state token's features beyond the paper's (pose, carrying): the agent-frame offsets to the first goal
+    # and the sub-goal, and the map's cell features at the agent's cell and at the one ahead; False: the
+    # paper's state token
+    state_features: bool = True
     n_object_types: int = 11  # MiniGrid OBJECT_TO_IDX, agent = 10
     n_colors: int = 6  # MiniGrid COLOR_TO_IDX
     n_states: int = 4  # door states (open/closed/locked) and the agent's direction share channel 3

@@ -56,18 +56,20 @@ class EnergyTransformer(nn.Module):
         self.y_embed = nn.Embedding(g, d)
         self.dir_embed = nn.Embedding(N_DIRECTIONS, d)
         self.carry_embed = nn.Embedding(cfg.n_carry_types, d)
-        self.here_proj = nn.Linear(d, d)  # map features of the agent's own cell ...
-        self.ahead_proj = nn.Linear(d, d)  # ... and of the cell in front of it
+        if cfg.state_features:
+            self.here_proj = nn.Linear(d, d)  # map features of the agent's own cell ...
+            self.ahead_proj = nn.Linear(d, d)  # ... and of the cell in front of it
         # values toward the first goal and the sub-goal at 5 cells each; no goal tokens, nothing to aim at
         on = cfg.value_iteration > 0 and cfg.use_goal_conditioning
         self.value_iteration = ShortestPathValues(cfg) if on else None
         if self.value_iteration is not None:
             self.value_proj = nn.Linear(N_VALUE_FEATURES, d)
-        n_rel = 2 * cfg.rel_goal_clip + 2  # offsets -clip..clip, plus one "no goal" index
-        self.rel_forward = nn.Embedding(n_rel, d)
-        self.rel_right = nn.Embedding(n_rel, d)
-        self.rel_sub_forward = nn.Embedding(n_rel, d)
-        self.rel_sub_right = nn.Embedding(n_rel, d)
+        if cfg.state_features:  # the goal's and the sub-goal's offsets in the agent's frame
+            n_rel = 2 * cfg.rel_goal_clip + 2  # offsets -clip..clip, plus one "no goal" index
+            self.rel_forward = nn.Embedding(n_rel, d)
+            self.rel_right = nn.Embedding(n_rel, d)
+            self.rel_sub_forward = nn.Embedding(n_rel, d)
+            self.rel_sub_right = nn.Embedding(n_rel, d)
         self.action_embed = nn.Embedding(N_ACTIONS + 1, d)  # + PAD_ACTION
         self.rtg_embed = nn.Linear(1, d)
         # the learned [M] embedding replaces a masked step's (s_t, a_t, R_t) token; mask_action
@@ -131,22 +133,26 @@ class EnergyTransformer(nn.Module):
         first = goals[:, 0] if goals.shape[1] else torch.full_like(subgoal, -1)
         return first, subgoal
 
-    def _local_features(self, cells: torch.Tensor, batch, values=None) -> torch.Tensor:
-        """Map features of the agent's cell and of the cell it faces, per step -> (B, T, d); ``values``:
-        the batch's ``value_maps``, when already computed.
+    def _local_features(self, cells: torch.Tensor, batch, values=None) -> torch.Tensor | None:
+        """Map features of the agent's cell and of the cell it faces, per step -> (B, T, d), with the
+        value features when value maps are on; None with neither (``state_features`` off, no value
+        map). ``values``: the batch's ``value_maps``, when already computed.
 
         The pooled map token cannot say what lies directly ahead (a wall, a door, a blocking object);
         reading the CNN's cell features at the pose makes "forward" depend on it.
         """
-        W, H = batch["grid"].shape[1:3]
-        pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
-        front = pos + self.dir_vec[direction]  # (B, T, 2)
-        here = pos[..., 0].clamp(0, W - 1) * H + pos[..., 1].clamp(0, H - 1)  # (B, T) cell index x*H + y
-        ahead = front[..., 0].clamp(0, W - 1) * H + front[..., 1].clamp(0, H - 1)  # (B, T)
-        pick = lambda idx: cells.gather(1, idx[..., None].expand(-1, -1, cells.shape[-1]))  # noqa: E731
-        local = self.here_proj(pick(here)) + self.ahead_proj(pick(ahead))  # (B, T, d)
+        local = None
+        if self.config.state_features:
+            W, H = batch["grid"].shape[1:3]
+            pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
+            front = pos + self.dir_vec[direction]  # (B, T, 2)
+            here = pos[..., 0].clamp(0, W - 1) * H + pos[..., 1].clamp(0, H - 1)  # (B, T) cell index x*H + y
+            ahead = front[..., 0].clamp(0, W - 1) * H + front[..., 1].clamp(0, H - 1)  # (B, T)
+            pick = lambda idx: cells.gather(1, idx[..., None].expand(-1, -1, cells.shape[-1]))  # noqa: E731
+            local = self.here_proj(pick(here)) + self.ahead_proj(pick(ahead))  # (B, T, d)
         if self.value_iteration is not None:
-            local = local + self._value_features(batch, values)
+            values = self._value_features(batch, values)
+            local = values if local is None else local + values
         return local
 
     def _value_features(self, batch, values=None) -> torch.Tensor:
@@ -181,7 +187,8 @@ class EnergyTransformer(nn.Module):
         return static[4] if static is not None and len(static) > 4 else None
 
     def _condition_tokens(self, batch, static=None):
-        """Map, mission, goal and sub-goal tokens (B, Nc, d), their key-padding mask (B, Nc), local features."""
+        """Map, mission, goal and sub-goal tokens (B, Nc, d), their key-padding mask (B, Nc), local features
+        (B, T, d), None without them (``_local_features``)."""
         cfg = self.config
         static = static if static is not None else self.encode_static(batch)
         cells, map_tok, mission, has_mission = static[:4]
@@ -195,7 +202,7 @@ class EnergyTransformer(nn.Module):
         keep = self.passes.keep
         if keep is not None:  # tokens padded in every row are left out: masked keys, read by nothing
             toks, pad = [toks[i] for i in keep], [pad[i] for i in keep]
-        return torch.stack(toks, 1), torch.stack(pad, 1), local  # (B, Nc, d), (B, Nc), (B, T, d)
+        return torch.stack(toks, 1), torch.stack(pad, 1), local  # (B, Nc, d), (B, Nc), (B, T, d) or None
 
     def _condition_pad(self, batch, has_mission) -> list:
         """Per condition token (map, mission, goals..., sub-goal) (B,) bool, True where it is padding."""
@@ -216,8 +223,10 @@ class EnergyTransformer(nn.Module):
         cfg = self.config
         pos, direction = batch["pos"], batch["direction"]  # (B, T, 2), (B, T)
         B, T = direction.shape
-        s = self._pose_embed(pos, direction, batch["carrying"]) + local  # (B, T, d)
-        if cfg.use_goal_conditioning:
+        s = self._pose_embed(pos, direction, batch["carrying"])  # (B, T, d)
+        if local is not None:
+            s = s + local
+        if cfg.use_goal_conditioning and cfg.state_features:
             first, subgoal = self._first_goal(batch)
             f, r = self._relative(first, pos, direction)
             s = s + self.rel_forward(f) + self.rel_right(r)
@@ -246,7 +255,7 @@ class EnergyTransformer(nn.Module):
         """
         tokens = self._condition_tokens(batch, static)
         if repeats > 1:
-            tokens = tuple(t.repeat_interleave(repeats, 0) for t in tokens)
+            tokens = tuple(None if t is None else t.repeat_interleave(repeats, 0) for t in tokens)
         return tokens
 
     def forward(self, batch: dict, mask: torch.Tensor, condition=None, state_visible=None, static=None) -> ModelOutput:
@@ -409,7 +418,7 @@ class EnergyTransformer(nn.Module):
             mask = F.one_hot(rows % T, T).bool()  # (R, T)
             per_copy = torch.zeros(B * T, dtype=self.mask_step.dtype, device=valid.device)
             if rows.numel():
-                condition = tuple(c[src] for c in self.condition(batch, static=static))
+                condition = tuple(None if c is None else c[src] for c in self.condition(batch, static=static))
                 out = self.forward(expanded, mask, condition=condition)
                 per_copy.index_copy_(0, rows, masked_terms(expanded, mask, out))
         return (per_copy.reshape(B, T) * valid).sum(1)  # (B,)

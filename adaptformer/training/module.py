@@ -63,6 +63,7 @@ class AdaptformerModule(pl.LightningModule):
         policy_head: str = ModelConfig.policy_head,
         use_action_rtg_tokens: bool = ModelConfig.use_action_rtg_tokens,
         use_goal_conditioning: bool = ModelConfig.use_goal_conditioning,
+        state_features: bool = ModelConfig.state_features,
         use_subgoal: bool = True,
         subgoal_dropout: float = 0.5,
         max_goals: int = ModelConfig.max_goals,
@@ -94,6 +95,9 @@ class AdaptformerModule(pl.LightningModule):
             policy_head: "gaussian" (the paper: Gaussian over action logits) or "categorical".
             use_action_rtg_tokens: False is the paper's "without action token + RTG" ablation.
             use_goal_conditioning: False removes goal and sub-goal tokens (LEAP without GC, "w/o GC").
+            state_features: False gives the state token the paper's pieces alone (pose, carrying); True (the
+                default, a deviation) adds the agent-frame offsets to the first goal and the sub-goal and the
+                map's cell features at the agent's cell and at the one ahead.
             use_subgoal: False hides the demonstrations' sub-goal token (LEAP conditions on the goal only).
             subgoal_dropout: probability that a training window's sub-goal token is hidden, so the model
                 also learns to plan with none (the planner conditions on none once a proposal is reached);
