@@ -494,7 +494,7 @@ def test_recover_environment_observes_what_the_dataset_recorded(data_root, monke
 
 def test_a_perturbed_experts_random_actions_are_flagged_on_disk_and_left_out_of_the_targets(tmp_path):
     """bot_noiseP datasets keep each action's flag (the expert's own or a random one); windows mark the
-    random actions as no target (batch["expert"] False) unless random_action_targets; a perturbed
+    random actions as no target (batch["expert"] False); a perturbed
     dataset written without the flags is refused with the command that regenerates it."""
     import h5py
 
@@ -515,8 +515,6 @@ def test_a_perturbed_experts_random_actions_are_flagged_on_disk_and_left_out_of_
             assert np.array_equal(ds.expert[row].numpy(), want)
             row += 1
     assert (ds.expert <= ds.valid).all()
-    everything = WindowDataset(episodes, **kw, random_action_targets=True)
-    assert torch.equal(everything.expert, everything.valid)
 
     # the same dataset without its flags (as written before they were recorded) is refused in one line
     with h5py.File(path / "data" / "main_data.hdf5", "a") as f:

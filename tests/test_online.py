@@ -402,3 +402,18 @@ def test_the_curve_pairs_each_switch_with_the_run_without_it():
     assert "| temperature=1.5 | cut_loops=True | 800 | 0 | 95.0 | 90.0 | 5.0 |" in table
     assert "| cut_loops=True; temperature=1.5 | - | 800 | 0 | 95.0 | 70.0 | 25.0 |" in table
     assert "| 0 | 0, 1 |" not in table
+
+
+def test_finetune_refuses_a_checkpoint_trained_with_the_retired_random_action_targets(tmp_path):
+    """data.random_action_targets is retired (docs/retired.md): a checkpoint that set it true is one line
+    naming the commit that has it; one that recorded it false loads its data as before."""
+    from adaptformer.online.finetune import offline_episodes
+    from adaptformer.online.runfiles import FinetuneError
+
+    raw = {"datamodule_hyper_parameters": {"env": "GoToLocalS8N7G2", "random_action_targets": True}}
+    with pytest.raises(FinetuneError, match=r"random_action_targets=true, a retired option .*git checkout 2cff537"):
+        offline_episodes(tmp_path / "x.ckpt", raw, progress=False)
+    raw = {"datamodule_hyper_parameters": {"env": "GoToLocalS8N7G2", "episodes": 4, "random_action_targets": False,
+                                           "data_root": str(tmp_path / "data")}}
+    episodes, grid = offline_episodes(tmp_path / "x.ckpt", raw, progress=False)
+    assert episodes and grid == (8, 8)

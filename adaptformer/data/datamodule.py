@@ -118,7 +118,6 @@ class AdaptformerDataModule(pl.LightningDataModule):
         max_mission_len: int = 32,
         max_clauses: int = 4,
         dataset: str | None = None,
-        random_action_targets: bool = False,
         view: str = "full",
     ):
         """
@@ -139,10 +138,6 @@ class AdaptformerDataModule(pl.LightningDataModule):
                 minigrid/BabyAI-GoToLocal/optimal-fullobs-v0) or a dataset folder, to train on instead of a
                 generated dataset (``env``, ``episodes`` and ``expert`` are then not used; ``seed`` still
                 seeds the train/val split).
-            random_action_targets: with a perturbed expert (bot_noiseP / bfs_noiseP), also teach its random
-                actions as the policy's targets. Default: they stay in the windows as context and the
-                states they led to are still predicted, but the action loss skips them (the expert's
-                recoveries from off-path states are what is learned, not the noise).
             view: what the model sees (envs/view.py): ``full``, the whole grid (the paper's setting), or
                 ``agent``, the belief of the agent's 7x7 view (cells never seen are a token of their own).
                 Generated demonstrations are recorded in it; a ``dataset`` must hold it (a full-grid one
@@ -184,7 +179,6 @@ class AdaptformerDataModule(pl.LightningDataModule):
         self.data_root = data_root
         self._max_mission_len = int(max_mission_len)
         self._max_clauses = int(max_clauses)
-        self.random_action_targets = bool(random_action_targets)
         self._tokenizer = MissionTokenizer()
         self._grid_shape: tuple[int, int] | None = None
         self.metadata: dict | None = None
@@ -287,8 +281,7 @@ class AdaptformerDataModule(pl.LightningDataModule):
         tr, va = split_episodes(len(episodes), self.val_fraction, self.seed)
         self.train_episodes, self.val_episodes = tr, va
         kw = dict(horizon=self.horizon, tokenizer=self._tokenizer, max_mission_len=self._max_mission_len,
-                  max_clauses=self._max_clauses, grid_size=self._grid_shape,
-                  random_action_targets=self.random_action_targets)
+                  max_clauses=self._max_clauses, grid_size=self._grid_shape)
         self.train_set = WindowDataset([episodes[i] for i in tr], **kw)
         self.val_set = WindowDataset([episodes[i] for i in va], **kw)
 

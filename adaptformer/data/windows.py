@@ -16,7 +16,7 @@ some episode was relabelled in hindsight) marks the windows whose goals are what
 ``expert`` marks the valid steps whose action is a training target: every valid step, except the
 random actions of a perturbed expert (``bot_noiseP`` / ``bfs_noiseP``, flagged per step in the
 dataset), which stay in the window as context (the states they led to are real) but are not taught
-as the policy's actions, unless ``random_action_targets``.
+as the policy's actions.
 """
 
 from __future__ import annotations
@@ -122,7 +122,6 @@ class WindowDataset(Dataset):
         max_mission_len: int,
         max_clauses: int,
         grid_size: tuple[int, int] | None = None,
-        random_action_targets: bool = False,
     ):
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
@@ -176,7 +175,7 @@ class WindowDataset(Dataset):
             e_togo = np.concatenate([goal_steps_to_go(np.asarray(e.goals), bool(e.success)),
                                      np.full(H, -1.0, np.float32)])
             own = getattr(e, "expert_action", None)
-            own = np.ones(T, bool) if own is None or random_action_targets else np.asarray(own, bool)
+            own = np.ones(T, bool) if own is None else np.asarray(own, bool)
             e_own = np.concatenate([own, np.zeros(H, bool)])
             gw, gh = e.grid.shape[1], e.grid.shape[2]
             self._grid[row : row + T, :gw, :gh] = torch.from_numpy(np.ascontiguousarray(e.grid[:T]))

@@ -117,6 +117,10 @@ def offline_episodes(ckpt: Path, raw: dict, progress: bool = True) -> tuple[list
     if not hp:
         raise FinetuneError(f"{ckpt} does not record the data it was trained on (no datamodule hyperparameters): "
                             "fine-tune a checkpoint written by `adaptformer fit`")
+    if hp.pop("random_action_targets", False):  # retired (docs/retired.md); false is what the code does
+        raise FinetuneError(f"{ckpt} was trained with data.random_action_targets=true, a retired option (its "
+                            "perturbed expert's random actions taught as targets; docs/retired.md): fine-tune it "
+                            "with adaptformer at commit 2cff537 (git checkout 2cff537), or retrain without it")
     dm = AdaptformerDataModule(**hp)
     if dm.source is not None:
         episodes, meta = dm.source.load()
