@@ -4,7 +4,7 @@
 
 Rows: Adaptformer with the defaults (results/table2.json, Table 2's `full` rows: the same rows, training
 seeds and presets), under the paper profile (results/paper_profile/table1.json) and with one addition set
-back on over the profile (results/paper_profile/<addition>/table1.json, its --override in the row; the
+back on over the profile (results/paper_profile/<addition>/table1.json, its --override and --planner in the row; the
 folders of one --override, e.g. its seed 0 and its seeds 1-2, merged).
 Per (row, planner preset, setting): success mean ± standard error over the training seeds, each seed's
 success, the change against the defaults and against the profile (mean ± standard error of the per-seed
@@ -60,7 +60,8 @@ def settings() -> list[tuple[str, dict]]:
     additions: dict[str, dict] = {}  # one setting's runs (rows, seeds) may lie in several folders
     for table in sorted(HERE.glob("*/table1.json")):
         rows = _rows(table, overridden=True)
-        overrides = {o for seeds in rows.values() for r in seeds.values() for o in r["settings"].get("overrides", [])}
+        overrides = {o for seeds in rows.values() for r in seeds.values()
+                     for o in r["settings"].get("overrides", []) + [f"--planner {x}" for x in r["settings"].get("planner") or []]}
         merged = additions.setdefault(f"profile + {', '.join(sorted(overrides)) or table.parent.name}", {})
         for key, seeds in rows.items():
             merged.setdefault(key, {}).update(seeds)
