@@ -165,16 +165,37 @@ def test_rerunning_some_rows_keeps_the_written_ones(fake):
     assert "--episodes 3" in (tmp / "out" / "table1.md").read_text()  # the kept LEAP rows' commands
 
 
+def test_a_table_written_for_one_setting_lists_only_cached_rows_of_that_setting(fake):
+    """Rows cached under --work from a run with other settings (here no --override) stay out of the
+    table of a run with an --override and its own --out; rows of the same settings from an earlier
+    invocation with other --rows join it."""
+    calls, tmp = fake
+    base = ("--table", "1", "--methods", "leap", "--episodes", "3")
+    bm.benchmark_main([*base, "--rows", "GoToObjMazeS4G1", "--planners", "config", "--work", str(tmp / "work"),
+                       "--out", str(tmp / "plain"), "--no-progress"])
+    over = (*base, "--planners", "config", "--override", "model.lr=0.001", "--work", str(tmp / "work"), "--no-progress")
+    bm.benchmark_main([*over, "--rows", "GoToLocalS8N7G2", "--out", str(tmp / "lr")])
+    rows = json.loads((tmp / "lr" / "table1.json").read_text())["rows"]
+    assert {(r["env"], *r["settings"]["overrides"]) for r in rows} == {("GoToLocalS8N7G2", "model.lr=0.001")}
+    bm.benchmark_main([*over, "--rows", "GoToSeqS5R2", "--out", str(tmp / "lr2")])
+    rows = json.loads((tmp / "lr2" / "table1.json").read_text())["rows"]
+    assert {r["env"] for r in rows} == {"GoToLocalS8N7G2", "GoToSeqS5R2"}  # same settings: joined
+    assert all(r["settings"]["overrides"] == ["model.lr=0.001"] for r in rows)
+
+
 def test_rows_cached_but_not_asked_for_never_overwrite_the_written_ones(fake, capsys):
     """A work folder holding rows that differ from the --out table (e.g. a seed half retrained there
-    for another --out) adds rows the table lacks but replaces none of its rows unless this run asks
-    for them: one note names the rows kept; naming them writes them."""
+    for another --out) adds rows of the same settings the table lacks but replaces none of its rows
+    unless this run asks for them: one note names the rows kept; naming them writes them. A row
+    cached there with other settings (--episodes 3) is neither added nor noted."""
     calls, tmp = fake
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "adaptformer")
     written = {r["method"]: r for r in json.loads((tmp / "out" / "table1.json").read_text())["rows"]}
     other = ["--work", str(tmp / "work"), "--out", str(tmp / "other"), "--no-progress", "--planners", "config"]
-    bm.benchmark_main(["--rows", "GoToObjMazeS4G1", "--methods", "leap", "--episodes", "3", *other])
-    bm.benchmark_main(["--rows", "GoToObjMazeS4G2", "--methods", "leap", "--episodes", "3", *other])
+    bm.benchmark_main(["--rows", "GoToObjMazeS4G2", "--methods", "leap", *other])
+    bm.benchmark_main(["--rows", "GoToObjMazeS4G2", "--methods", "adaptformer", "--episodes", "3", *other])
+    cached = tmp / "work" / "rows" / "1" / "GoToObjMazeS4G1__leap__det.json"  # as if re-evaluated there since
+    cached.write_text(json.dumps({**json.loads(cached.read_text()), "success_mean": 0.7}))
     capsys.readouterr()
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "adaptformer")  # cached: nothing runs
     out = capsys.readouterr().out
@@ -183,12 +204,13 @@ def test_rows_cached_but_not_asked_for_never_overwrite_the_written_ones(fake, ca
     rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
     by = {(r["env"], r["method"], r["stochastic"]): r for r in rows}
     assert by[("GoToObjMazeS4G1", "leap", False)] == written["leap"]  # the written row, not the cached one
-    assert "--episodes 3" in by[("GoToObjMazeS4G2", "leap", False)]["command"]  # a row the table lacked: added
-    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap", "--episodes", "3")  # asked for: written
+    assert ("GoToObjMazeS4G2", "leap", False) in by  # a row of the same settings the table lacked: added
+    assert ("GoToObjMazeS4G2", "adaptformer", False) not in by  # other settings: not this table's
+    _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "leap")  # asked for: written
     assert "note:" not in capsys.readouterr().out
     rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
-    leap = [r for r in rows if (r["env"], r["method"]) == ("GoToObjMazeS4G1", "leap")]
-    assert len(leap) == 1 and "--episodes 3" in leap[0]["command"]
+    leap = [r for r in rows if (r["env"], r["method"], r["stochastic"]) == ("GoToObjMazeS4G1", "leap", False)]
+    assert len(leap) == 1 and leap[0]["success_mean"] == 0.7
 
 
 def test_an_unreadable_output_table_is_refused_before_any_run(fake, capsys):
@@ -424,8 +446,9 @@ def test_a_differently_trained_run_names_the_written_rows_it_replaces(fake, caps
          "--epochs", "30")
     out = capsys.readouterr().out
     assert "replace them there" not in out
-    # the leap row cached for the other --out (d_model=16) does not overwrite the written one (d_model=32)
-    assert "were not asked for by this run" in out and "GoToObjMazeS4G1 leap (config planner, seed 0)" in out
+    # the leap row cached for the other --out (d_model=16, other settings than this run's) neither
+    # overwrites the written one (d_model=32) nor is noted
+    assert "were not asked for by this run" not in out
     rows = json.loads((tmp / "out" / "table1.json").read_text())["rows"]
     assert [r["settings"]["overrides"] for r in rows if r["method"] == "leap"] == [["model.d_model=32"]]
     _run(tmp, "--rows", "GoToObjMazeS4G1", "--methods", "adaptformer", "--override", "model.subgoal_dropout=0.0")

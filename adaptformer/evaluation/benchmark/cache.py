@@ -217,15 +217,23 @@ def _same_run(a: dict, b: dict) -> bool:
     return all(a.get(k) == b.get(k) for k in keys)
 
 
+def _run_settings(settings) -> dict:
+    """A row's settings less those that follow from its planner (the preset's text, the defaults)."""
+    return {k: v for k, v in (settings or {}).items() if k not in ("planner_preset", "planner_defaults")}
+
+
 def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | None = None,
-                     kept: list[str] | None = None) -> list[dict]:
+                     kept: list[str] | None = None, settings: dict | None = None) -> list[dict]:
     """This run's entries, then the rows of the table already written under out that they do not
     replace, then every other finished row of the table cached under work that neither has (rows run
-    by earlier invocations, e.g. with other --rows or settings), in table order: the written table is
-    the union of what was run, each entry carrying its own command and settings, and rerunning some
-    rows never drops the others. A written row is replaced only by a row of this run: a row cached
-    under work that this run did not ask for never overwrites the written one (e.g. a seed half
-    retrained in that work folder); each such row is described in kept, when given."""
+    by earlier invocations, e.g. with other --rows), in table order: the written table is the union of
+    what was run, each entry carrying its own command and settings, and rerunning some rows never drops
+    the others. With ``settings`` (this run's ``eval_settings``), a row cached under work joins only if
+    it was run with the same settings (--override, --planner, --profile, --episodes, ...): a table
+    written for one setting does not list the rows its work folder holds of another. A written row is
+    replaced only by a row of this run: a row cached under work that this run did not ask for never
+    overwrites the written one (e.g. a seed half retrained in that work folder); each such row is
+    described in kept, when given."""
     have = {entry_id(e) for e in entries}
     files = sorted(f for f in (Path(work) / "rows" / table).glob("*.json") if "@" not in f.name)
     cached = [read_json(f) for f in files]  # <key>@<tag>.json: rows set aside (other settings)
@@ -236,6 +244,8 @@ def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | No
     merged = list(entries) + [e for i, e in written_by_id.items() if i not in have]
     seen = have | set(written_by_id)
     for e in filter(is_entry, cached):
+        if settings is not None and _run_settings(e.get("settings")) != _run_settings(settings):
+            continue
         i = entry_id(e)
         if i in written_by_id and i not in have and kept is not None and not _same_run(written_by_id[i], e):
             kept.append(f"{e['env']} {e['method']} ({e.get('planner', OWN_PLANNER)} planner, seed "
