@@ -2,14 +2,15 @@
 
     python results/paper_profile/table.py > results/paper_profile/table.md
 
-Rows: Adaptformer with the defaults (results/table2.json, Table 2's `full` rows: the same rows, training
-seeds and presets), under the paper profile (results/paper_profile/table1.json) and with one addition set
-back on over the profile (results/paper_profile/<addition>/table1.json, its --override and --planner in the row; the
-folders of one --override, e.g. its seed 0 and its seeds 1-2, merged).
-Per (row, planner preset, setting): success mean ± standard error over the training seeds, each seed's
-success, the change against the defaults and against the profile (mean ± standard error of the per-seed
-differences, over the seeds both hold; one seed: an anecdote, no error), SPL. Deterministic actions only
-(the rows Table 2 has).
+Rows, per method: with the defaults (Adaptformer: results/table2.json, Table 2's `full` rows, training
+seeds 0-2; LEAP and LEAP⊖GC: results/table1.json, seed 0), under the paper profile (the rows without an
+--override or --planner of results/paper_profile/table1.json and its folders, e.g. `leap/`) and with one
+addition set back on over the profile (results/paper_profile/<addition>/table1.json, its --override and
+--planner in the row; the folders of one setting, e.g. its seed 0 and its seeds 1-2, merged).
+Per (row, method, planner preset, setting): success mean ± standard error over the training seeds, each
+seed's success, the change against the defaults and against the profile (mean ± standard error of the
+per-seed differences, over the seeds both hold; one seed: an anecdote, no error), SPL. Deterministic
+actions only (the rows Table 2 has).
 """
 
 from __future__ import annotations
@@ -19,19 +20,30 @@ import math
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-DEFAULT = HERE.parent / "table2.json"
+METHODS = ("adaptformer", "leap", "leap_no_gc")
+# the defaults' rows: Adaptformer's from Table 2 (training seeds 0-2), LEAP's and LEAP⊖GC's from Table 1 (seed 0)
+DEFAULT = {"adaptformer": HERE.parent / "table2.json", "leap": HERE.parent / "table1.json",
+           "leap_no_gc": HERE.parent / "table1.json"}
 
 
-def _rows(path: Path, overridden: bool = False, method: str = "adaptformer") -> dict:
+def _added(r: dict) -> list[str]:
+    """What a row sets over the profile: its --override and --planner settings."""
+    return r["settings"].get("overrides", []) + [f"--planner {x}" for x in r["settings"].get("planner") or []]
+
+
+def _rows(path: Path, method: str, overridden: bool = False, defaults: bool = False) -> dict:
     """(env, planner) -> {seed: row} of the file's deterministic rows of this method, those with an
-    --override or those without (a benchmark --out also lists the rows its --work holds of other runs)."""
+    --override or --planner or those without (a benchmark --out may also list the rows its --work holds
+    of other runs). ``defaults``: the defaults' own rows, whatever overrides they were run with."""
     out: dict = {}
+    if not path.exists():
+        return out
     for r in json.loads(path.read_text())["rows"]:
-        if r.get("method") != method or r.get("stochastic") or "train_seed" not in r or r.get("planner") == "config":
+        if r.get("method") != method or r.get("stochastic") or r.get("planner") not in ("paper", "extended"):
             continue
-        if bool(r["settings"].get("overrides")) != overridden:
+        if not defaults and (r["settings"].get("profile") is None or bool(_added(r)) != overridden):
             continue
-        out.setdefault((r["env"], r["planner"]), {})[int(r["train_seed"])] = r
+        out.setdefault((r["env"], r["planner"]), {})[int(r.get("train_seed") or 0)] = r
     return out
 
 
@@ -55,25 +67,35 @@ def _change(a: dict, b: dict) -> str:
     return _mse([100 * (b[s]["success_mean"] - a[s]["success_mean"]) for s in both])
 
 
-def settings() -> list[tuple[str, dict]]:
-    """(label, rows) of the defaults, the profile and each addition over it, in that order."""
+def settings(method: str) -> list[tuple[str, dict]]:
+    """(label, rows) of the defaults, the profile and each addition over it, in that order, for one method."""
+    profile: dict = {}
     additions: dict[str, dict] = {}  # one setting's runs (rows, seeds) may lie in several folders
-    for table in sorted(HERE.glob("*/table1.json")):
-        rows = _rows(table, overridden=True)
-        overrides = {o for seeds in rows.values() for r in seeds.values()
-                     for o in r["settings"].get("overrides", []) + [f"--planner {x}" for x in r["settings"].get("planner") or []]}
-        merged = additions.setdefault(f"profile + {', '.join(sorted(overrides)) or table.parent.name}", {})
+    for table in [HERE / "table1.json", *sorted(HERE.glob("*/table1.json"))]:
+        for key, seeds in _rows(table, method).items():
+            profile.setdefault(key, {}).update(seeds)
+        rows = _rows(table, method, overridden=True)
+        added = {o for seeds in rows.values() for r in seeds.values() for o in _added(r)}
+        merged = additions.setdefault(f"profile + {', '.join(sorted(added)) or table.parent.name}", {})
         for key, seeds in rows.items():
             merged.setdefault(key, {}).update(seeds)
-    return [("defaults", _rows(DEFAULT)), ("paper profile", _rows(HERE / "table1.json")), *additions.items()]
+    return [("defaults", _rows(DEFAULT[method], method, defaults=True)), ("paper profile", profile),
+            *((label, rows) for label, rows in additions.items() if rows)]
 
 
 def table() -> str:
-    named = settings()
+    lines = ["| row | method | planner | setting | seeds | success % | per seed | change against the defaults | "
+             "change against the profile | SPL |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for method in METHODS:
+        lines += _method_lines(method)
+    return "\n".join(lines) + "\n"
+
+
+def _method_lines(method: str) -> list[str]:
+    named = settings(method)
     default, profile = named[0][1], named[1][1]
     keys = sorted({k for _, rows in named[1:] for k in rows})
-    lines = ["| row | planner | setting | seeds | success % | per seed | change against the defaults | "
-             "change against the profile | SPL |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = []
     for key in keys:
         for label, rows in named:
             seeds = rows.get(key)
@@ -83,9 +105,9 @@ def table() -> str:
             spl = sum(r["spl"] for r in seeds.values()) / len(seeds)
             vs_default = "-" if label == "defaults" else _change(default.get(key, {}), seeds)
             vs_profile = "-" if label in ("defaults", "paper profile") else _change(profile.get(key, {}), seeds)
-            lines.append(f"| {key[0]} | {key[1]} | {label} | {','.join(map(str, sorted(seeds)))} | {_success(seeds)} "
-                         f"| {per_seed} | {vs_default} | {vs_profile} | {spl:.2f} |")
-    return "\n".join(lines) + "\n"
+            lines.append(f"| {key[0]} | {method} | {key[1]} | {label} | {','.join(map(str, sorted(seeds)))} | "
+                         f"{_success(seeds)} | {per_seed} | {vs_default} | {vs_profile} | {spl:.2f} |")
+    return lines
 
 
 if __name__ == "__main__":
