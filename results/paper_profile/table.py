@@ -74,11 +74,10 @@ def settings(method: str) -> list[tuple[str, dict]]:
     for table in [HERE / "table1.json", *sorted(HERE.glob("*/table1.json"))]:
         for key, seeds in _rows(table, method).items():
             profile.setdefault(key, {}).update(seeds)
-        rows = _rows(table, method, overridden=True)
-        added = {o for seeds in rows.values() for r in seeds.values() for o in _added(r)}
-        merged = additions.setdefault(f"profile + {', '.join(sorted(added)) or table.parent.name}", {})
-        for key, seeds in rows.items():
-            merged.setdefault(key, {}).update(seeds)
+        for key, seeds in _rows(table, method, overridden=True).items():
+            for seed, r in seeds.items():  # each row under its own setting (a file may hold several)
+                label = "profile + " + ", ".join(sorted(_added(r)))
+                additions.setdefault(label, {}).setdefault(key, {})[seed] = r
     return [("defaults", _rows(DEFAULT[method], method, defaults=True)), ("paper profile", profile),
             *((label, rows) for label, rows in additions.items() if rows)]
 
