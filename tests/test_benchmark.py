@@ -782,6 +782,10 @@ def test_table1_markdown_aggregates_training_seeds():
     assert "| 50 ± 20 % (paper" in line  # LEAP: one seed, the single-run cell
     assert "| 0.40/0.20 |" in line
     assert len([ln for ln in md.splitlines() if ln.startswith("| GoToObjMazeS4G2 |")]) == 1
+    # seeds run with different settings are listed, not averaged
+    rows[1]["settings"] = {"overrides": ["model.lr=0.001"]}
+    line = next(ln for ln in bm.tables.table1_markdown(rows, "cmd").splitlines() if ln.startswith("| GoToObjMazeS4G2 |"))
+    assert "seeds 0, 1, 2 run with different settings: 60.0, 80.0, 70.0 % (paper 53 ± 16 %)" in line
 
 
 @pytest.fixture

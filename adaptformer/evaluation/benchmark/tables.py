@@ -124,12 +124,17 @@ def _seeds_cell(cell: list[dict] | None) -> str:
         return _cell(next(iter(seeds.values())))
     from adaptformer.evaluation.metrics import mean_se
 
+    from adaptformer.evaluation.benchmark.cache import _run_settings
+
     first = next(iter(seeds.values()))
     ref = paper.paper_value(first["env"], first["method"], first["stochastic"])
     paper_s = "-" if ref is None else _pct(ref["mean"], ref["std"])
     order = sorted(seeds)
-    m, se = mean_se([seeds[s]["success_mean"] for s in order])
     per = ", ".join(f"{100 * seeds[s]['success_mean']:.1f}" for s in order)
+    if len({json.dumps(_run_settings(seeds[s].get("settings")), sort_keys=True, default=str) for s in order}) > 1:
+        # seeds run with other settings (e.g. another --override) are not one training's seeds: no mean
+        return f"seeds {', '.join(map(str, order))} run with different settings: {per} % (paper {paper_s})"
+    m, se = mean_se([seeds[s]["success_mean"] for s in order])
     return f"{_pm(m, se)} % over seeds {', '.join(map(str, order))} ({per}) (paper {paper_s})"
 
 
