@@ -181,6 +181,12 @@ def test_a_table_written_for_one_setting_lists_only_cached_rows_of_that_setting(
     rows = json.loads((tmp / "lr2" / "table1.json").read_text())["rows"]
     assert {r["env"] for r in rows} == {"GoToLocalS8N7G2", "GoToSeqS5R2"}  # same settings: joined
     assert all(r["settings"]["overrides"] == ["model.lr=0.001"] for r in rows)
+    # a cached row trained from other configs' text (an edited config or profile) does not join either
+    cached = tmp / "work" / "rows" / "1" / "GoToLocalS8N7G2__leap__det.json"
+    cached.write_text(json.dumps({**json.loads(cached.read_text()), "configs": "0123abcd"}))
+    bm.benchmark_main([*over, "--rows", "GoToSeqS5R2", "--out", str(tmp / "lr3")])
+    rows = json.loads((tmp / "lr3" / "table1.json").read_text())["rows"]
+    assert {(r["env"], r["stochastic"]) for r in rows} == {("GoToSeqS5R2", False), ("GoToLocalS8N7G2", True)}
 
 
 def test_rows_cached_but_not_asked_for_never_overwrite_the_written_ones(fake, capsys):

@@ -222,15 +222,32 @@ def _run_settings(settings) -> dict:
     return {k: v for k, v in (settings or {}).items() if k not in ("planner_preset", "planner_defaults")}
 
 
+def _current_digest(e: dict, profile: Path | None) -> str | None:
+    """The digest of the configs' text a row of e's row config and method is trained from now (with
+    this profile), or None where the row or method is not one of the benchmark's."""
+    from adaptformer.evaluation.benchmark.jobs import DEMOS_ROW, ROW_CONFIG, TrainSpec
+
+    config = ROW_CONFIG.get(DEMOS_ROW if e.get("demos") else e["env"])
+    if config is None:
+        return None
+    try:
+        return TrainSpec(config, e["method"], profile=profile).digest()
+    except BenchmarkError:  # an overlay that is not there (a method of another version)
+        return None
+
+
 def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | None = None,
-                     kept: list[str] | None = None, settings: dict | None = None) -> list[dict]:
+                     kept: list[str] | None = None, settings: dict | None = None,
+                     profile: Path | None = None) -> list[dict]:
     """This run's entries, then the rows of the table already written under out that they do not
     replace, then every other finished row of the table cached under work that neither has (rows run
     by earlier invocations, e.g. with other --rows), in table order: the written table is the union of
     what was run, each entry carrying its own command and settings, and rerunning some rows never drops
     the others. With ``settings`` (this run's ``eval_settings``), a row cached under work joins only if
-    it was run with the same settings (--override, --planner, --profile, --episodes, ...): a table
-    written for one setting does not list the rows its work folder holds of another. A written row is
+    it was run with the same settings (--override, --planner, --profile, --episodes, ...) and trained
+    from the configs' text as it is now (with ``profile``, the run's --profile file): a table written for
+    one setting does not list the rows its work folder holds of another, nor rows of an edited config or
+    profile. A written row is
     replaced only by a row of this run: a row cached under work that this run did not ask for never
     overwrites the written one (e.g. a seed half retrained in that work folder); each such row is
     described in kept, when given."""
@@ -245,6 +262,8 @@ def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | No
     seen = have | set(written_by_id)
     for e in filter(is_entry, cached):
         if settings is not None and _run_settings(e.get("settings")) != _run_settings(settings):
+            continue
+        if settings is not None and e.get("configs") and e["configs"] != (_current_digest(e, profile) or e["configs"]):
             continue
         i = entry_id(e)
         if i in written_by_id and i not in have and kept is not None and not _same_run(written_by_id[i], e):

@@ -120,7 +120,8 @@ def _benchmark_main(argv: list[str]) -> list[dict]:
         entries = run_jobs(jobs, Path(args.work), settings, out=args.out, force=args.force,
                            progress=not args.no_progress)
     kept: list[str] = []
-    entries = with_cached_rows(args.table, entries, Path(args.work), Path(args.out), kept, settings.eval_settings())
+    entries = with_cached_rows(args.table, entries, Path(args.work), Path(args.out), kept, settings.eval_settings(),
+                               settings.profile)
     if kept:
         print(f"note: {len(kept)} row(s) cached in {Path(args.work) / 'rows' / args.table} differ from those of "
               f"{Path(args.out) / OUTPUT_JSON[args.table]} and were not asked for by this run: the written rows are "
