@@ -217,7 +217,7 @@ def _same_run(a: dict, b: dict) -> bool:
     return all(a.get(k) == b.get(k) for k in keys)
 
 
-def _run_settings(settings) -> dict:
+def run_settings(settings) -> dict:
     """A row's settings less those that follow from its planner (the preset's text, the defaults)."""
     return {k: v for k, v in (settings or {}).items() if k not in ("planner_preset", "planner_defaults")}
 
@@ -260,10 +260,18 @@ def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | No
         written_by_id.setdefault(entry_id(e), e)
     merged = list(entries) + [e for i, e in written_by_id.items() if i not in have]
     seen = have | set(written_by_id)
+    digests: dict[tuple, str | None] = {}  # (demos?, row, method) -> the digest now: its files read once
+
+    def trained_otherwise(e: dict) -> bool:  # run with other settings, or from other configs' text than now
+        if run_settings(e.get("settings")) != run_settings(settings):
+            return True
+        key = (bool(e.get("demos")), e["env"], e["method"])
+        if key not in digests:
+            digests[key] = _current_digest(e, profile)
+        return bool(e.get("configs")) and digests[key] is not None and e["configs"] != digests[key]
+
     for e in filter(is_entry, cached):
-        if settings is not None and _run_settings(e.get("settings")) != _run_settings(settings):
-            continue
-        if settings is not None and e.get("configs") and e["configs"] != (_current_digest(e, profile) or e["configs"]):
+        if settings is not None and trained_otherwise(e):
             continue
         i = entry_id(e)
         if i in written_by_id and i not in have and kept is not None and not _same_run(written_by_id[i], e):

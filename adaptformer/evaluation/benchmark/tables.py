@@ -19,12 +19,16 @@ def _pct(x, std=None) -> str:
     return f"{100 * x:.0f}" + ("" if std is None or std != std else f" ± {100 * std:.0f}") + " %"
 
 
+def _paper_cell(e: dict) -> str:
+    """The paper's success for e's row, method and setting, as a cell shows it."""
+    ref = paper.paper_value(e["env"], e["method"], e["stochastic"])
+    return "-" if ref is None else _pct(ref["mean"], ref["std"])
+
+
 def _cell(e: dict | None) -> str:
     if e is None:
         return "not run"
-    ref = paper.paper_value(e["env"], e["method"], e["stochastic"])
-    paper_s = "-" if ref is None else _pct(ref["mean"], ref["std"])
-    return f"{_pct(e['success_mean'], e['success_std'])} (paper {paper_s})"
+    return f"{_pct(e['success_mean'], e['success_std'])} (paper {_paper_cell(e)})"
 
 
 def _md_header(title: str, command: str, note: str) -> list[str]:
@@ -122,16 +126,13 @@ def _seeds_cell(cell: list[dict] | None) -> str:
     seeds = _by_seed(cell)
     if len(seeds) == 1:
         return _cell(next(iter(seeds.values())))
+    from adaptformer.evaluation.benchmark.cache import run_settings
     from adaptformer.evaluation.metrics import mean_se
 
-    from adaptformer.evaluation.benchmark.cache import _run_settings
-
-    first = next(iter(seeds.values()))
-    ref = paper.paper_value(first["env"], first["method"], first["stochastic"])
-    paper_s = "-" if ref is None else _pct(ref["mean"], ref["std"])
+    paper_s = _paper_cell(next(iter(seeds.values())))
     order = sorted(seeds)
     per = ", ".join(f"{100 * seeds[s]['success_mean']:.1f}" for s in order)
-    if len({json.dumps(_run_settings(seeds[s].get("settings")), sort_keys=True, default=str) for s in order}) > 1:
+    if len({json.dumps(run_settings(seeds[s].get("settings")), sort_keys=True, default=str) for s in order}) > 1:
         # seeds run with other settings (e.g. another --override) are not one training's seeds: no mean
         return f"seeds {', '.join(map(str, order))} run with different settings: {per} % (paper {paper_s})"
     m, se = mean_se([seeds[s]["success_mean"] for s in order])
