@@ -792,6 +792,16 @@ def test_table1_markdown_aggregates_training_seeds():
     rows[1]["settings"] = {"overrides": ["model.lr=0.001"]}
     line = next(ln for ln in bm.tables.table1_markdown(rows, "cmd").splitlines() if ln.startswith("| GoToObjMazeS4G2 |"))
     assert "seeds 0, 1, 2 run with different settings: 60.0, 80.0, 70.0 % (paper 53 ± 16 %)" in line
+    # seeds trained from other configs' text (e.g. a seed written before a profile edit) are listed too
+    del rows[1]["settings"]
+    for r, d in zip(rows[:3], ("aaaa1111", "bbbb2222", "bbbb2222")):
+        r["configs"] = d
+    line = next(ln for ln in bm.tables.table1_markdown(rows, "cmd").splitlines() if ln.startswith("| GoToObjMazeS4G2 |"))
+    assert ("seeds 0, 1, 2 trained from different configs (aaaa1111, bbbb2222, bbbb2222): 60.0, 80.0, 70.0 %"
+            in line)
+    rows[0]["configs"] = "bbbb2222"  # one digest: the mean again
+    line = next(ln for ln in bm.tables.table1_markdown(rows, "cmd").splitlines() if ln.startswith("| GoToObjMazeS4G2 |"))
+    assert "% over seeds 0, 1, 2 (60.0, 80.0, 70.0)" in line
 
 
 @pytest.fixture

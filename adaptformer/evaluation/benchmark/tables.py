@@ -120,7 +120,9 @@ def _seed_mean(cell: list[dict], key: str):
 
 
 def _seeds_cell(cell: list[dict] | None) -> str:
-    """One training seed: its success as before; several: mean over seeds ± standard error, per seed."""
+    """One training seed: its success as before; several: mean over seeds ± standard error, per seed
+    (listed without a mean where the seeds ran with other settings or were trained from other configs'
+    text, by the ``configs`` digest their rows record)."""
     if not cell:
         return _cell(None)
     seeds = _by_seed(cell)
@@ -135,6 +137,11 @@ def _seeds_cell(cell: list[dict] | None) -> str:
     if len({json.dumps(run_settings(seeds[s].get("settings")), sort_keys=True, default=str) for s in order}) > 1:
         # seeds run with other settings (e.g. another --override) are not one training's seeds: no mean
         return f"seeds {', '.join(map(str, order))} run with different settings: {per} % (paper {paper_s})"
+    digests = [seeds[s].get("configs") for s in order]
+    if len(set(digests) - {None}) > 1:
+        # seeds trained from other configs' text (a row written before a config or profile edit): no mean
+        return (f"seeds {', '.join(map(str, order))} trained from different configs "
+                f"({', '.join(d or '?' for d in digests)}): {per} % (paper {paper_s})")
     m, se = mean_se([seeds[s]["success_mean"] for s in order])
     return f"{_pm(m, se)} % over seeds {', '.join(map(str, order))} ({per}) (paper {paper_s})"
 
