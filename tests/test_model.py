@@ -409,3 +409,22 @@ def test_value_iteration_is_off_by_default_and_trains_when_on():
     no_gc = tiny(value_iteration=4, use_goal_conditioning=False)
     assert not any(n.startswith(("value_iteration", "value_proj")) for n, _ in no_gc.named_parameters())
     no_gc(make_batch(), torch.zeros(3, 6, dtype=torch.bool))
+
+
+def test_n_logit_samples_sets_the_draws_of_the_training_nll():
+    """The Gaussian head's training NLL is the mean of -log softmax(z)[a] over n_logit_samples draws
+    z = mu + sigma * eps: with one draw it is that one draw's value (same eps: same generator state, so
+    the two sides run the very same computation); fewer than one is refused in one line."""
+    batch = make_batch()
+    m = tiny(n_logit_samples=1)
+    out = m(batch, mask=torch.zeros(3, 6, dtype=torch.bool))
+    torch.manual_seed(7)
+    nll = m.action_nll(out, batch["actions"].clamp(0, 5), training=True)
+    torch.manual_seed(7)
+    eps = torch.randn((1, *out.action_logvar.shape))
+    z = out.action_mean + (0.5 * out.action_logvar).exp() * eps
+    want = -torch.log_softmax(z, -1)[0].gather(-1, batch["actions"].clamp(0, 5)[..., None])[..., 0]
+    assert torch.equal(nll, want)
+    assert m._logit_samples(out).shape[0] == 1 and tiny(n_logit_samples=3)._logit_samples(out).shape[0] == 3
+    with pytest.raises(ValueError, match="n_logit_samples is a number of logit draws >= 1"):
+        ModelConfig(n_logit_samples=0)

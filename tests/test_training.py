@@ -573,7 +573,7 @@ def test_model_options_have_one_default_and_reach_the_model_by_name():
     given = {"grid_size": 9, "vocab_size": 40, "max_mission_len": 20, "max_clauses": 3, "horizon": 5,
              "d_model": 48, "n_layers": 2, "n_heads": 3, "dropout": 0.1, "policy_head": "categorical",
              "use_action_rtg_tokens": False, "use_goal_conditioning": False, "state_features": False, "max_goals": 3,
-             "value_iteration": 6}
+             "value_iteration": 6, "n_logit_samples": 2}
     assert set(given) == {f.name for f in shared}  # every shared option is checked here
     m = AdaptformerModule(**given, plugins={}, goal_source="none")
     assert m.config == ModelConfig(**given)

@@ -23,7 +23,7 @@ class ModelConfig:
     max_clauses: int = 4  # clauses beyond this are ignored by the clause encoder
     max_goals: int = 4  # K goal tokens; more than training shows, so multi-goal missions fit
     policy_head: str = "gaussian"  # "gaussian" (logits z ~ N(mu, sigma^2)) or "categorical"
-    n_logit_samples: int = 8  # reparameterised z samples averaged in the Gaussian training NLL
+    n_logit_samples: int = 8  # reparameterised z draws averaged in the Gaussian training NLL (and policy entropy)
     use_action_rtg_tokens: bool = True  # False: state tokens only (paper's "w/o action + RTG")
     use_goal_conditioning: bool = True  # False: no goal / sub-goal tokens (LEAP without GC)
     # the state token's features beyond the paper's (pose, carrying): the agent-frame offsets to the first goal
@@ -49,6 +49,8 @@ class ModelConfig:
             raise ValueError(f"policy_head must be 'gaussian' or 'categorical', got {self.policy_head!r}")
         if self.d_model % self.n_heads:
             raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
+        if self.n_logit_samples < 1:
+            raise ValueError(f"n_logit_samples is a number of logit draws >= 1, got {self.n_logit_samples}")
         if self.value_iteration < 0:
             raise ValueError(f"value_iteration is a number of iterations >= 0 (0: off), got {self.value_iteration}")
 

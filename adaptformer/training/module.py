@@ -61,6 +61,7 @@ class AdaptformerModule(pl.LightningModule):
         n_heads: int = ModelConfig.n_heads,
         dropout: float = ModelConfig.dropout,
         policy_head: str = ModelConfig.policy_head,
+        n_logit_samples: int = ModelConfig.n_logit_samples,
         use_action_rtg_tokens: bool = ModelConfig.use_action_rtg_tokens,
         use_goal_conditioning: bool = ModelConfig.use_goal_conditioning,
         state_features: bool = ModelConfig.state_features,
@@ -93,6 +94,9 @@ class AdaptformerModule(pl.LightningModule):
             n_heads: attention heads.
             dropout: dropout rate (0 is about twice as fast on CPU).
             policy_head: "gaussian" (the paper: Gaussian over action logits) or "categorical".
+            n_logit_samples: the Gaussian head's training NLL is the mean over this many reparameterised
+                logit draws z = mu + sigma * eps of -log softmax(z)[a] (the paper does not say how many; 8
+                by default, a deviation only in the sense that the paper is silent).
             use_action_rtg_tokens: False is the paper's "without action token + RTG" ablation.
             use_goal_conditioning: False removes goal and sub-goal tokens (LEAP without GC, "w/o GC").
             state_features: False gives the state token the paper's pieces alone (pose, carrying); True (the
