@@ -25,7 +25,8 @@ OVERLAYS = ("ablations/no_gc", "ablations/no_action_rtg", "ablations/no_entropy"
 
 # what the profile must set: each addition off, or at the paper's value
 MODEL_OFF = {"plan_loss_weight": 0.0, "state_loss_weight": 0.0, "togo_loss_weight": 0.0, "subgoal_dropout": 0.0,
-             "masked_copies": None, "value_iteration": 0, "value_supervision": 0.0}
+             "masked_copies": None, "value_iteration": 0, "value_supervision": 0.0,
+             "state_features": False}
 PLANNER_OFF = {"energy": "window", "accept": "always", "n_samples": 1, "plan_length": "horizon",
                "reach_memory": False, "oracle_pick": "episode", "oracle_goals": "remaining", "plugins": {}}
 # what the profile must leave to the row and the method (the paper is silent, or they make the method)

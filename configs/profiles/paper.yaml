@@ -7,9 +7,7 @@
 # replaces that mapping whole, so setting it here would switch LEAP's plug-ins back on), the policy head,
 # goal source, goal conditioning and sub-goal token (what makes a method), the data (the row's expert and
 # episodes) and the network itself, whose goal augmentation reads the symbolic grid (the paper's MLP
-# reads DINOv2 image features, a pretrained vision model this library does not ship). Model parts beyond
-# the paper that have no switch (the state token's agent-frame offsets to the goal and sub-goal, the map
-# features of the agent's cell and of the one ahead) stay on: docs/deviations.md.
+# reads DINOv2 image features, a pretrained vision model this library does not ship): docs/deviations.md.
 model:
   plan_loss_weight: 0.0        # no all-masked "plan start" pass: Algorithm 1 masks one step per copy
   state_loss_weight: 0.0       # L_pi is the action NLL, -lambda1 H and lambda2 L_gen; the state heads learn from L_gen alone (none for LEAP: no discriminator)
@@ -18,6 +16,7 @@ model:
   masked_copies: null          # one masked copy per step t = 1..H of every window, as Algorithm 1's loop
   value_iteration: 0           # no value map (a model option beyond the paper)
   value_supervision: 0.0       # and no regression of one
+  state_features: false        # the state token of pose and carrying alone (no goal offsets, no cell features here and ahead)
   # Planner settings set over the row's and the method's model.planner, key by key (model.planner itself
   # would be replaced whole by this file, losing the method's K, argmax and execution):
   planner_overrides:
