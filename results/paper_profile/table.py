@@ -11,6 +11,12 @@ Per (row, method, planner preset, setting): success mean ± standard error over 
 seed's success, the change against the defaults and against the profile (mean ± standard error of the
 per-seed differences, over the seeds both hold; one seed: an anecdote, no error), SPL. Deterministic
 actions only (the rows Table 2 has).
+
+Each row records the digest of the configs' text it was trained from (the row config, the method overlay
+and the profile). Rows of the profile as it is now are "paper profile"; rows trained from an earlier text
+of it keep that version's name (PROFILE_VERSIONS: v1 left the state token's extra features on, the
+default `model.state_features: true`), and an addition is compared with the profile rows of its own
+version.
 """
 
 from __future__ import annotations
@@ -24,6 +30,24 @@ METHODS = ("adaptformer", "leap", "leap_no_gc")
 # the defaults' rows: Adaptformer's from Table 2 (training seeds 0-2), LEAP's and LEAP⊖GC's from Table 1 (seed 0)
 DEFAULT = {"adaptformer": HERE.parent / "table2.json", "leap": HERE.parent / "table1.json",
            "leap_no_gc": HERE.parent / "table1.json"}
+# digests of earlier profile texts (GoToSeqS5R2 and GoToObjMazeS4G2 Adaptformer, GoToSeqS5R2 LEAP and
+# LEAP⊖GC) -> the version's name: v1, the profile before it set model.state_features false (b313374)
+PROFILE_VERSIONS = {"88a18aa2": "v1", "5baf5500": "v1", "370fd147": "v1", "cf6a592c": "v1"}
+_NOW: dict[tuple, str] = {}
+
+
+def _version(r: dict) -> str:
+    """"" for a row trained from the profile's text as it is now, else the earlier version's name."""
+    from adaptformer.evaluation.benchmark.jobs import ROW_CONFIG, TrainSpec
+
+    key = (r["env"], r["method"])
+    if key not in _NOW:
+        _NOW[key] = TrainSpec(ROW_CONFIG[r["env"]], r["method"],
+                              profile=HERE.parents[1] / "configs" / "profiles" / "paper.yaml").digest()
+    digest = r.get("configs")
+    if digest is None or digest == _NOW[key]:
+        return ""
+    return PROFILE_VERSIONS.get(digest, f"@{digest}")
 
 
 def _added(r: dict) -> list[str]:
@@ -67,24 +91,33 @@ def _change(a: dict, b: dict) -> str:
     return _mse([100 * (b[s]["success_mean"] - a[s]["success_mean"]) for s in both])
 
 
-def settings(method: str) -> list[tuple[str, dict]]:
-    """(label, rows) of the defaults, the profile and each addition over it, in that order, for one method."""
-    profile: dict = {}
-    additions: dict[str, dict] = {}  # one setting's runs (rows, seeds) may lie in several folders
+def settings(method: str) -> list[tuple[str, str, dict]]:
+    """(label, the label of the profile it is compared with, rows) of the defaults, the profile (each
+    version) and each addition over it, in that order, for one method."""
+    profiles: dict[str, dict] = {}  # version -> rows
+    additions: dict[tuple[str, str], dict] = {}  # (version, setting) -> rows; one setting may lie in several folders
     for table in [HERE / "table1.json", *sorted(HERE.glob("*/table1.json"))]:
         for key, seeds in _rows(table, method).items():
-            profile.setdefault(key, {}).update(seeds)
+            for seed, r in seeds.items():
+                profiles.setdefault(_version(r), {}).setdefault(key, {})[seed] = r
         for key, seeds in _rows(table, method, overridden=True).items():
             for seed, r in seeds.items():  # each row under its own setting (a file may hold several)
-                label = "profile + " + ", ".join(sorted(_added(r)))
-                additions.setdefault(label, {}).setdefault(key, {})[seed] = r
-    return [("defaults", _rows(DEFAULT[method], method, defaults=True)), ("paper profile", profile),
-            *((label, rows) for label, rows in additions.items() if rows)]
+                additions.setdefault((_version(r), ", ".join(sorted(_added(r)))), {}).setdefault(key, {})[seed] = r
+
+    def name(version: str) -> str:
+        return "paper profile" + (f" {version}" if version else "")
+
+    out = [("defaults", "", _rows(DEFAULT[method], method, defaults=True))]
+    out += [(name(v), "", profiles[v]) for v in sorted(profiles)]
+    for (v, setting), rows in additions.items():
+        if rows:
+            out.append(((f"profile {v} + " if v else "profile + ") + setting, name(v), rows))
+    return out
 
 
 def table() -> str:
     lines = ["| row | method | planner | setting | seeds | success % | per seed | change against the defaults | "
-             "change against the profile | SPL |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "change against the profile (its version) | SPL |", "|---|---|---|---|---|---|---|---|---|---|"]
     for method in METHODS:
         lines += _method_lines(method)
     return "\n".join(lines) + "\n"
@@ -92,18 +125,19 @@ def table() -> str:
 
 def _method_lines(method: str) -> list[str]:
     named = settings(method)
-    default, profile = named[0][1], named[1][1]
-    keys = sorted({k for _, rows in named[1:] for k in rows})
+    default = named[0][2]
+    base = {label: rows for label, _, rows in named}
+    keys = sorted({k for _, _, rows in named[1:] for k in rows})
     lines = []
     for key in keys:
-        for label, rows in named:
+        for label, against, rows in named:
             seeds = rows.get(key)
             if not seeds:
                 continue
             per_seed = ", ".join(f"{100 * seeds[s]['success_mean']:.0f}" for s in sorted(seeds))
             spl = sum(r["spl"] for r in seeds.values()) / len(seeds)
             vs_default = "-" if label == "defaults" else _change(default.get(key, {}), seeds)
-            vs_profile = "-" if label in ("defaults", "paper profile") else _change(profile.get(key, {}), seeds)
+            vs_profile = "-" if not against else _change(base.get(against, {}).get(key, {}), seeds)
             lines.append(f"| {key[0]} | {method} | {key[1]} | {label} | {','.join(map(str, sorted(seeds)))} | "
                          f"{_success(seeds)} | {per_seed} | {vs_default} | {vs_profile} | {spl:.2f} |")
     return lines
