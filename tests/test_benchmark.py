@@ -897,6 +897,13 @@ def test_table2_summary_is_over_training_seeds_with_paired_drops():
     assert by["no_gc"]["drop_se"] is None  # one seed: no spread to report
     md = bm.tables.table2_markdown(rows, "cmd")
     assert "| GoToSeqS5R2 | paper | w/o entropy | 3 | 53.3 ± 3.3 (38 ± 2 %) | 16.7 ± 6.7 (paper 7 ± 3 %) |" in md
+    # an ablation's seeds trained from different configs' text: listed, no mean or drop
+    for r, d in zip(rows[3:6], ("aaaa1111", "aaaa1111", "bbbb2222")):
+        r["configs"] = d
+    assert bm.tables.seed_summary(rows)[1]["mixed_configs"] == ["aaaa1111", "aaaa1111", "bbbb2222"]
+    md = bm.tables.table2_markdown(rows, "cmd")
+    assert ("| GoToSeqS5R2 | paper | w/o entropy | 3 | seeds trained from different configs (aaaa1111, aaaa1111, "
+            "bbbb2222) (38 ± 2 %) | - | 50, 50, 60 |") in md
 
 
 def test_a_fresh_work_folder_resumes_from_the_rows_written_to_out(fake, capsys):

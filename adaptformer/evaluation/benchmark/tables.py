@@ -178,7 +178,9 @@ def _settings_note(entries) -> str:
 def seed_summary(entries: list[dict]) -> list[dict]:
     """Table 2 over training seeds: per (env, planner, method) the mean success over seeds with its
     standard error (std over seeds / sqrt(n), None for one seed), and each ablation's drop against
-    the full model as a paired difference over the seeds both have (mean and standard error)."""
+    the full model as a paired difference over the seeds both have (mean and standard error). A group
+    whose seeds were trained from different configs' text (the rows' ``configs`` digests) is marked
+    ``mixed_configs`` (the digest per seed); its markdown cell lists the seeds without a mean or drop."""
     from adaptformer.evaluation.metrics import mean_se
 
     groups: dict[tuple, dict[int, dict]] = {}
@@ -192,6 +194,9 @@ def seed_summary(entries: list[dict]) -> list[dict]:
         row = {"env": env, "planner": planner, "method": method, "seeds": seeds, "success_mean": m,
                "success_se": se, "per_seed": [by_seed[s]["success_mean"] for s in seeds],
                "spl_mean": mean_se([by_seed[s].get("spl") for s in seeds if by_seed[s].get("spl") is not None])[0]}
+        digests = [by_seed[s].get("configs") for s in seeds]
+        if len(set(digests) - {None}) > 1:  # a seed written before a config edit: not one training's seeds
+            row["mixed_configs"] = digests
         full = groups.get((env, planner, "adaptformer"), {})
         both = [s for s in seeds if s in full]
         if method != "adaptformer" and both:
@@ -232,11 +237,13 @@ def table2_markdown(entries: list[dict], command: str) -> str:
         ref = paper.TABLE2.get(r["env"], {}).get(r["method"])
         full_ref = paper.paper_value(r["env"], "adaptformer", False) if r["method"] == "adaptformer" else None
         ref_s = _pct(ref["mean"], ref["std"]) if ref else (_pct(full_ref["mean"], full_ref["std"]) if full_ref else "-")
-        drop = "-"
-        if "drop_mean" in r:
+        drop, success = "-", _pm(r["success_mean"], r["success_se"])
+        if r.get("mixed_configs"):
+            success = f"seeds trained from different configs ({', '.join(d or '?' for d in r['mixed_configs'])})"
+        elif "drop_mean" in r:
             drop = f"{_pm(r['drop_mean'], r['drop_se'])} (paper {_pct(ref['drop'], ref['drop_std']) if ref else '-'})"
         per = ", ".join(f"{100 * x:.0f}" for x in r["per_seed"])
-        lines.append(f"| {r['env']} | {r['planner']} | {label} | {len(r['seeds'])} | {_pm(r['success_mean'], r['success_se'])}"
+        lines.append(f"| {r['env']} | {r['planner']} | {label} | {len(r['seeds'])} | {success}"
                      f" ({ref_s}) | {drop} | {per} | {_num(r['spl_mean'])} |")
     lines += ["", _settings_note(entries), *_commands_section(entries)]
     return "\n".join(lines) + "\n"
