@@ -927,6 +927,21 @@ def test_a_fresh_work_folder_resumes_from_the_rows_written_to_out(fake, capsys):
     calls["eval"].clear()
     _run(tmp, *args[:-1], "4")  # other settings: the written row does not serve
     assert len(calls["eval"]) == 2
+    # the written rows serve even where the work folder's current rows are of other settings (those
+    # are set aside, as an evaluation would): a work folder that never held the written ones
+    table3 = tmp / "table3.json"
+    _run(tmp, *args)
+    shutil.copy(tmp / "out" / "table1.json", table3)
+    _run(tmp, *args[:-1], "4")
+    rows_dir = tmp / "work" / "rows" / "1"
+    for f in rows_dir.glob("*@*.json"):
+        f.unlink()
+    shutil.copy(table3, tmp / "out" / "table1.json")
+    calls["eval"].clear()
+    _run(tmp, *args)
+    assert calls["eval"] == []
+    assert len(list(rows_dir.glob("GoToObjMazeS4G1__leap__det@*.json"))) == 1  # the episodes-4 row, kept
+    assert json.loads((rows_dir / "GoToObjMazeS4G1__leap__det.json").read_text())["settings"]["episodes"] == 3
 
 
 # ------------------------------------------------------------------ --profile

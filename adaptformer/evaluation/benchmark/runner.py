@@ -105,9 +105,10 @@ def run_jobs(jobs: list[Job], work: Path, settings: Settings, out=None, force: b
         row_file, eval_dir = row_paths(work, job)
         digest, want = job.train.digest(), job_settings(settings, job)
         cached = None if force else cached_row(work, job, want, digest)
-        if cached is None and not force and not row_file.exists():
+        if cached is None and not force:
             cached = written_row(out, job, want, digest, train_seed(job.train))
             if cached is not None:  # the row as written to --out (committed), now in the cache too
+                set_aside(work, job, want, digest)  # a current row of other settings is kept
                 atomic_write_text(row_file, json.dumps(cached, indent=2, default=json_default) + "\n")
         if cached is not None:
             log(f"{tag} cached {job.key} ({row_file}) [{elapsed(t0)}]")

@@ -138,7 +138,7 @@ def _found(args, work: Path, job: Job, settings: Settings, digest: str):
     """(entry, tag) of a cached row as find_row, or (entry, "out") for a row of the table under --out."""
     want = job_settings(settings, job)
     entry, tag = find_row(work, job, want, digest)
-    if entry is None and not row_paths(work, job)[0].exists():
+    if entry is None:
         entry = written_row(args.out, job, want, digest, train_seed(job.train))
         tag = "out" if entry is not None else None
     return entry, tag
