@@ -3,7 +3,8 @@
     python results/view/table.py results/view/full/table1.json results/view/agent/table1.json > results/view/table.md
 
 Per (row, method, actions): success under the full grid and under the agent's view, mean ± standard error
-over the training seeds each side holds, the paired change (agent - full, per seed both hold), SPL and
+over the training seeds each side holds (named where they are not the seeds both hold, the `seeds`
+column), the paired change (agent - full, per seed both hold), SPL and
 successful length ÷ BFS optimum (mean over each side's seeds) (the full-grid optimum, so the price of not knowing the map shows); and the BabyAI bot on the same
 test episodes as a reference row (it plans from its own 7x7 view by itself).
 """
@@ -90,8 +91,12 @@ def main(full_path: str, agent_path: str) -> None:
         f, a = full.get(key, {}), agent.get(key, {})
         seeds = sorted(set(f) & set(a))
         diff = [100 * (a[s]["success_mean"] - f[s]["success_mean"]) for s in seeds]
+        def side(rows):  # a side's mean over its own seeds, which it names where they are not the paired ones
+            cell = _mse([100 * rows[s]["success_mean"] for s in sorted(rows)])
+            return cell if sorted(rows) == seeds else f"{cell} (seeds {','.join(map(str, sorted(rows))) or '-'})"
+
         print(f"| {env} | {method} | {actions} | {','.join(map(str, seeds)) or '-'} "
-              f"| {_mse([100 * f[s]['success_mean'] for s in sorted(f)])} | {_mse([100 * a[s]['success_mean'] for s in sorted(a)])} "
+              f"| {side(f)} | {side(a)} "
               f"| {_mse(diff)} | {_num([f[s].get('spl') for s in f])} → {_num([a[s].get('spl') for s in a])} "
               f"| {_num([f[s].get('length_over_optimal') for s in f])} → {_num([a[s].get('length_over_optimal') for s in a])} |")
     for env in sorted(set(envs)):
