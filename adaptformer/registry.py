@@ -66,6 +66,8 @@ class PluginRegistry:
         """spec: name -> init args (a mapping, True for defaults, False/None to switch it off) -> name ->
         instance, in the spec's order. ``defaults`` (e.g. d_model, grid_size, horizon of the model config)
         fill the init arguments a plug-in accepts and the spec leaves out."""
+        from adaptformer.training.retired import drop_retired_args
+
         plugins: dict = {}
         for name, args in (spec or {}).items():
             cls = self.get(name)
@@ -75,6 +77,7 @@ class PluginRegistry:
                 args = {}
             if not isinstance(args, Mapping):
                 raise ValueError(f"{self.kind} {name!r}: expected a mapping of init args, true, false or null, got {args!r}")
+            args = drop_retired_args(name, args)  # docs/retired.md: dropped where inert, else one line
             params = inspect.signature(cls.__init__).parameters
             accepted = [p for p in params if p != "self"]
             unknown = sorted(set(args) - set(accepted))

@@ -9,12 +9,9 @@ import torch.nn.functional as F
 from plugins.base import prefixed
 from plugins.registry import Plugin, register_plugin
 
-# How the proposals are ordered (slot 0 is the goal the goal tokens, the relative-goal feature and the
-# value map aim at): "clause", the mission's clauses in text order (each clause's best cell, then round
-# robin); "next", the same cells sorted by a third heat map, trained on the goal the demonstration
-# reaches next and conditioned on the whole mission (its "then" / "after you"), so that slot 0 is the
-# goal to take next. The paper proposes an unordered set; "next" is beyond it.
-ORDERS = ("clause", "next")
+# The proposals come in the mission's clause order (slot 0 is the goal the goal tokens, the relative-goal
+# feature and the value map aim at): each clause's best cell, then round robin. The paper proposes an
+# unordered set.
 
 
 @register_plugin("goal_augmentation")
@@ -24,13 +21,8 @@ class GoalAugmentation(Plugin):
     step_order = 30  # its term last in the policy loss (plugins.base)
 
     def __init__(self, d_model: int = 128, max_goals: int = 4, hidden: int = 128,
-                 rel_threshold: float = 0.5, subgoal_weight: float = 1.0, order: str = "clause",
-                 next_weight: float = 1.0):
+                 rel_threshold: float = 0.5, subgoal_weight: float = 1.0):
         super().__init__()
-        if order not in ORDERS:
-            raise ValueError(f"goal_augmentation order must be one of {', '.join(ORDERS)}, got {order!r}")
-        self.order = order
-        self.next_weight = next_weight
         self.max_goals = max_goals  # K proposals at most (more than training shows)
         # a cell is proposed only if its probability is at least this fraction of its clause's best
         self.rel_threshold = rel_threshold
@@ -44,26 +36,15 @@ class GoalAugmentation(Plugin):
         self.goal_mlp = nn.Sequential(nn.GELU(), nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, 1))
         self.sub_query = nn.Linear(d_model, hidden)
         self.sub_mlp = nn.Sequential(nn.GELU(), nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, 1))
-        if order == "next":  # only then: checkpoints of the default order keep their parameters
-            self.next_query = nn.Linear(d_model, hidden)
-            self.next_mlp = nn.Sequential(nn.GELU(), nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, 1))
 
     def heatmaps(self, context: dict):
         """Logits (B, C, N) per clause over the N = W*H cells, and sub-goal logits (B, N)."""
-        goal, sub, _ = self._heatmaps(context)
-        return goal, sub
-
-    def _heatmaps(self, context: dict):
-        """heatmaps plus the next-goal logits (B, N) over the cells (None unless order is "next")."""
         c = self.cell(context["cells"])  # (B, N, h)
         scene = (self.pose(context["pose"]) + self.map(context["map"]))[:, None, None]  # (B, 1, 1, h)
         q = self.query(context["clauses"])[:, :, None]  # (B, C, 1, h)
         goal = self.goal_mlp(c[:, None] * q + c[:, None] + q + scene)[..., 0]  # (B, C, N)
         sub = self._mission_map(self.sub_query, self.sub_mlp, c, context["mission"], scene)  # (B, N)
-        nxt = None
-        if self.order == "next":  # the whole mission, its order words ("then", "after you") included
-            nxt = self._mission_map(self.next_query, self.next_mlp, c, context["mission"], scene)  # (B, N)
-        return goal, sub, nxt
+        return goal, sub
 
     @staticmethod
     def _mission_map(query, mlp, c, mission, scene):
@@ -89,8 +70,7 @@ class GoalAugmentation(Plugin):
         return {"goal_recall": recall} if recall == recall else {}  # nan when the batch has no goal labels
 
     def training_loss(self, model, batch: dict, context: dict | None = None):
-        """Any-of NLL of the goal cells per clause + NLL of the sub-goal cell (+ with order "next",
-        next_weight x the NLL of the goal reached next, the first listed). Returns (loss, logs).
+        """Any-of NLL of the goal cells per clause + NLL of the sub-goal cell. Returns (loss, logs).
 
         Goals are not assigned to clauses in the data: each clause is asked to put its mass on
         some listed goal (-log sum over goal cells of p), which for one clause is the exact label.
@@ -100,7 +80,7 @@ class GoalAugmentation(Plugin):
         if context is None:
             context = model.encode_context(batch)
         W, H = context["grid_shape"]
-        goal_logits, sub_logits, next_logits = self._heatmaps(context)  # (B, C, N), (B, N), (B, N) or None
+        goal_logits, sub_logits = self.heatmaps(context)  # (B, C, N), (B, N)
         goals = batch["goals"]  # (B, G, 2)
         gvalid = goals[..., 0] >= 0  # (B, G)
         N = W * H
@@ -120,33 +100,22 @@ class GoalAugmentation(Plugin):
             sub_nll = goal_nll.new_zeros(())
         loss = goal_nll + self.subgoal_weight * sub_nll
         with torch.no_grad():
-            proposals, _ = self._propose(goal_logits.detach(), sub_logits.detach(), context, self.max_goals,
-                                         None if next_logits is None else next_logits.detach())
+            proposals, _ = self._propose(goal_logits.detach(), sub_logits.detach(), context, self.max_goals)
             rec = self.recall(proposals, goals)
         logs = {"ga/goal_nll": float(goal_nll.detach()), "ga/subgoal_nll": float(sub_nll.detach()), "ga/recall": rec}
-        if next_logits is not None:
-            first = gvalid[:, 0]  # (B,) rows with a goal
-            ce = F.cross_entropy(next_logits, self._cell_index(goals[:, 0].clamp(min=0), H), reduction="none")
-            next_nll = (ce * first).sum() / first.sum().clamp(min=1)
-            loss = loss + self.next_weight * next_nll
-            logs["ga/next_nll"] = float(next_nll.detach())
-            logs["ga/next_first"] = self.first_is_next(next_logits.detach(), goals, H)
         return loss, logs
 
     @torch.no_grad()
     def propose(self, context: dict, k: int | None = None):
         """-> goals (B, K, 2) long, -1 padded; subgoal (B, 2) long (the sub-goal heat map's argmax)."""
-        goal_logits, sub_logits, next_logits = self._heatmaps(context)
-        return self._propose(goal_logits, sub_logits, context, k or self.max_goals, next_logits)
+        goal_logits, sub_logits = self.heatmaps(context)
+        return self._propose(goal_logits, sub_logits, context, k or self.max_goals)
 
-    def _propose(self, goal_logits, sub_logits, context, k: int, next_logits=None):
-        """The chosen cells in clause order, or (next_logits given) the same choice sorted by the
-        next-goal logits, the highest first; the choice is made among up to max(k, C) cells so that
-        every clause's best cell can be sorted to the front before the list is cut to k."""
+    def _propose(self, goal_logits, sub_logits, context, k: int):
+        """The k cells chosen, in clause order."""
         W, H = context["grid_shape"]
         B, C, N = goal_logits.shape
-        limit = k if next_logits is None else max(k, C)
-        m = min(limit, N)
+        m = min(k, N)
         prob = F.softmax(goal_logits, -1)  # (B, C, N)
         top_p, top_i = prob.topk(m, -1)  # (B, C, m)
         clause_ok = context["clause_mask"]  # (B, C)
@@ -162,36 +131,20 @@ class GoalAugmentation(Plugin):
         for b in range(B):
             chosen: list[int] = []
             for c in range(C):
-                if ok_clause[b][c] and len(chosen) < limit:
+                if ok_clause[b][c] and len(chosen) < k:
                     pick = next((i for i in ranked[b][c] if i not in chosen), None)
                     if pick is not None:
                         chosen.append(pick)
             for i, ok in zip(order_i[b], order_k[b]):
-                if len(chosen) >= limit:
+                if len(chosen) >= k:
                     break
                 if ok and i not in chosen:
                     chosen.append(i)
-            if next_logits is not None and chosen:
-                score = next_logits[b, torch.tensor(chosen, device=next_logits.device)].tolist()
-                chosen = [i for _, i in sorted(zip(score, chosen), key=lambda t: -t[0])]  # stable: ties keep clause order
-            chosen = chosen[:k]
             if chosen:
                 idx = torch.tensor(chosen, device=goals.device)
                 goals[b, : len(chosen), 0], goals[b, : len(chosen), 1] = idx // H, idx % H
         s = sub_logits.argmax(-1)  # (B,)
         return goals, torch.stack([s // H, s % H], -1)
-
-    @classmethod
-    def first_is_next(cls, next_logits: torch.Tensor, goals: torch.Tensor, H: int) -> float:
-        """Over rows with two goals or more (B, G, 2), -1 padded: the fraction whose highest next-goal
-        logit among the listed goal cells is the first listed (the one reached next); nan if none."""
-        valid = goals[..., 0] >= 0  # (B, G)
-        rows = valid.sum(1) >= 2
-        if not bool(rows.any()):
-            return float("nan")
-        score = next_logits.gather(1, cls._cell_index(goals.clamp(min=0), H))  # (B, G)
-        best = score.masked_fill(~valid, float("-inf")).argmax(1)  # (B,)
-        return float((best[rows] == 0).float().mean())
 
     @staticmethod
     def recall(proposals: torch.Tensor, true_goals: torch.Tensor) -> float:

@@ -250,64 +250,23 @@ def test_clauses_sharing_a_peak_still_propose_one_goal_each():
     assert goals1[0].tolist() == [[1, 1], [-1, -1], [-1, -1], [-1, -1]]  # one clause: b is below the threshold
 
 
-def ordered_scenes(B, g):
-    """toy_scenes of two clauses joined by "then" (the first clause's goal is reached next) or "after"
-    (the second's): goals listed with the one reached next first, as the datasets list them."""
-    scenes = toy_scenes(B, 2, g)
-    after = torch.rand(B, generator=g) < 0.5  # (B,)
-    scenes["mission"][:, 5] = torch.where(after, 13, 12)  # the joining word: 12 "then", 13 "after"
-    goals = scenes["goals"]
-    scenes["goals"] = torch.where(after[:, None, None], goals.flip(1), goals)
-    return scenes, after
-
-
-@pytest.mark.slow
-def test_goal_order_next_puts_the_goal_reached_next_in_slot_0():
-    """order="next": a third heat map, trained on the goal the demonstrations reach next and conditioned
-    on the whole mission, sorts the proposals, so "A after B" proposes B first; the default (clause
-    order) proposes A first whatever the joining word. The proposed set is the same."""
-    torch.manual_seed(0)
-    g = torch.Generator().manual_seed(0)
-    cfg = ModelConfig(grid_size=7, horizon=1, d_model=32, n_layers=1, n_heads=2, vocab_size=14, cnn_channels=16)
-    model = EnergyTransformer(cfg)
-    ga = GoalAugmentation(d_model=32, max_goals=4, hidden=64, order="next")
-    opt = torch.optim.Adam([*model.parameters(), *ga.parameters()], lr=1e-2)
-    for _ in range(120):  # about 90 steps reach 0.9 of rows in slot 0 (seed 0); 120 leave a margin
-        loss, logs = ga.training_loss(model, ordered_scenes(32, g)[0])
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    assert {"ga/next_nll", "ga/next_first"} <= set(logs)
-    test, after = ordered_scenes(200, g)
-    with torch.no_grad():
-        context = model.encode_context(test)
-        goals, _ = ga.propose(context)
-        goal_logits, sub_logits = ga.heatmaps(context)
-        by_clause, _ = ga._propose(goal_logits, sub_logits, context, 4)  # the default order, same heat maps
-    first = (goals[:, 0] == test["goals"][:, 0]).all(-1)  # (200,)
-    assert first[after].float().mean() > 0.8 and first[~after].float().mean() > 0.8
-    clause_first = (by_clause[:, 0] == test["goals"][:, 0]).all(-1)
-    assert clause_first[after].float().mean() < 0.3  # clause order: the first clause's goal, not the next
-    assert ga.recall(goals, test["goals"]) == ga.recall(by_clause, test["goals"])  # sorted, not changed
-
-
-def test_goal_order_next_sorts_every_clause_pick_before_cutting_to_k():
-    """With k = 1 and two clauses the next-goal logits choose between both clauses' best cells; a bad
-    order is refused in one line; the default order builds no next-goal head (old checkpoints load)."""
-    ga = GoalAugmentation(d_model=8, max_goals=4, order="next")
+def test_goal_augmentation_order_is_retired():
+    """The retired goal_augmentation `order` (docs/retired.md): its kept value `clause` and any
+    `next_weight` are dropped when a spec is built (old configs and checkpoints build the same plug-in);
+    `order: next` is one line naming docs/retired.md and the last commit that reads it. Proposals come in
+    clause order: with k = 1, the first clause's best cell."""
+    plain = PLUGINS.build({"goal_augmentation": {"d_model": 8}})["goal_augmentation"]
+    old = PLUGINS.build({"goal_augmentation": {"d_model": 8, "order": "clause", "next_weight": 2.0}})
+    assert old["goal_augmentation"].state_dict().keys() == plain.state_dict().keys()
+    with pytest.raises(ValueError, match=r"plug-in 'goal_augmentation' argument order='next' is retired \(.*"
+                                         r"docs/retired.md\): remove it, or use adaptformer at commit 6b415fa"):
+        PLUGINS.build({"goal_augmentation": {"order": "next"}})
     W = H = 5
     logits = torch.full((1, 2, W * H), -20.0)
-    a, b = 1 * H + 1, 3 * H + 2
-    logits[0, 0, a], logits[0, 1, b] = 5.0, 5.0
-    nxt = torch.zeros(1, W * H)
-    nxt[0, b] = 3.0
+    logits[0, 0, 1 * H + 1], logits[0, 1, 3 * H + 2] = 5.0, 5.0
     ctx = {"grid_shape": (W, H), "clause_mask": torch.tensor([[True, True]])}
-    assert ga._propose(logits, torch.zeros(1, W * H), ctx, 4, nxt)[0][0].tolist()[:2] == [[3, 2], [1, 1]]
-    assert ga._propose(logits, torch.zeros(1, W * H), ctx, 1, nxt)[0][0].tolist() == [[3, 2]]
-    assert ga._propose(logits, torch.zeros(1, W * H), ctx, 1)[0][0].tolist() == [[1, 1]]
-    assert not any(k.startswith("next_") for k in GoalAugmentation(d_model=8).state_dict())
-    with pytest.raises(ValueError, match="goal_augmentation order must be one of clause, next, got 'text'"):
-        GoalAugmentation(order="text")
+    assert plain._propose(logits, torch.zeros(1, W * H), ctx, 1)[0][0].tolist() == [[1, 1]]
+    assert plain._propose(logits, torch.zeros(1, W * H), ctx, 4)[0][0].tolist()[:2] == [[1, 1], [3, 2]]
 
 
 def test_plan_fakes_sample_every_state_after_the_first_from_the_planners_pass():

@@ -491,16 +491,6 @@ def test_plan_fakes_train_the_discriminator_on_the_planners_pass(data_root, plan
     assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("plugins.discriminator"))
 
 
-def test_goal_order_next_trains_its_heat_map_through_the_module(data_root):
-    """goal_augmentation {order: next} through the Lightning module: the next-goal loss is logged and
-    its head is trained with the policy's optimizer."""
-    m, _, steps = _fit(data_root, {**TINY_PLUGINS, "goal_augmentation": {"order": "next"}})
-    assert all(math.isfinite(s["train/ga_next_nll"]) for s in steps)
-    after, before = m.state_dict(), m.initial_state
-    assert not torch.equal(after["plugins.goal_augmentation.next_query.weight"],
-                           before["plugins.goal_augmentation.next_query.weight"])
-
-
 def _ckpt(path: Path, mtime: float | None = None) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(b"")  # resolve_checkpoint picks a file; it does not read it
@@ -644,3 +634,29 @@ def test_checkpoints_with_retired_value_map_options_load_or_name_the_commit(tmp_
         assert f"model.{option}={value!r} is retired" in line and LAST_COMMIT in line and "docs/retired.md" in line
         with pytest.raises(ValueError, match=f"model.{option}=.* is retired .*{LAST_COMMIT}"):
             AdaptformerModule.load_from_checkpoint(path, map_location="cpu")
+
+
+def test_checkpoints_with_the_retired_goal_order_load_or_name_the_commit(tmp_path):
+    """A checkpoint written with goal_augmentation {order: clause} (the kept order, the old default)
+    loads with its weights; one trained with {order: next} is one line naming the option, docs/retired.md
+    and the last commit that reads it, whichever way it is loaded."""
+    from conftest import TINY_PLUGINS
+
+    from adaptformer.training.checkpoint import CheckpointError, load_module
+    from adaptformer.training.module import AdaptformerModule
+
+    plain = make_module()
+    plugins = dict(plain.hparams["plugins"] or TINY_PLUGINS)
+    assert "goal_augmentation" in plugins
+    clause = {**plugins, "goal_augmentation": {**(plugins["goal_augmentation"] or {}), "order": "clause"}}
+    m = load_module(_checkpoint_with(tmp_path, "clause", plain, plugins=clause))
+    assert all(torch.equal(v, m.state_dict()[k]) for k, v in plain.state_dict().items())
+    nxt = {**plugins, "goal_augmentation": {**(plugins["goal_augmentation"] or {}), "order": "next"}}
+    path = _checkpoint_with(tmp_path, "next", plain, plugins=nxt)
+    with pytest.raises(CheckpointError) as err:
+        load_module(path)
+    line = str(err.value)
+    assert "\n" not in line and line.startswith(str(path)), line
+    assert "argument order='next' is retired" in line and "docs/retired.md" in line and "6b415fa" in line
+    with pytest.raises(ValueError, match="order='next' is retired .*6b415fa"):
+        AdaptformerModule.load_from_checkpoint(path, map_location="cpu")

@@ -81,6 +81,8 @@ def load_module(path: str | os.PathLike, map_location: str = "cpu") -> Adaptform
         raise CheckpointError(f"{p}: {err}") from None
     try:
         module = AdaptformerModule(**hparams)
+    except RetiredOptionError as err:  # a retired plug-in argument it used (training/retired.py)
+        raise CheckpointError(f"{p}: {err}") from None
     except (TypeError, ValueError) as err:
         first = shorten(str(err), 200)
         raise CheckpointError(f"{p} has hyperparameters this adaptformer cannot build ({first}): retrain it") from None

@@ -1,5 +1,5 @@
-"""Model options removed for measuring no gain (docs/retired.md), as checkpoints written before still
-carry them in their hyperparameters.
+"""Model options and plug-in arguments removed for measuring no gain (docs/retired.md), as checkpoints
+written before still carry them in their hyperparameters.
 
 A checkpoint whose retired option changed nothing (its old default where it was inert, or the one
 setting the code still computes) loads with the key dropped; one that really used a retired setting
@@ -55,4 +55,40 @@ def drop_retired(hparams: Mapping) -> dict:
             f"model.{name}={value!r} is retired ({option.what}; no measured gain: docs/retired.md) and "
             f"{option.now}: load it with adaptformer at commit {LAST_COMMIT}, the last that reads it "
             f"(git checkout {LAST_COMMIT}), or retrain without it")
+    return out
+
+
+@dataclass(frozen=True)
+class RetiredArg:
+    """A plug-in argument removed: given its kept value (or any value, where ``kept`` is ANY: it acted
+    only with a setting refused on its own) it is dropped; any other value is one line."""
+    kept: object
+    what: str  # what the retired settings were
+    commit: str  # the last commit that reads it
+
+
+ANY = object()  # RetiredArg.kept for an argument that acted only beside another retired setting
+
+# (plug-in, argument) -> RetiredArg
+RETIRED_PLUGIN_ARGS = {
+    ("goal_augmentation", "order"): RetiredArg(
+        "clause", "order=next, proposals sorted by a heat map of the goal reached next", "6b415fa"),
+    ("goal_augmentation", "next_weight"): RetiredArg(ANY, "the weight of that heat map's loss", "6b415fa"),
+}
+
+
+def drop_retired_args(plugin: str, args: Mapping) -> dict:
+    """The plug-in's init ``args`` without the retired arguments that change nothing; RetiredOptionError
+    (a ValueError, one line) for one given another value."""
+    out = dict(args)
+    for (name, arg), retired in RETIRED_PLUGIN_ARGS.items():
+        if name != plugin or arg not in out:
+            continue
+        value = out.pop(arg)
+        if retired.kept is ANY or value == retired.kept:
+            continue
+        raise RetiredOptionError(
+            f"plug-in {plugin!r} argument {arg}={value!r} is retired ({retired.what}; no measured gain: "
+            f"docs/retired.md): remove it, or use adaptformer at commit {retired.commit}, the last that reads "
+            f"it (git checkout {retired.commit})")
     return out
