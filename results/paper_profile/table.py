@@ -16,7 +16,7 @@ Each row records the digest of the configs' text it was trained from (the row co
 and the profile). Rows of the profile as it is now are "paper profile"; rows trained from an earlier text
 of it keep that version's name (PROFILE_VERSIONS: v1 left the state token's extra features on, the
 default `model.state_features: true`), and an addition is compared with the profile rows of its own
-version.
+version; an earlier version itself with the profile as it is now (what its difference is worth).
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ DEFAULT = {"adaptformer": HERE.parent / "table2.json", "leap": HERE.parent / "ta
 # digests of earlier profile texts (GoToSeqS5R2 and GoToObjMazeS4G2 Adaptformer, GoToSeqS5R2 LEAP and
 # LEAP⊖GC) -> the version's name: v1, the profile before it set model.state_features false (b313374)
 PROFILE_VERSIONS = {"88a18aa2": "v1", "5baf5500": "v1", "370fd147": "v1", "cf6a592c": "v1"}
+VERSION_LABELS = {"v1": "v1 (model.state_features=true)"}
 _NOW: dict[tuple, str] = {}
 
 
@@ -105,10 +106,12 @@ def settings(method: str) -> list[tuple[str, str, dict]]:
                 additions.setdefault((_version(r), ", ".join(sorted(_added(r)))), {}).setdefault(key, {})[seed] = r
 
     def name(version: str) -> str:
-        return "paper profile" + (f" {version}" if version else "")
+        return "paper profile" + (f" {VERSION_LABELS.get(version, version)}" if version else "")
 
     out = [("defaults", "", _rows(DEFAULT[method], method, defaults=True))]
-    out += [(name(v), "", profiles[v]) for v in sorted(profiles)]
+    # an earlier version is compared with the profile as it is now: its change is what that version's
+    # difference (v1: model.state_features true) is worth over the profile, paired per seed
+    out += [(name(v), name("") if v and "" in profiles else "", profiles[v]) for v in sorted(profiles)]
     for (v, setting), rows in additions.items():
         if rows:
             out.append(((f"profile {v} + " if v else "profile + ") + setting, name(v), rows))
