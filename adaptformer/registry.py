@@ -9,6 +9,8 @@ import importlib
 import inspect
 from collections.abc import Mapping
 
+from adaptformer.training.retired import drop_retired_args
+
 
 class UnknownPluginError(KeyError, ValueError):
     """A plug-in name that is not registered; the message lists the registered names."""
@@ -66,8 +68,6 @@ class PluginRegistry:
         """spec: name -> init args (a mapping, True for defaults, False/None to switch it off) -> name ->
         instance, in the spec's order. ``defaults`` (e.g. d_model, grid_size, horizon of the model config)
         fill the init arguments a plug-in accepts and the spec leaves out."""
-        from adaptformer.training.retired import drop_retired_args
-
         plugins: dict = {}
         for name, args in (spec or {}).items():
             cls = self.get(name)

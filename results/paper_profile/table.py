@@ -39,12 +39,11 @@ _NOW: dict[tuple, str] = {}
 
 def _version(r: dict) -> str:
     """"" for a row trained from the profile's text as it is now, else the earlier version's name."""
-    from adaptformer.evaluation.benchmark.jobs import ROW_CONFIG, TrainSpec
+    from adaptformer.evaluation.benchmark.cache import current_digest
 
     key = (r["env"], r["method"])
     if key not in _NOW:
-        _NOW[key] = TrainSpec(ROW_CONFIG[r["env"]], r["method"],
-                              profile=HERE.parents[1] / "configs" / "profiles" / "paper.yaml").digest()
+        _NOW[key] = current_digest(r, HERE.parents[1] / "configs" / "profiles" / "paper.yaml")
     digest = r.get("configs")
     if digest is None or digest == _NOW[key]:
         return ""

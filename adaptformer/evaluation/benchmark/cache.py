@@ -222,7 +222,7 @@ def run_settings(settings) -> dict:
     return {k: v for k, v in (settings or {}).items() if k not in ("planner_preset", "planner_defaults")}
 
 
-def _current_digest(e: dict, profile: Path | None) -> str | None:
+def current_digest(e: dict, profile: Path | None) -> str | None:
     """The digest of the configs' text a row of e's row config and method is trained from now (with
     this profile), or None where the row or method is not one of the benchmark's."""
     from adaptformer.evaluation.benchmark.jobs import DEMOS_ROW, ROW_CONFIG, TrainSpec
@@ -267,7 +267,7 @@ def with_cached_rows(table: str, entries: list[dict], work: Path, out: Path | No
             return True
         key = (bool(e.get("demos")), e["env"], e["method"])
         if key not in digests:
-            digests[key] = _current_digest(e, profile)
+            digests[key] = current_digest(e, profile)
         return bool(e.get("configs")) and digests[key] is not None and e["configs"] != digests[key]
 
     for e in filter(is_entry, cached):

@@ -119,6 +119,13 @@ def _seed_mean(cell: list[dict], key: str):
     return mean_se([v for v in values if v is not None and v == v])[0]
 
 
+def _mixed_configs(rows) -> list | None:
+    """The configs digest of each row where the rows were trained from different configs' text (a row
+    written before a config or profile edit: not one training's seeds), else None."""
+    digests = [r.get("configs") for r in rows]
+    return digests if len(set(digests) - {None}) > 1 else None
+
+
 def _seeds_cell(cell: list[dict] | None) -> str:
     """One training seed: its success as before; several: mean over seeds ± standard error, per seed
     (listed without a mean where the seeds ran with other settings or were trained from other configs'
@@ -137,9 +144,7 @@ def _seeds_cell(cell: list[dict] | None) -> str:
     if len({json.dumps(run_settings(seeds[s].get("settings")), sort_keys=True, default=str) for s in order}) > 1:
         # seeds run with other settings (e.g. another --override) are not one training's seeds: no mean
         return f"seeds {', '.join(map(str, order))} run with different settings: {per} % (paper {paper_s})"
-    digests = [seeds[s].get("configs") for s in order]
-    if len(set(digests) - {None}) > 1:
-        # seeds trained from other configs' text (a row written before a config or profile edit): no mean
+    if digests := _mixed_configs([seeds[s] for s in order]):  # no mean
         return (f"seeds {', '.join(map(str, order))} trained from different configs "
                 f"({', '.join(d or '?' for d in digests)}): {per} % (paper {paper_s})")
     m, se = mean_se([seeds[s]["success_mean"] for s in order])
@@ -194,8 +199,7 @@ def seed_summary(entries: list[dict]) -> list[dict]:
         row = {"env": env, "planner": planner, "method": method, "seeds": seeds, "success_mean": m,
                "success_se": se, "per_seed": [by_seed[s]["success_mean"] for s in seeds],
                "spl_mean": mean_se([by_seed[s].get("spl") for s in seeds if by_seed[s].get("spl") is not None])[0]}
-        digests = [by_seed[s].get("configs") for s in seeds]
-        if len(set(digests) - {None}) > 1:  # a seed written before a config edit: not one training's seeds
+        if digests := _mixed_configs([by_seed[s] for s in seeds]):
             row["mixed_configs"] = digests
         full = groups.get((env, planner, "adaptformer"), {})
         both = [s for s in seeds if s in full]
