@@ -93,7 +93,11 @@ def main(full_path: str, agent_path: str) -> None:
         diff = [100 * (a[s]["success_mean"] - f[s]["success_mean"]) for s in seeds]
         def side(rows):  # a side's mean over its own seeds, which it names where they are not the paired ones
             cell = _mse([100 * rows[s]["success_mean"] for s in sorted(rows)])
-            return cell if sorted(rows) == seeds else f"{cell} (seeds {','.join(map(str, sorted(rows))) or '-'})"
+            if sorted(rows) == seeds or not rows:
+                return cell
+            if len(rows) == 1:  # "(1 seed)" becomes the seed's name
+                return cell.replace("(1 seed)", f"(seed {next(iter(rows))})")
+            return f"{cell} (seeds {','.join(map(str, sorted(rows)))})"
 
         print(f"| {env} | {method} | {actions} | {','.join(map(str, seeds)) or '-'} "
               f"| {side(f)} | {side(a)} "
