@@ -30,13 +30,13 @@ def _rows(path):
     return out
 
 
-def _mse(values):
+def _mse(values, one="1 seed"):
     values = [v for v in values if v is not None]
     if not values:
         return "-"
     m = sum(values) / len(values)
     if len(values) < 2:
-        return f"{m:.1f} (1 seed)"
+        return f"{m:.1f} ({one})"
     se = math.sqrt(sum((v - m) ** 2 for v in values) / (len(values) - 1) / len(values))
     return f"{m:.1f} ± {se:.1f}"
 
@@ -92,12 +92,10 @@ def main(full_path: str, agent_path: str) -> None:
         seeds = sorted(set(f) & set(a))
         diff = [100 * (a[s]["success_mean"] - f[s]["success_mean"]) for s in seeds]
         def side(rows):  # a side's mean over its own seeds, which it names where they are not the paired ones
-            cell = _mse([100 * rows[s]["success_mean"] for s in sorted(rows)])
-            if sorted(rows) == seeds or not rows:
-                return cell
-            if len(rows) == 1:  # "(1 seed)" becomes the seed's name
-                return cell.replace("(1 seed)", f"(seed {next(iter(rows))})")
-            return f"{cell} (seeds {','.join(map(str, sorted(rows)))})"
+            paired = sorted(rows) == seeds
+            cell = _mse([100 * rows[s]["success_mean"] for s in sorted(rows)],
+                        one="1 seed" if paired else f"seed {next(iter(rows), '-')}")
+            return cell if paired or len(rows) < 2 else f"{cell} (seeds {','.join(map(str, sorted(rows)))})"
 
         print(f"| {env} | {method} | {actions} | {','.join(map(str, seeds)) or '-'} "
               f"| {side(f)} | {side(a)} "
