@@ -198,6 +198,8 @@ def _lightning_cli(argv: list[str]) -> None:
     from lightning.pytorch.cli import LightningCLI
 
     own = argv == sys.argv[1:]  # run from the command line (not main([...]) from Python)
+    # --no-progress, as every other command spells it: no bar, one line per epoch (progress.add_epoch_lines)
+    argv = ["--trainer.enable_progress_bar=false" if a == "--no-progress" else a for a in argv]
     argv = _resolve_configs(argv)
     if own:  # the shipped configs' paths in sys.argv too: DDP's other processes rerun sys.argv
         sys.argv[1:] = argv

@@ -88,3 +88,16 @@ def test_demos_made_on_first_use_follow_the_trainer_bar(tmp_path, bar, capfd):
     dm.data_root = str(tmp_path / "explicit")  # an explicit False wins over a trainer with its bar
     dm.prepare_data(progress=False)
     assert "demos" not in capfd.readouterr().err
+
+
+def test_fit_no_progress_is_the_trainer_without_its_bar():
+    """`adaptformer fit --no-progress`, spelled as for test, demos, benchmark and finetune, is
+    `--trainer.enable_progress_bar false` (one line per epoch, no bar in a terminal either)."""
+    def printed(*extra):
+        proc = subprocess.run([PYTHON, "-c", "from adaptformer.cli import main; main()", "fit", "--config", "local",
+                               *extra, "--print_config"], capture_output=True, text=True, timeout=120, cwd=REPO)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        return re.findall(r"^  enable_progress_bar: (\S+)$", proc.stdout, re.M)
+
+    assert printed("--no-progress") == ["false"]
+    assert printed() == ["null"]

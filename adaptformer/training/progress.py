@@ -2,8 +2,9 @@
 
 ``adaptformer fit > log`` (nohup, CI, a job scheduler) writes Lightning's bar into a file, where it
 is one carriage-return-separated line that ends with the last epoch, and with
-``--trainer.enable_progress_bar false`` nothing is written at all. ``EpochLines`` prints instead, at
-the end of every training epoch, one line on stdout (where the bar would be)::
+``--trainer.enable_progress_bar false`` (``adaptformer fit --no-progress``) nothing is written at all.
+``EpochLines`` prints instead, at the end of every training epoch, one line on stdout (where the bar
+would be)::
 
     epoch 3/20: 155 batches, train/loss 2.314, train/nll 2.101, val/nll 2.442, val/success 0.4, elapsed 412.3 s
 
